@@ -1,0 +1,156 @@
+r"""Bounds on the redundant rotation (Eq. 27) from the kinematic limits (method.md §5).
+
+.. math::  \varphi_l(t) \le \varphi(t) \le \varphi_u(t)
+
+At each grid time the limits are scanned over ``phi`` around a reference trajectory and the
+connected feasible interval holding the reference is kept; its ends are refined by bisection.
+The limits: actuator strokes, passive-joint deflections, minimum distance between links, and
+a singularity margin ``cond(J_p) <= max_condition``.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..geometry import segment_distances
+from ..robots.base import platform_orientation
+
+LIMITS = ('reach', 'stroke', 'base_joint', 'platform_joint', 'link_distance', 'singularity')
+_PAIRS = np.array([(i, j) for i in range(6) for j in range(i + 1, 6)])
+
+
+def kinematic_margins(robot, P, R):
+    """Margins of every kinematic limit for poses ``P`` (..., 3), ``R`` (..., 3, 3).
+
+    Returns a dict ``limit -> (...)`` array, positive where the limit holds, in the limit's
+    own unit (m, rad, or condition number); ``reach`` is +1/-1.
+    """
+    cfg = robot.config
+    reach = robot.reachable(P, R)
+    geo = robot.geometry(P, R)
+    lo, hi = cfg.stroke
+    q = np.where(reach[..., None], geo.q, np.nan)
+    base, plat = robot.joint_angles(geo, R)
+    dist = segment_distances(geo.lower[..., _PAIRS[:, 0], :], geo.joints[..., _PAIRS[:, 0], :],
+                             geo.lower[..., _PAIRS[:, 1], :], geo.joints[..., _PAIRS[:, 1], :])
+    jac = np.where(reach[..., None, None], geo.jacobian, np.eye(6))
+    with np.errstate(all='ignore'):
+        cond = np.linalg.cond(jac)
+    cond = np.where(np.isfinite(cond), cond, np.inf)
+    margins = {
+        'reach': np.where(reach, 1.0, -1.0),
+        'stroke': np.minimum(q - lo, hi - q).min(axis=-1),
+        'base_joint': (cfg.base_max_angle - base).min(axis=-1),
+        'platform_joint': (cfg.platform_max_angle - plat).min(axis=-1),
+        'link_distance': dist.min(axis=-1) - cfg.min_link_distance,
+        'singularity': cfg.max_condition - cond,
+    }
+    return {k: np.where(reach, np.nan_to_num(v, nan=-1.0), -1.0) if k != 'reach' else v
+            for k, v in margins.items()}
+
+
+def kinematically_feasible(robot, samples, phi):
+    """Mask (N,) of grid points whose pose at ``phi`` meets every kinematic limit, and the
+    name of the first violated limit per point (``''`` where feasible)."""
+    R = platform_orientation(samples.R0, phi)
+    margins = kinematic_margins(robot, samples.P, R)
+    stack = np.stack([margins[k] for k in LIMITS])
+    ok = np.all(stack > 0, axis=0)
+    first = np.array(LIMITS)[np.argmax(stack <= 0, axis=0)]
+    return ok, np.where(ok, '', first)
+
+
+@dataclass
+class PhiBounds:
+    """Feasible band of ``phi`` on the grid: ``lower``/``upper`` (N,) rad, and which limit
+    ends the band at each side (``lower_limit``/``upper_limit``, names from ``LIMITS``, or
+    ``'span'`` where the scan found no limit within the scanned span)."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    lower_limit: np.ndarray
+    upper_limit: np.ndarray
+
+    def contains(self, phi, tol=0.0):
+        return np.all((phi >= self.lower - tol) & (phi <= self.upper + tol))
+
+
+class InfeasibleReference(Exception):
+    """The reference trajectory itself violates a kinematic limit (carries where and which)."""
+
+    def __init__(self, index, limit):
+        self.index, self.limit = index, limit
+        super().__init__(f'{limit} limit violated at grid point {index}')
+
+
+def phi_bounds(robot, samples, reference, span=np.pi, step=0.02, refine=14):
+    """The connected feasible interval of ``phi`` around ``reference`` (N,) at every point.
+
+    Parameters
+    ----------
+    robot : Robot
+    samples : MotionSamples, N points
+    reference : array_like, shape (N,)
+        A trajectory inside the band (e.g. the initial guess); raises
+        :class:`InfeasibleReference` where it is not.
+    span : float
+        Half-width of the scan around the reference, rad.
+    step : float
+        Scan resolution, rad; the edges are then bisected ``refine`` times.
+    """
+    reference = np.asarray(reference, dtype=float)
+    n = len(samples)
+    ok0, why0 = kinematically_feasible(robot, samples, reference)
+    if not np.all(ok0):
+        bad = int(np.argmin(ok0))
+        raise InfeasibleReference(bad, str(why0[bad]))
+    offsets = np.arange(step, span + 0.5 * step, step)
+    k = len(offsets)
+    rows = np.repeat(np.arange(n), k)
+    result = {}
+    for sign, name in ((-1.0, 'lower'), (1.0, 'upper')):
+        phis = reference[:, None] + sign * offsets[None, :]
+        tiled = samples.take(rows)
+        ok, why = kinematically_feasible(robot, tiled, phis.ravel())
+        ok, why = ok.reshape(n, k), why.reshape(n, k)
+        hit = ~ok
+        any_hit = hit.any(axis=1)
+        first = np.where(any_hit, np.argmax(hit, axis=1), k - 1)
+        inside = np.where(first > 0, offsets[np.maximum(first - 1, 0)], 0.0)
+        outside = np.where(any_hit, offsets[first], offsets[-1])
+        limit = np.where(any_hit, why[np.arange(n), first], 'span')
+        for _ in range(refine):
+            mid = 0.5 * (inside + outside)
+            good, _ = kinematically_feasible(robot, samples, reference + sign * mid)
+            good = good | ~any_hit
+            inside = np.where(good, mid, inside)
+            outside = np.where(good, outside, mid)
+        result[name] = (reference + sign * inside, limit)
+    return PhiBounds(lower=result['lower'][0], upper=result['upper'][0],
+                     lower_limit=result['lower'][1], upper_limit=result['upper'][1])
+
+
+def check_workspace(robot, samples, reference):
+    """Raise :class:`ConfigError` ('contour') where no ``phi`` at all meets the limits.
+
+    Where the reference is infeasible but another ``phi`` works, the feasible ``phi`` closest
+    to the reference is returned in place of it, so a planner can start from there.
+    """
+    from ..errors import ConfigError
+    reference = np.array(reference, dtype=float)
+    ok, why = kinematically_feasible(robot, samples, reference)
+    if np.all(ok):
+        return reference
+    bad = np.flatnonzero(~ok)
+    offsets = np.linspace(-np.pi, np.pi, 181)
+    sub = samples.take(np.repeat(bad, len(offsets)))
+    trial = (reference[bad, None] + offsets[None, :]).ravel()
+    good, _ = kinematically_feasible(robot, sub, trial)
+    good = good.reshape(len(bad), len(offsets))
+    if not np.all(good.any(axis=1)):
+        i = bad[int(np.argmin(good.any(axis=1)))]
+        raise ConfigError('contour', f'outside the workspace at t = {samples.t[i]:.3f} s: no '
+                          f'rotation about the spindle axis meets the limits (at the reference '
+                          f'the {why[i]} limit fails; P = {np.round(samples.P[i], 4).tolist()} m)')
+    best = np.argmin(np.where(good, np.abs(offsets), np.inf), axis=1)
+    reference[bad] += offsets[best]
+    return reference

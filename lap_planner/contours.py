@@ -1,0 +1,329 @@
+"""Contours: the prescribed motion of the platform along a machining path.
+
+A contour gives, at any time ``t``, the platform centre ``P`` and its derivatives, a reference
+orientation ``R0 = [u|v|w]`` (``w`` the spindle axis) with angular velocity ``omega0`` and
+acceleration ``alpha0``, and the cutting direction ``u_t`` (method.md §2, §4). The redundant
+rotation ``phi`` about ``w`` is measured from ``R0``.
+"""
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.interpolate import make_interp_spline
+
+from .config import _array, read_yaml
+from .errors import ConfigError
+from .geometry import dot
+
+REFERENCES = ('tool_tip', 'platform')
+
+
+@dataclass
+class MotionSamples:
+    """The given motion on a time grid; all arrays have the grid as leading axis ``N``."""
+
+    t: np.ndarray          # (N,) s
+    P: np.ndarray          # (N, 3) platform centre, m
+    P_dot: np.ndarray      # (N, 3)
+    P_ddot: np.ndarray     # (N, 3)
+    R0: np.ndarray         # (N, 3, 3) reference orientation, columns u, v, w
+    omega0: np.ndarray     # (N, 3) rad/s, fixed frame
+    alpha0: np.ndarray     # (N, 3) rad/s^2
+    u_t: np.ndarray        # (N, 3) unit cutting direction (against the feed, normal to w)
+
+    @property
+    def w(self):
+        return self.R0[..., :, 2]
+
+    def __len__(self):
+        return len(self.t)
+
+    def take(self, index):
+        """The samples at ``index`` (any numpy index), as a new MotionSamples."""
+        return MotionSamples(*(getattr(self, k)[index] for k in self.__dataclass_fields__))
+
+    @staticmethod
+    def concatenate(parts):
+        return MotionSamples(*(np.concatenate([getattr(p, k) for p in parts])
+                               for k in MotionSamples.__dataclass_fields__))
+
+
+def cutting_direction(tip_tangent, w):
+    """``u_t``: unit tangent of the tool-tip path against the feed, projected normal to ``w``.
+
+    Where the tangent vanishes (a dwell) the nearest defined direction on the grid is used.
+    """
+    tangent = tip_tangent - dot(tip_tangent, w)[..., None] * w
+    length = np.linalg.norm(tangent, axis=-1)
+    ok = length > 1e-12 * max(1.0, float(np.max(length, initial=0.0)))
+    if not np.any(ok):
+        raise ConfigError('contour', 'the tool tip does not move: no cutting direction')
+    idx = np.arange(len(length))
+    nearest = np.interp(idx, idx[ok], idx[ok]).round().astype(int)
+    nearest = np.where(ok, idx, nearest)
+    return -tangent[nearest] / length[nearest, None]
+
+
+class Contour:
+    """Base class: subclasses implement :meth:`sample`."""
+
+    duration = 0.0
+    force_profile = None    # optional callable f(t) in N, set by the contour file
+
+    def sample(self, t, tool_length):
+        raise NotImplementedError
+
+    def reference_phi(self, t):
+        """A natural trajectory of ``phi`` for this contour: ``(phi, phi_dot, phi_ddot)``.
+
+        Zero by default (the reference frame already follows the axis without winding up).
+        """
+        z = np.zeros(np.shape(t))
+        return z, z, z
+
+    def grid(self, segments, tool_length):
+        """Samples on ``segments`` equal steps of ``[0, duration]`` (``segments + 1`` points)."""
+        return self.sample(np.linspace(0.0, self.duration, segments + 1), tool_length)
+
+    def is_closed(self, tool_length, tol=1e-6):
+        """Whether the platform returns to its start pose at rest (energy closure applies)."""
+        ends = self.sample(np.array([0.0, self.duration]), tool_length)
+        return bool(np.allclose(ends.P[0], ends.P[1], atol=tol)
+                    and np.allclose(ends.R0[0], ends.R0[1], atol=tol)
+                    and np.allclose(ends.P_dot, 0.0, atol=tol)
+                    and np.allclose(ends.omega0, 0.0, atol=tol))
+
+
+def _quintic_blend(s):
+    """``pi (1.2 s^3 - 1.6 s^4 + 0.6 s^5)`` and its first two derivatives."""
+    return (np.pi * (1.2 * s**3 - 1.6 * s**4 + 0.6 * s**5),
+            np.pi * (3.6 * s**2 - 6.4 * s**3 + 3.0 * s**4),
+            np.pi * (7.2 * s - 19.2 * s**2 + 12.0 * s**3))
+
+
+class PaperCircle(Contour):
+    """The paper's example (method.md §7): ``P`` on a circle, ``R0 = Rot(k, theta) R_tilt``.
+
+    The paper's tilt matrix ``[[0.832, 0, 0.555], [0, 1, 0], [-0.555, 0, 0.832]]`` is not
+    quite orthogonal; the exact rotation about Y by ``atan2(0.555, 0.832)`` is used.
+    """
+
+    reference = 'platform'
+
+    def __init__(self, radius=0.10, centre=(0.0, 0.0, 0.15), duration=10.0,
+                 tilt_angle=float(np.arctan2(0.555, 0.832)), force=None):
+        self.radius = float(radius)
+        self.centre = np.asarray(centre, dtype=float)
+        self.duration = float(duration)
+        self.tilt_angle = float(tilt_angle)
+        c, s = np.cos(self.tilt_angle), np.sin(self.tilt_angle)
+        self.tilt = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+        self.force_profile = force
+
+    def theta(self, t):
+        """``theta, theta_dot, theta_ddot`` at ``t`` (time scaled to ``duration``/10 s)."""
+        scale = 10.0 / self.duration
+        tau = np.clip(np.asarray(t, dtype=float) * scale, 0.0, 10.0)
+        head = _quintic_blend(np.clip(tau, 0.0, 1.0))
+        tail = _quintic_blend(np.clip(10.0 - tau, 0.0, 1.0))
+        mid = tau < 9.0
+        th = np.where(tau < 1.0, head[0], np.where(mid, 0.2 * np.pi * tau, 2 * np.pi - tail[0]))
+        thd = np.where(tau < 1.0, head[1], np.where(mid, 0.2 * np.pi, tail[1]))
+        thdd = np.where(tau < 1.0, head[2], np.where(mid, 0.0, -tail[2]))
+        return th, thd * scale, thdd * scale**2
+
+    def reference_phi(self, t):
+        """``phi = -theta(t)``: the platform wobbles instead of winding up its legs (§7)."""
+        th, thd, thdd = self.theta(t)
+        return -th, -thd, -thdd
+
+    def sample(self, t, tool_length):
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        th, thd, thdd = self.theta(t)
+        c, s = np.cos(th), np.sin(th)
+        zero = np.zeros_like(th)
+        radial = np.stack([c, s, zero], axis=-1)
+        tangent = np.stack([-s, c, zero], axis=-1)
+        k = np.array([0.0, 0.0, 1.0])
+        rz = np.zeros(th.shape + (3, 3))
+        rz[..., 0, 0], rz[..., 0, 1], rz[..., 1, 0], rz[..., 1, 1] = c, -s, s, c
+        rz[..., 2, 2] = 1.0
+        R0 = rz @ self.tilt
+        w = R0[..., :, 2]
+        tip_tangent = self.radius * tangent + tool_length * np.cross(k, w)
+        return MotionSamples(
+            t=t, P=self.centre + self.radius * radial,
+            P_dot=self.radius * thd[:, None] * tangent,
+            P_ddot=self.radius * (thdd[:, None] * tangent - thd[:, None] ** 2 * radial),
+            R0=R0, omega0=thd[:, None] * k, alpha0=thdd[:, None] * k,
+            u_t=cutting_direction(tip_tangent, w))
+
+
+class CutterLocationContour(Contour):
+    """Time-stamped cutter-location data, interpolated rest-to-rest by quintic splines.
+
+    Positions and axis vectors are interpolated by quintic B-splines (C4) whose first and
+    second derivatives vanish at both ends, so the machine starts and stops at rest. The
+    reference frame ``R0`` is the rotation-minimising (parallel-transport) frame of ``w``:
+    ``omega0 = w x w_dot`` exactly, so ``phi`` is the platform's twist about the spindle axis.
+    """
+
+    def __init__(self, t, positions, axes, reference='tool_tip', force=None):
+        t = _array(t, 'contour.t')
+        if t.ndim != 1 or len(t) < 2:
+            raise ConfigError('contour.t', 'must be a list of at least 2 times')
+        if np.any(np.diff(t) <= 0):
+            bad = int(np.argmax(np.diff(t) <= 0)) + 1
+            raise ConfigError('contour.t', f'times must increase strictly (point {bad}: '
+                              f'{t[bad]} s after {t[bad - 1]} s)')
+        n = len(t)
+        positions = _array(positions, 'contour.positions', (n, 3))
+        axes = _array(axes, 'contour.axes', (n, 3))
+        lengths = np.linalg.norm(axes, axis=1)
+        if np.any(lengths < 1e-9):
+            raise ConfigError('contour.axes', f'axis of point {int(np.argmin(lengths))} is zero')
+        if np.any(np.abs(lengths - 1.0) > 1e-3):
+            bad = int(np.argmax(np.abs(lengths - 1.0)))
+            raise ConfigError('contour.axes', f'axis of point {bad} is not a unit vector '
+                              f'(length {lengths[bad]:.6g})')
+        axes = axes / lengths[:, None]
+        if np.any(np.einsum('ij,ij->i', axes[1:], axes[:-1]) <= 0.0):
+            raise ConfigError('contour.axes', 'axis turns by 90 degrees or more between points')
+        if reference not in REFERENCES:
+            raise ConfigError('contour.reference', f'must be one of {", ".join(REFERENCES)}, '
+                              f'got {reference!r}')
+        self.reference = reference
+        self.t0 = float(t[0])
+        self.duration = float(t[-1] - t[0])
+        self.times = t - t[0]
+        k = min(5, n - 1) if n >= 6 else None
+        if k is None:
+            raise ConfigError('contour.t', 'needs at least 6 points for a rest-to-rest quintic')
+        bc = ([(1, np.zeros(3)), (2, np.zeros(3))], [(1, np.zeros(3)), (2, np.zeros(3))])
+        self._position = make_interp_spline(self.times, positions, k=5, bc_type=bc)
+        self._axis = make_interp_spline(self.times, axes, k=5, bc_type=bc)
+        self.positions = positions
+        self.axes = axes
+        self.force_profile = force
+        self._transport = self._integrate_frame()
+
+    def _axis_derivatives(self, t):
+        a, ad, add = (self._axis(t, nu) for nu in range(3))
+        n = np.linalg.norm(a, axis=-1)[:, None]
+        w = a / n
+        nd = dot(w, ad)[:, None]
+        wd = (ad - nd * w) / n
+        ndd = dot(wd, ad)[:, None] + dot(w, add)[:, None]
+        wdd = (add - ndd * w - 2.0 * nd * wd) / n
+        return w, wd, wdd
+
+    def _integrate_frame(self):
+        w0 = self._axis_derivatives(np.array([0.0]))[0][0]
+        seed = np.eye(3)[np.argmin(np.abs(w0))]
+        u0 = seed - w0 * (seed @ w0)
+        u0 /= np.linalg.norm(u0)
+
+        def rate(t, u):
+            w, wd, _ = self._axis_derivatives(np.array([t]))
+            return np.cross(np.cross(w[0], wd[0]), u)
+
+        sol = solve_ivp(rate, (0.0, self.duration), u0, method='DOP853', rtol=1e-12,
+                        atol=1e-13, dense_output=True)
+        return sol.sol
+
+    def sample(self, t, tool_length):
+        t = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), 0.0, self.duration)
+        w, wd, wdd = self._axis_derivatives(t)
+        u = self._transport(t).T
+        u = u - dot(u, w)[:, None] * w
+        u /= np.linalg.norm(u, axis=-1)[:, None]
+        R0 = np.stack([u, np.cross(w, u), w], axis=-1)
+        x, xd, xdd = (self._position(t, nu) for nu in range(3))
+        if self.reference == 'tool_tip':
+            P, Pd, Pdd = x - tool_length * w, xd - tool_length * wd, xdd - tool_length * wdd
+            tip_d = xd
+        else:
+            P, Pd, Pdd = x, xd, xdd
+            tip_d = xd + tool_length * wd
+        return MotionSamples(t=t, P=P, P_dot=Pd, P_ddot=Pdd, R0=R0, omega0=np.cross(w, wd),
+                             alpha0=np.cross(w, wdd), u_t=cutting_direction(tip_d, w))
+
+
+def _force_profile(value, times):
+    if value is None:
+        return None
+    arr = _array(value, 'contour.force')
+    if arr.ndim == 0:
+        if arr < 0:
+            raise ConfigError('contour.force', 'must be non-negative')
+        const = float(arr)
+        return lambda t: np.full(np.shape(t), const)
+    if times is None or arr.shape != np.shape(times):
+        raise ConfigError('contour.force', 'must be one number or one per contour point')
+    if np.any(arr < 0):
+        raise ConfigError('contour.force', 'must be non-negative')
+    return lambda t: np.interp(t, times, arr)
+
+
+def parse_contour(data):
+    """Build a contour from a mapping (the YAML contour file format, see README)."""
+    if not isinstance(data, dict):
+        raise ConfigError('contour', 'must be a mapping')
+    kind = data.get('type', 'cutter_location')
+    if kind == 'paper_circle':
+        args = {}
+        for key in ('radius', 'duration'):
+            if key in data:
+                val = _array(data[key], f'contour.{key}')
+                if val.ndim != 0 or val <= 0:
+                    raise ConfigError(f'contour.{key}', 'must be a positive number')
+                args[key] = float(val)
+        if 'centre' in data:
+            args['centre'] = _array(data['centre'], 'contour.centre', (3,))
+        if 'tilt_angle' in data:
+            args['tilt_angle'] = float(_array(data['tilt_angle'], 'contour.tilt_angle'))
+        if data.get('reference', 'platform') != 'platform':
+            raise ConfigError('contour.reference', 'the paper circle is traced by the platform')
+        contour = PaperCircle(**args)
+        contour.force_profile = _force_profile(data.get('force'), None)
+        return contour
+    if kind != 'cutter_location':
+        raise ConfigError('contour.type', f'must be paper_circle or cutter_location, got {kind!r}')
+    for key in ('t', 'positions', 'axes'):
+        if key not in data:
+            raise ConfigError(f'contour.{key}', 'is missing')
+    t = _array(data['t'], 'contour.t')
+    contour = CutterLocationContour(data['t'], data['positions'], data['axes'],
+                                    data.get('reference', 'tool_tip'))
+    contour.force_profile = _force_profile(data.get('force'), t - t[0] if t.ndim == 1 else None)
+    return contour
+
+
+def load_contour(path, reference=None):
+    """Load a contour file: YAML (see README) or CSV with columns ``t,x,y,z,wx,wy,wz[,force]``.
+
+    ``reference`` (``tool_tip`` | ``platform``) overrides the file's own statement.
+    """
+    path = Path(path)
+    if path.suffix.lower() == '.csv':
+        try:
+            table = np.genfromtxt(path, delimiter=',', names=True)
+        except (OSError, ValueError) as exc:
+            raise ConfigError('contour', f'cannot read CSV {path}: {exc}') from None
+        names = table.dtype.names or ()
+        need = ('t', 'x', 'y', 'z', 'wx', 'wy', 'wz')
+        missing = [n for n in need if n not in names]
+        if missing:
+            raise ConfigError('contour', f'CSV {path} lacks columns {", ".join(missing)}')
+        data = {'type': 'cutter_location', 't': table['t'],
+                'positions': np.stack([table[c] for c in 'xyz'], axis=1),
+                'axes': np.stack([table[c] for c in ('wx', 'wy', 'wz')], axis=1),
+                'reference': reference or 'tool_tip'}
+        if 'force' in names:
+            data['force'] = table['force']
+    else:
+        data = read_yaml(path, 'contour')
+        if reference is not None and isinstance(data, dict):
+            data = dict(data, reference=reference)
+    return parse_contour(data)

@@ -1,0 +1,185 @@
+r"""Task-space inverse dynamics (generalised D'Alembert, method.md §4).
+
+.. math::
+
+    \tau = -J_p^{-T}\Big(F_p + J_s^T F_s + \sum_k J_k^T F_k + F_f\Big)          \quad (16)
+
+    \tau = A_4(\varphi)\ddot\varphi + A_3(\varphi)\dot\varphi^2 + A_2(\varphi)\dot\varphi
+           + A_1(\varphi) f + A_0(\varphi)                                     \quad (25)
+
+All functions are vectorised over the time grid: ``samples`` has ``N`` points, the trajectory
+arrays have shape ``(N,)`` and forces come back as ``(N, 6)``.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import GRAVITY
+from .contours import MotionSamples
+from .geometry import dot
+
+
+def effective_wrench(body):
+    """``F_b = -[m (a - g); I alpha + omega x I omega]`` (Eq. 7), shape ``(..., 6)``."""
+    m = np.asarray(body.mass)
+    m = m[..., None] if m.ndim else m
+    force = -m * (body.acceleration - GRAVITY)
+    I_omega = np.einsum('...ij,...j->...i', body.inertia, body.omega)
+    moment = -(np.einsum('...ij,...j->...i', body.inertia, body.alpha)
+               + np.cross(body.omega, I_omega))
+    return np.concatenate([force, moment], axis=-1)
+
+
+def cutting_wrench(config, samples, f, R=None):
+    """Wrench of the cutting force on the platform about ``P`` (Eq. 12, 14), ``(N, 6)``.
+
+    ``f_vec = f (u_t + k_r u_n)``, ``u_n = w x u_t``, applied at the tool tip ``P + l_t w``;
+    the tool radius ``r_t`` adds the cutting torque ``f r_t w`` about the spindle axis.
+    """
+    w, u_t = samples.w, samples.u_t
+    u_n = np.cross(w, u_t)
+    k, lt, rt = config.k_r, config.tool_length, config.tool_radius
+    f = np.asarray(f)[..., None]
+    return f * np.concatenate([u_t + k * u_n, lt * (u_n - k * u_t) + rt * w], axis=-1)
+
+
+def generalised_force(motion, wrench):
+    """``F_p + J_s^T F_s + sum_k J_k^T F_k + F_f``: all effective forces on ``dX``, ``(N, 6)``."""
+    total = wrench.astype(np.result_type(wrench, motion.R))
+    for body in motion.bodies:
+        contrib = np.einsum('...ji,...j->...i', body.jacobian, effective_wrench(body))
+        total = total + (contrib.sum(axis=1) if contrib.ndim == 3 else contrib)
+    return total
+
+
+def actuator_forces(robot, samples, phi, phi_dot, phi_ddot, f, motion=None):
+    """Full nonlinear inverse dynamics, Eq. 16: actuator forces ``tau`` (N, 6), N."""
+    if motion is None:
+        motion = robot.motion(samples, phi, phi_dot, phi_ddot)
+    wrench = cutting_wrench(robot.config, samples, np.broadcast_to(f, (len(samples),)))
+    gen = generalised_force(motion, wrench)
+    return -np.linalg.solve(np.swapaxes(motion.jacobian, -1, -2), gen[..., None])[..., 0]
+
+
+def _tile(samples, k):
+    return MotionSamples.concatenate([samples] * k)
+
+
+@dataclass
+class Parametric:
+    """Coefficients of Eq. 25, each ``(N, 6)``."""
+
+    A0: np.ndarray
+    A1: np.ndarray
+    A2: np.ndarray
+    A3: np.ndarray
+    A4: np.ndarray
+
+    def forces(self, phi_dot, phi_ddot, f):
+        """``tau`` from Eq. 25."""
+        col = (lambda x: np.asarray(x)[..., None] if np.ndim(x) else x)
+        return (self.A4 * col(phi_ddot) + self.A3 * col(phi_dot) ** 2 + self.A2 * col(phi_dot)
+                + self.A1 * col(f) + self.A0)
+
+
+def parametric_coefficients(robot, samples, phi):
+    """``A0..A4`` of Eq. 25 at ``phi`` (N,), exact.
+
+    ``tau`` is affine in ``phi_ddot`` and ``f`` and quadratic in ``phi_dot`` at fixed ``phi``
+    (every velocity is linear in ``omega0 + phi_dot w``), so five evaluations of Eq. 16 at
+    ``(phi_dot, phi_ddot, f) = (0,0,0), (1,0,0), (-1,0,0), (0,1,0), (0,0,1)`` determine it.
+    """
+    n = len(samples)
+    one, zero = np.ones(n), np.zeros(n)
+    pd = np.concatenate([zero, one, -one, zero, zero])
+    pdd = np.concatenate([zero, zero, zero, one, zero])
+    ff = np.concatenate([zero, zero, zero, zero, one])
+    tau = actuator_forces(robot, _tile(samples, 5), np.tile(phi, 5), pd, pdd, ff)
+    t0, tp, tm, ta, tf = tau.reshape(5, n, 6)
+    return Parametric(A0=t0, A1=tf - t0, A2=(tp - tm) / 2.0, A3=(tp + tm) / 2.0 - t0,
+                      A4=ta - t0)
+
+
+COMPLEX_STEP = 1e-30
+
+
+def dtau_dphi(robot, samples, phi, phi_dot, phi_ddot, f):
+    """``d tau / d phi`` at fixed ``(phi_dot, phi_ddot, f)`` by complex step (exact), (N, 6)."""
+    tau = actuator_forces(robot, samples, np.asarray(phi) + 1j * COMPLEX_STEP,
+                          np.asarray(phi_dot, dtype=complex), np.asarray(phi_ddot, dtype=complex),
+                          f)
+    return tau.imag / COMPLEX_STEP
+
+
+@dataclass
+class Linearisation:
+    """Eq. 32: ``tau ~ B phi_ddot + C phi_dot + D phi + E f + K`` about an iterate, (N, 6) each.
+
+    Also carries the iterate's ``q``, ``q_dot`` (for the frozen force bounds, Eq. 37) and the
+    exact ``tau``.
+    """
+
+    tau: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    E: np.ndarray
+    K: np.ndarray
+    q: np.ndarray
+    q_dot: np.ndarray
+    condition: np.ndarray
+
+
+def linearise(robot, samples, phi, phi_dot, phi_ddot, f):
+    """Linearise Eq. 25 about ``(phi, phi_dot, phi_ddot, f)`` on the grid (Eq. 32).
+
+    ``B = A4``, ``C = 2 A3 phi_dot + A2``, ``E = A1`` come exactly from five evaluations of
+    Eq. 16 (``tau`` is affine in ``phi_ddot`` and ``f``, quadratic in ``phi_dot``); ``D`` by
+    complex step; ``K`` makes the model exact at the iterate.
+    """
+    n = len(samples)
+    phi, phi_dot, phi_ddot, f = (np.broadcast_to(np.asarray(x, dtype=float), (n,))
+                                 for x in (phi, phi_dot, phi_ddot, f))
+    batch_pd = np.concatenate([phi_dot, phi_dot + 1, phi_dot - 1, phi_dot, phi_dot])
+    batch_pdd = np.concatenate([phi_ddot, phi_ddot, phi_ddot, phi_ddot + 1, phi_ddot])
+    batch_f = np.concatenate([f, f, f, f, f + 1])
+    tiled = _tile(samples, 5)
+    motion = robot.motion(tiled, np.tile(phi, 5), batch_pd, batch_pdd)
+    tau, tp, tm, ta, tf = actuator_forces(robot, tiled, None, None, None, batch_f,
+                                          motion=motion).reshape(5, n, 6)
+    B, C, E = ta - tau, (tp - tm) / 2.0, tf - tau
+    D = dtau_dphi(robot, samples, phi, phi_dot, phi_ddot, f)
+    K = tau - B * phi_ddot[:, None] - C * phi_dot[:, None] - D * phi[:, None] - E * f[:, None]
+    return Linearisation(tau=tau, B=B, C=C, D=D, E=E, K=K, q=motion.q[:n],
+                         q_dot=motion.q_dot[:n], condition=np.linalg.cond(motion.jacobian[:n]))
+
+
+def energy(robot, motion):
+    """Kinetic plus potential energy of all 14 bodies (N,), J, from each body's own motion.
+
+    The spindle rotor's spin is included (its angular velocity is ``omega + spin w``).
+    """
+    total = 0.0
+    for body in motion.bodies:
+        m = np.asarray(body.mass)
+        I_omega = np.einsum('...ij,...j->...i', body.inertia, body.omega)
+        e = 0.5 * m * dot(body.velocity, body.velocity) + 0.5 * dot(body.omega, I_omega)
+        e = e - m * dot(GRAVITY, body.position)
+        total = total + (e.sum(axis=1) if e.ndim == 2 else e)
+    return total
+
+
+def spindle_motor_power(robot, motion):
+    """Power of the motor holding the rotor's spin constant: ``c spin (alpha . w)`` (N,).
+
+    ``c`` is the rotor's axial moment of inertia (method.md §6).
+    """
+    cfg = robot.config
+    return cfg.spindle.inertia[2, 2] * cfg.spindle_speed * dot(motion.alpha, motion.R[..., :, 2])
+
+
+def cutting_force_coefficient(robot, samples, R):
+    """``A1 = d tau / d f = -J_p^{-T} F_f(f=1)`` (N, 6): depends on the pose alone."""
+    geo = robot.geometry(samples.P, R)
+    wrench = cutting_wrench(robot.config, samples, np.ones(len(samples)))
+    return -np.linalg.solve(np.swapaxes(geo.jacobian, -1, -2), wrench[..., None])[..., 0]

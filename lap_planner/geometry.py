@@ -1,0 +1,80 @@
+"""Small vectorised rigid-body helpers.
+
+Every function broadcasts over leading axes and works on complex arrays too (the models are
+differentiated by complex step), so norms are written as ``sqrt(sum(x**2))``, never ``abs``.
+"""
+import numpy as np
+
+
+def skew(v):
+    """Cross-product matrices ``[v]x``, shape ``(..., 3, 3)`` for ``v`` of shape ``(..., 3)``."""
+    v = np.asarray(v)
+    out = np.zeros(v.shape[:-1] + (3, 3), dtype=v.dtype)
+    out[..., 0, 1] = -v[..., 2]
+    out[..., 0, 2] = v[..., 1]
+    out[..., 1, 0] = v[..., 2]
+    out[..., 1, 2] = -v[..., 0]
+    out[..., 2, 0] = -v[..., 1]
+    out[..., 2, 1] = v[..., 0]
+    return out
+
+
+def dot(a, b):
+    """Row-wise dot product over the last axis."""
+    return np.sum(a * b, axis=-1)
+
+
+def norm(a):
+    """Euclidean norm over the last axis (complex-step safe)."""
+    return np.sqrt(dot(a, a))
+
+
+def rot_z(phi):
+    """Rotations about the local z axis, shape ``(..., 3, 3)``."""
+    phi = np.asarray(phi)
+    c, s = np.cos(phi), np.sin(phi)
+    out = np.zeros(phi.shape + (3, 3), dtype=np.result_type(phi, float))
+    out[..., 0, 0] = c
+    out[..., 0, 1] = -s
+    out[..., 1, 0] = s
+    out[..., 1, 1] = c
+    out[..., 2, 2] = 1.0
+    return out
+
+
+def axis_angle(axis, angle):
+    """Rodrigues rotation matrices about unit ``axis`` by ``angle``."""
+    k = skew(axis)
+    angle = np.asarray(angle)[..., None, None]
+    return np.eye(3) + np.sin(angle) * k + (1.0 - np.cos(angle)) * (k @ k)
+
+
+def vee_log(rotation):
+    """Rotation vector of rotation matrices (``log`` map), for small to moderate angles."""
+    from scipy.spatial.transform import Rotation
+    flat = np.asarray(rotation).reshape(-1, 3, 3)
+    return Rotation.from_matrix(flat).as_rotvec().reshape(np.shape(rotation)[:-2] + (3,))
+
+
+def segment_distances(a0, a1, b0, b1):
+    """Smallest distance between segments ``a0-a1`` and ``b0-b1`` (Ericson, 5.1.9).
+
+    All inputs ``(..., 3)`` real; returns ``(...)``.
+    """
+    d1 = a1 - a0
+    d2 = b1 - b0
+    r = a0 - b0
+    a = dot(d1, d1)
+    e = dot(d2, d2)
+    f = dot(d2, r)
+    c = dot(d1, r)
+    b = dot(d1, d2)
+    denom = a * e - b * b
+    with np.errstate(divide='ignore', invalid='ignore'):
+        s = np.where(denom > 1e-15 * a * e, np.clip((b * f - c * e) / denom, 0.0, 1.0), 0.0)
+        t = (b * s + f) / e
+        s = np.where(t < 0.0, np.clip(-c / a, 0.0, 1.0), np.where(t > 1.0, np.clip((b - c) / a,
+                                                                                  0.0, 1.0), s))
+    t = np.clip(t, 0.0, 1.0)
+    diff = (a0 + d1 * s[..., None]) - (b0 + d2 * t[..., None])
+    return np.sqrt(dot(diff, diff))

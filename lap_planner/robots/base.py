@@ -1,0 +1,225 @@
+"""What the Stewart platform and the Hexaglide share: the platform, the spindle, the legs' API.
+
+Conventions (method.md §2-3): ``X = [P; Psi]`` is the platform's pose (mass centre and a
+virtual rotation), ``R = R0 Rot(e_z, phi)`` (Eq. 17), ``omega = omega0 + phi_dot w`` (Eq. 18),
+``alpha = alpha0 + phi_dot (omega0 x w) + phi_ddot w`` (Eq. 19). Each body's Jacobian ``J_b``
+(6x6) maps ``dX`` to the displacement of its mass centre and its rotation.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import KinematicsError
+from ..geometry import dot, rot_z, skew, vee_log
+
+
+@dataclass
+class BodyMotion:
+    """One rigid body (or one per leg) along the grid: leading axes ``(N,)`` or ``(N, 6)``."""
+
+    name: str
+    mass: np.ndarray          # broadcastable to the leading axes
+    position: np.ndarray      # (..., 3) mass centre, fixed frame
+    velocity: np.ndarray      # (..., 3)
+    acceleration: np.ndarray  # (..., 3)
+    omega: np.ndarray         # (..., 3) angular velocity
+    alpha: np.ndarray         # (..., 3) angular acceleration
+    inertia: np.ndarray       # (..., 3, 3) about the mass centre, fixed frame
+    jacobian: np.ndarray      # (..., 6, 6) d[c; theta] = J dX
+
+
+@dataclass
+class LegGeometry:
+    """Position-level leg data for a batch of poses (leading axes ``...``)."""
+
+    q: np.ndarray             # (..., 6) actuator coordinates, m
+    joints: np.ndarray        # (..., 6, 3) platform joint positions p_i
+    lower: np.ndarray         # (..., 6, 3) lower end of each link: B_i or slider S_i
+    direction: np.ndarray     # (..., 6, 3) unit link direction l_i (lower -> platform)
+    arms: np.ndarray          # (..., 6, 3) R r_i
+    jacobian: np.ndarray      # (..., 6, 6) J_p, dq = J_p dX (Eq. 10)
+
+
+@dataclass
+class RobotMotion:
+    """Everything the dynamics needs along a grid."""
+
+    R: np.ndarray             # (N, 3, 3)
+    omega: np.ndarray         # (N, 3)
+    alpha: np.ndarray         # (N, 3)
+    geometry: LegGeometry
+    q_dot: np.ndarray         # (N, 6)
+    q_ddot: np.ndarray        # (N, 6)
+    bodies: list              # BodyMotion: platform, spindle, link1, link2
+
+    @property
+    def q(self):
+        return self.geometry.q
+
+    @property
+    def jacobian(self):
+        return self.geometry.jacobian
+
+
+def platform_orientation(R0, phi):
+    """``R(phi) = R0 Rot(e_z, phi)`` (Eq. 17)."""
+    return R0 @ rot_z(phi)
+
+
+def lift(arms):
+    """``G_i = [I, -[s_i]x]`` (..., 3, 6): joint displacement from ``dX``."""
+    eye = np.broadcast_to(np.eye(3), arms.shape[:-1] + (3, 3))
+    return np.concatenate([eye, -skew(arms)], axis=-1)
+
+
+def leg_body(name, mass, pos, vel, acc, omega, alpha, inertia, translation, rotation, arms):
+    """A per-leg body whose Jacobian is ``[T; W] G_i`` with ``T, W`` acting on ``dp_i``."""
+    jac = np.concatenate([translation, rotation], axis=-2) @ lift(arms)
+    return BodyMotion(name, mass, pos, vel, acc, omega, alpha, inertia, jac)
+
+
+def axial_inertia(moments, direction):
+    """World inertia of axisymmetric links: ``I_t (E - l l^T) + I_a l l^T``, (..., 6, 3, 3)."""
+    transverse = moments[:, 0, 0][:, None, None]
+    axial = moments[:, 2, 2][:, None, None]
+    ll = direction[..., :, None] * direction[..., None, :]
+    return transverse * (np.eye(3) - ll) + axial * ll
+
+
+class Robot:
+    """A linearly actuated platform manipulator (LAP) built from a :class:`RobotConfig`."""
+
+    kind = ''
+
+    def __init__(self, config):
+        self.config = config
+
+    # -- position level ------------------------------------------------------------------
+    def geometry(self, P, R):
+        """Leg geometry for poses ``P`` (..., 3), ``R`` (..., 3, 3). Subclasses implement."""
+        raise NotImplementedError
+
+    def reachable(self, P, R):
+        """Boolean (...) mask: the inverse kinematics has a real solution."""
+        return np.ones(np.shape(P)[:-1], dtype=bool)
+
+    def inverse_kinematics(self, P, R):
+        """Actuator coordinates ``q`` (..., 6); raises :class:`KinematicsError` if unreachable."""
+        if not np.all(self.reachable(P, R)):
+            raise KinematicsError('pose not reachable: a link cannot span the distance')
+        return self.geometry(P, R).q
+
+    def forward_kinematics(self, q, P_guess, R_guess, tol=1e-12, max_iter=50):
+        """Pose ``(P, R)`` with ``inverse_kinematics = q``, by Newton's method on ``J_p``."""
+        P, R = np.array(P_guess, dtype=float), np.array(R_guess, dtype=float)
+        for _ in range(max_iter):
+            geo = self.geometry(P, R)
+            err = q - geo.q
+            if np.max(np.abs(err)) < tol:
+                return P, R
+            step = np.linalg.solve(geo.jacobian, err)
+            P = P + step[:3]
+            from ..geometry import axis_angle
+            ang = np.linalg.norm(step[3:])
+            if ang > 0:
+                R = axis_angle(step[3:] / ang, ang) @ R
+        raise KinematicsError('forward kinematics did not converge')
+
+    # -- motion level --------------------------------------------------------------------
+    def leg_motion(self, geo, p_dot, p_ddot):
+        """``q_dot, q_ddot`` and the two link bodies. Subclasses implement."""
+        raise NotImplementedError
+
+    def motion(self, samples, phi, phi_dot=0.0, phi_ddot=0.0):
+        """Full motion of all 14 bodies along the grid, for the redundant angle ``phi(t)``.
+
+        Parameters
+        ----------
+        samples : MotionSamples
+            The given motion, ``N`` points.
+        phi, phi_dot, phi_ddot : array_like, shape (N,)
+            The redundant rotation and its derivatives (may be complex for complex-step
+            differentiation).
+        """
+        n = len(samples)
+        phi, phi_dot, phi_ddot = (np.broadcast_to(np.asarray(x), (n,)) for x in
+                                  (phi, phi_dot, phi_ddot))
+        cfg = self.config
+        R = platform_orientation(samples.R0, phi)
+        w = samples.w
+        omega = samples.omega0 + phi_dot[:, None] * w
+        alpha = (samples.alpha0 + phi_dot[:, None] * np.cross(samples.omega0, w)
+                 + phi_ddot[:, None] * w)
+        geo = self.geometry(samples.P, R)
+        s = geo.arms
+        om, al = omega[:, None, :], alpha[:, None, :]
+        p_dot = samples.P_dot[:, None, :] + np.cross(om, s)
+        p_ddot = (samples.P_ddot[:, None, :] + np.cross(al, s)
+                  + np.cross(om, np.cross(om, s)))
+        q_dot, q_ddot, links = self.leg_motion(geo, p_dot, p_ddot)
+
+        eye6 = np.broadcast_to(np.eye(6), (n, 6, 6))
+        platform = BodyMotion('platform', np.asarray(cfg.platform.mass), samples.P,
+                              samples.P_dot, samples.P_ddot, omega, alpha,
+                              R @ cfg.platform.inertia @ np.swapaxes(R, -1, -2), eye6)
+        rho_w = float(cfg.spindle.offset) * w
+        spin = cfg.spindle_speed
+        js = np.zeros((n, 6, 6), dtype=rho_w.dtype)
+        js[:, :3, :3] = np.eye(3)
+        js[:, 3:, 3:] = np.eye(3)
+        js[:, :3, 3:] = -skew(rho_w)
+        spindle = BodyMotion(
+            'spindle', np.asarray(cfg.spindle.mass), samples.P + rho_w,
+            samples.P_dot + np.cross(omega, rho_w),
+            samples.P_ddot + np.cross(alpha, rho_w) + np.cross(omega, np.cross(omega, rho_w)),
+            omega + spin * w, alpha + spin * np.cross(omega, w),     # Eq. 20-23
+            R @ cfg.spindle.inertia @ np.swapaxes(R, -1, -2), js)
+        return RobotMotion(R=R, omega=omega, alpha=alpha, geometry=geo, q_dot=q_dot,
+                           q_ddot=q_ddot, bodies=[platform, spindle] + links)
+
+    # -- kinematic limits ----------------------------------------------------------------
+    def joint_angles(self, geo, R):
+        """Passive-joint deflections (..., 6) at the base and at the platform, radians.
+
+        Each joint has a neutral axis (``joint_limits.base_joint_axes`` in the fixed frame,
+        default ``+Z``; ``joint_limits.platform_joint_axes`` in the platform frame, default
+        ``+W``); the deflection is the angle between the link and that axis.
+        """
+        cfg = self.config
+        l = np.real(geo.direction)
+        base = np.arccos(np.clip(dot(l, cfg.base_joint_axes), -1.0, 1.0))
+        plat_axes = np.einsum('...ij,kj->...ki', np.real(R), cfg.platform_joint_axes)
+        plat = np.arccos(np.clip(dot(l, plat_axes), -1.0, 1.0))
+        return base, plat
+
+    def check_home(self):
+        """Raise :class:`ConfigError` unless the home pose is reachable and not singular."""
+        from ..errors import ConfigError
+        cfg = self.config
+        w = cfg.home_axis
+        z = np.array([0.0, 0.0, 1.0])
+        k = np.cross(z, w)
+        sin = np.linalg.norm(k)
+        if sin < 1e-12:
+            R = np.eye(3) if w[2] > 0 else np.diag([1.0, -1.0, -1.0])
+        else:
+            from ..geometry import axis_angle
+            R = axis_angle(k / sin, np.arctan2(sin, w[2]))
+        if not self.reachable(cfg.home_position, R):
+            raise ConfigError('home', 'home pose is not reachable: a link cannot span the '
+                              'distance to its platform joint')
+        geo = self.geometry(cfg.home_position, R)
+        cond = np.linalg.cond(geo.jacobian)
+        if not np.isfinite(cond) or cond > cfg.max_condition:
+            raise ConfigError('home', f'home pose is singular or too close to a singularity '
+                              f'(cond(J_p) = {cond:.3g} > {cfg.max_condition:g})')
+        lo, hi = cfg.stroke
+        if np.any(geo.q < lo - 1e-9) or np.any(geo.q > hi + 1e-9):
+            raise ConfigError('actuators.stroke', f'home pose needs q = '
+                              f'{np.round(geo.q, 4).tolist()} m, outside [{lo}, {hi}]')
+        return geo
+
+
+def rotation_difference(R_a, R_b):
+    """Rotation vector taking ``R_b`` to ``R_a`` (fixed frame)."""
+    return vee_log(R_a @ np.swapaxes(R_b, -1, -2))

@@ -1,0 +1,65 @@
+"""Hexaglide (6-PUS): sliders on straight rails, fixed-length rods to the platform."""
+import numpy as np
+
+from ..geometry import dot, skew
+from .base import LegGeometry, Robot, axial_inertia, leg_body
+
+
+class Hexaglide(Robot):
+    """Slider ``i`` at ``S_i = B0_i + q_i e_i``; ``|p_i - S_i| = l_i`` (method.md §3).
+
+    ``q_i = d.e + mode sqrt((d.e)^2 - |d|^2 + l_i^2)``, ``d = p_i - B0_i``; the assembly mode
+    (+1: the slider beyond the joint's foot along ``e_i``) picks the root. Link 1 is the
+    translating slider, link 2 the rod (mass centre ``rho2`` from ``p_i`` back along it).
+    """
+
+    kind = 'hexaglide'
+
+    def _discriminant(self, P, R):
+        cfg = self.config
+        arms = np.einsum('...ij,kj->...ki', R, cfg.platform_joints)
+        d = np.asarray(P)[..., None, :] + arms - cfg.base_joints
+        de = dot(d, cfg.rail_directions)
+        return arms, d, de, de**2 - dot(d, d) + cfg.rod_lengths**2
+
+    def reachable(self, P, R):
+        disc = self._discriminant(P, R)[3]
+        return np.all(np.real(disc) > 0.0, axis=-1)
+
+    def geometry(self, P, R):
+        cfg = self.config
+        arms, d, de, disc = self._discriminant(P, R)
+        q = de + cfg.assembly_mode * np.sqrt(disc)
+        e = cfg.rail_directions
+        sliders = cfg.base_joints + q[..., None] * e
+        joints = np.asarray(P)[..., None, :] + arms
+        l = (joints - sliders) / cfg.rod_lengths[:, None]
+        le = dot(l, e)[..., None]
+        jac = np.concatenate([l, np.cross(arms, l)], axis=-1) / le     # Eq. 10
+        return LegGeometry(q=q, joints=joints, lower=sliders, direction=l, arms=arms,
+                           jacobian=jac)
+
+    def leg_motion(self, geo, p_dot, p_ddot):
+        cfg = self.config
+        e = cfg.rail_directions
+        rod = cfg.rod_lengths[:, None]
+        l = geo.direction
+        le = dot(l, e)
+        q_dot = dot(l, p_dot) / le
+        v = p_dot - q_dot[..., None] * e
+        q_ddot = (dot(l, p_ddot) + dot(v, v) / cfg.rod_lengths) / le
+        a = p_ddot - q_ddot[..., None] * e
+        omega = np.cross(l, v) / rod
+        alpha = np.cross(l, a) / rod
+        rho2 = cfg.link2.offset[:, None]
+        slide = e[:, :, None] * l[..., None, :] / le[..., None, None]     # dS = slide dp
+        zero3 = np.zeros_like(slide)
+        dl = (np.eye(3) - slide) / rod[..., None]
+        slider = leg_body('slider', cfg.link1.mass, geo.lower, q_dot[..., None] * e,
+                          q_ddot[..., None] * e, np.zeros_like(omega), np.zeros_like(alpha),
+                          np.zeros_like(zero3), slide, zero3, geo.arms)
+        rod_body = leg_body('rod', cfg.link2.mass, geo.joints - rho2 * l,
+                            p_dot - rho2 * v / rod, p_ddot - rho2 * a / rod, omega, alpha,
+                            axial_inertia(cfg.link2.inertia, l),
+                            np.eye(3) - rho2[..., None] * dl, skew(l) @ dl, geo.arms)
+        return q_dot, q_ddot, [slider, rod_body]

@@ -1,0 +1,48 @@
+"""Stewart platform (6-UPS): six extensible legs from base joints ``B_i`` to ``p_i``."""
+import numpy as np
+
+from ..geometry import dot, norm, skew
+from .base import LegGeometry, Robot, axial_inertia, leg_body
+
+
+class StewartPlatform(Robot):
+    """Leg ``i``: ``L_i = p_i - B_i``, ``q_i = |L_i|``, ``l_i = L_i / q_i`` (method.md §3).
+
+    Link 1 is the cylinder (mass centre ``rho1`` from ``B_i``), link 2 the piston (``rho2``
+    from ``p_i`` back along the leg); both turn with the leg, spin about its axis neglected.
+    """
+
+    kind = 'stewart'
+
+    def geometry(self, P, R):
+        cfg = self.config
+        arms = np.einsum('...ij,kj->...ki', R, cfg.platform_joints)
+        joints = np.asarray(P)[..., None, :] + arms
+        L = joints - cfg.base_joints
+        q = norm(L)
+        l = L / q[..., None]
+        jac = np.concatenate([l, np.cross(arms, l)], axis=-1)     # Eq. 10
+        lower = np.broadcast_to(cfg.base_joints, L.shape)
+        return LegGeometry(q=q, joints=joints, lower=lower, direction=l, arms=arms, jacobian=jac)
+
+    def leg_motion(self, geo, p_dot, p_ddot):
+        cfg = self.config
+        q, l = geo.q[..., None], geo.direction
+        q_dot = dot(l, p_dot)
+        omega = np.cross(l, p_dot) / q
+        alpha = (np.cross(l, p_ddot) - 2.0 * q_dot[..., None] * omega) / q
+        q_ddot = dot(l, p_ddot) + (dot(p_dot, p_dot) - q_dot**2) / geo.q
+        l_dot = np.cross(omega, l)
+        l_ddot = np.cross(alpha, l) + np.cross(omega, l_dot)
+        rho1, rho2 = cfg.link1.offset[:, None], cfg.link2.offset[:, None]
+        proj = (np.eye(3) - l[..., :, None] * l[..., None, :]) / q[..., None]
+        rot = skew(l) / q[..., None]
+        eye = np.broadcast_to(np.eye(3), proj.shape)
+        cyl = leg_body('cylinder', cfg.link1.mass, geo.lower + rho1 * l, rho1 * l_dot,
+                       rho1 * l_ddot, omega, alpha, axial_inertia(cfg.link1.inertia, l),
+                       rho1[..., None] * proj, rot, geo.arms)
+        piston = leg_body('piston', cfg.link2.mass, geo.joints - rho2 * l, p_dot - rho2 * l_dot,
+                          p_ddot - rho2 * l_ddot, omega, alpha,
+                          axial_inertia(cfg.link2.inertia, l),
+                          eye - rho2[..., None] * proj, rot, geo.arms)
+        return q_dot, q_ddot, [cyl, piston]

@@ -1,0 +1,51 @@
+"""A model summary of a robot on a contour: what the kinematics and dynamics allow."""
+import numpy as np
+
+from .constraints.actuator_forces import force_bounds, pointwise_max_force
+from .constraints.phi_bounds import phi_bounds
+from .dynamics import actuator_forces, cutting_force_coefficient
+
+
+def model_summary(robot, contour, segments=200):
+    """Strokes used, phi band, cond(J_p) range, and the pointwise maximum cutting force along
+    the contour's reference trajectory of ``phi`` (``-theta`` for the paper's circle)."""
+    cfg = robot.config
+    samples = contour.grid(segments, cfg.tool_length)
+    phi, phi_dot, phi_ddot = contour.reference_phi(samples.t)
+    motion = robot.motion(samples, phi, phi_dot, phi_ddot)
+    bounds = phi_bounds(robot, samples, phi)
+    tau0 = actuator_forces(robot, samples, phi, phi_dot, phi_ddot, 0.0, motion=motion)
+    lower, upper = force_bounds(cfg, motion.q_dot)
+    fmax = pointwise_max_force(tau0, cutting_force_coefficient(robot, samples, motion.R),
+                               lower, upper)
+    cond = np.linalg.cond(motion.jacobian)
+    below, above = phi - bounds.lower, bounds.upper - phi
+    return {
+        'robot': cfg.name, 'type': cfg.type, 'segments': segments,
+        'duration_s': contour.duration,
+        'stroke_m': cfg.stroke.tolist(),
+        'q_min_m': motion.q.min(axis=0).tolist(), 'q_max_m': motion.q.max(axis=0).tolist(),
+        'phi_band_below_reference_rad': [float(below.min()), float(below.max())],
+        'phi_band_above_reference_rad': [float(above.min()), float(above.max())],
+        'phi_band_limits': sorted(set(bounds.lower_limit.tolist())
+                                  | set(bounds.upper_limit.tolist())),
+        'jacobian_condition': [float(cond.min()), float(cond.max())],
+        'pointwise_max_cutting_force_N': [float(fmax.min()), float(fmax.max())],
+        'pointwise_max_cutting_force_at_s': float(samples.t[np.argmin(fmax)]),
+    }
+
+
+def format_summary(s):
+    lines = [f"{s['robot']} ({s['type']}) on a {s['duration_s']:g} s contour, "
+             f"{s['segments']} segments",
+             f"  strokes: {s['stroke_m'][0]:.3f} .. {s['stroke_m'][1]:.3f} m available; used "
+             + ', '.join(f'{a:.3f}..{b:.3f}' for a, b in zip(s['q_min_m'], s['q_max_m'])),
+             f"  phi band around the reference: -{s['phi_band_below_reference_rad'][0]:.3f} .. "
+             f"+{s['phi_band_above_reference_rad'][0]:.3f} rad at its narrowest "
+             f"(bound by {', '.join(s['phi_band_limits'])})",
+             f"  cond(J_p): {s['jacobian_condition'][0]:.2f} .. {s['jacobian_condition'][1]:.2f}",
+             f"  pointwise max cutting force along the reference: "
+             f"{s['pointwise_max_cutting_force_N'][0]:.1f} .. "
+             f"{s['pointwise_max_cutting_force_N'][1]:.1f} N (lowest at "
+             f"t = {s['pointwise_max_cutting_force_at_s']:.2f} s)"]
+    return '\n'.join(lines)

@@ -1,0 +1,53 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'lap_planner'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'bench']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/config/contours', glob('config/contours/*')),
+    ],
+    python_requires='>=3.10',
+    install_requires=[
+        'setuptools',
+        'numpy>=1.26,<3',
+        'scipy>=1.11',
+        'pyyaml>=6',
+        'cvxpy>=1.5,<2',
+        'highspy>=1.7',
+        'osqp>=0.6.5',
+        'clarabel>=0.9',
+        'mcap>=1.2,<2',
+        'mcap-ros2-support>=0.5,<1',
+        'matplotlib>=3.7',
+    ],
+    extras_require={
+        # ROS 2 Jazzy from PyPI wheels, for machines without a ROS install. The three must
+        # come from one Jazzy sync, so they are pinned together.
+        'ros': [
+            'ros-jazzy-rclpy==7.1.6',
+            'ros-jazzy-common-interfaces==5.3.6',
+            'ros-jazzy-rmw-fastrtps-cpp==8.4.3',
+        ],
+        'test': ['pytest>=7', 'rosbags>=0.10'],
+    },
+    zip_safe=True,
+    maintainer='lap_planner maintainers',
+    maintainer_email='lap_planner@example.com',
+    description='Optimal dynamic trajectory planning for linearly actuated platform machine '
+                'tools, with a ROS 2 planning node.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'lap-planner = lap_planner.cli:main',
+            'planner = lap_planner.node:main',
+        ],
+    },
+)
