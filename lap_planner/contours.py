@@ -49,15 +49,18 @@ class MotionSamples:
                                for k in MotionSamples.__dataclass_fields__))
 
 
-def cutting_direction(tip_tangent, w):
+def cutting_direction(tip_tangent, w, fallback=None):
     """``u_t``: unit tangent of the tool-tip path against the feed, projected normal to ``w``.
 
-    Where the tangent vanishes (a dwell) the nearest defined direction on the grid is used.
+    Where the tangent vanishes (a dwell) the nearest defined direction on the grid is used,
+    or ``fallback`` (N, 3) where none on the grid is defined.
     """
     tangent = tip_tangent - dot(tip_tangent, w)[..., None] * w
     length = np.linalg.norm(tangent, axis=-1)
-    ok = length > 1e-12 * max(1.0, float(np.max(length, initial=0.0)))
+    ok = length > 1e-12
     if not np.any(ok):
+        if fallback is not None:
+            return fallback
         raise ConfigError('contour', 'the tool tip does not move: no cutting direction')
     idx = np.arange(len(length))
     nearest = np.interp(idx, idx[ok], idx[ok]).round().astype(int)
@@ -207,6 +210,11 @@ class CutterLocationContour(Contour):
         self.axes = axes
         self.force_profile = force
         self._transport = self._integrate_frame()
+        fine = np.linspace(0.0, self.duration, 2001)
+        self._fine_t = fine
+        self._fine_u_t = self._sample(fine, 0.0, None).u_t
+        if self.reference == 'platform':
+            self._fine_u_t = None      # depends on the tool length: computed per call
 
     def _axis_derivatives(self, t):
         a, ad, add = (self._axis(t, nu) for nu in range(3))
@@ -233,21 +241,34 @@ class CutterLocationContour(Contour):
         return sol.sol
 
     def sample(self, t, tool_length):
+        fallback = None
         t = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), 0.0, self.duration)
+        if self._fine_u_t is not None:
+            fallback = self._fine_u_t[np.searchsorted(self._fine_t, t).clip(0, 2000)]
+        else:
+            fine = self._sample(self._fine_t, tool_length, None).u_t
+            fallback = fine[np.searchsorted(self._fine_t, t).clip(0, 2000)]
+        return self._sample(t, tool_length, fallback)
+
+    def _sample(self, t, tool_length, fallback):
+        """Samples at ``t``; the cutting direction is taken just inside the ends, where the
+        rest-to-rest spline's velocity vanishes but its direction has a limit."""
         w, wd, wdd = self._axis_derivatives(t)
         u = self._transport(t).T
         u = u - dot(u, w)[:, None] * w
         u /= np.linalg.norm(u, axis=-1)[:, None]
         R0 = np.stack([u, np.cross(w, u), w], axis=-1)
         x, xd, xdd = (self._position(t, nu) for nu in range(3))
+        inner = np.clip(t, 1e-3 * self.duration, 0.999 * self.duration)
+        tip_d = self._position(inner, 1)
         if self.reference == 'tool_tip':
             P, Pd, Pdd = x - tool_length * w, xd - tool_length * wd, xdd - tool_length * wdd
-            tip_d = xd
         else:
             P, Pd, Pdd = x, xd, xdd
-            tip_d = xd + tool_length * wd
+            tip_d = tip_d + tool_length * self._axis_derivatives(inner)[1]
         return MotionSamples(t=t, P=P, P_dot=Pd, P_ddot=Pdd, R0=R0, omega0=np.cross(w, wd),
-                             alpha0=np.cross(w, wdd), u_t=cutting_direction(tip_d, w))
+                             alpha0=np.cross(w, wdd),
+                             u_t=cutting_direction(tip_d, w, fallback))
 
 
 def _force_profile(value, times):

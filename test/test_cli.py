@@ -1,0 +1,59 @@
+"""The command line: summaries, dynamics JSON, one-line errors with exit status 2."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import CIRCLE, ROBOT_FILES
+
+
+def run(*args):
+    return subprocess.run([sys.executable, '-m', 'lap_planner.cli', *map(str, args)],
+                          capture_output=True, text=True, timeout=300)
+
+
+def test_model_summary_reports_the_paper_example():
+    out = run('model', '--robot', ROBOT_FILES['stewart'], '--contour', CIRCLE, '--json')
+    assert out.returncode == 0, out.stderr
+    s = json.loads(out.stdout)
+    assert 0.09 <= min(s['q_min_m']) and max(s['q_max_m']) <= 0.40
+    assert s['phi_band_below_reference_rad'][0] > 0 and s['phi_band_above_reference_rad'][0] > 0
+    assert 1.0 < s['jacobian_condition'][0] <= s['jacobian_condition'][1] < 100.0
+    assert 100.0 < s['pointwise_max_cutting_force_N'][0] < s['pointwise_max_cutting_force_N'][1]
+    text = run('model', '--robot', ROBOT_FILES['hexaglide'], '--contour', CIRCLE)
+    assert text.returncode == 0 and 'pointwise max cutting force' in text.stdout
+
+
+def test_dynamics_prints_one_json_object_that_matches_the_library(robots, circle):
+    out = run('dynamics', '--robot', ROBOT_FILES['hexaglide'], '--contour', CIRCLE, '--t', 3.0,
+              '--phi', -1.8, '--phi-dot', 0.1, '--phi-ddot', -0.5, '--f', 120)
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    assert set(data) == {'q', 'q_dot', 'tau', 'A0', 'A1', 'A2', 'A3', 'A4', 'dtau_dphi',
+                         'jacobian_condition'}
+    from lap_planner.dynamics import actuator_forces
+    robot = robots['hexaglide']
+    s = circle.sample(np.array([3.0]), robot.config.tool_length)
+    tau = actuator_forces(robot, s, np.array([-1.8]), 0.1, -0.5, 120.0)[0]
+    np.testing.assert_allclose(data['tau'], tau, rtol=1e-12)
+    recon = (np.array(data['A4']) * -0.5 + np.array(data['A3']) * 0.01
+             + np.array(data['A2']) * 0.1 + np.array(data['A1']) * 120 + np.array(data['A0']))
+    np.testing.assert_allclose(recon, tau, rtol=1e-9)
+
+
+@pytest.mark.parametrize('args,words', [
+    (('model', '--robot', 'missing.yaml'), 'robot_config: file not found'),
+    (('model', '--contour', 'missing.yaml'), 'contour: file not found'),
+    (('dynamics', '--t', 'abc'), 'invalid float value'),
+    (('dynamics', '--t', 11), '--t: must lie in'),
+    (('dynamics', '--t', 1, '--phi', 'nan'), '--phi: must be finite'),
+    (('model', '--segments', 1), '--segments'),
+    (('frobnicate',), 'invalid choice'),
+])
+def test_bad_input_is_one_line_on_stderr_with_status_2(args, words):
+    out = run(*args)
+    assert out.returncode == 2
+    assert out.stderr.count('\n') == 1 and words in out.stderr, out.stderr
+    assert 'Traceback' not in out.stderr

@@ -1,0 +1,81 @@
+"""Contours: derivatives are consistent, CL data are interpolated C2 and rest-to-rest."""
+import numpy as np
+import pytest
+
+from lap_planner.contours import CutterLocationContour, load_contour
+from lap_planner.geometry import vee_log
+
+
+def _check_derivatives(contour, t, tool_length=0.1, h=1e-5):
+    s = contour.sample(t, tool_length)
+    sp, sm = contour.sample(t + h, tool_length), contour.sample(t - h, tool_length)
+    np.testing.assert_allclose(s.P_dot, (sp.P - sm.P) / (2 * h), atol=1e-8)
+    np.testing.assert_allclose(s.P_ddot, (sp.P_dot - sm.P_dot) / (2 * h), atol=1e-6)
+    omega_fd = vee_log(sp.R0 @ np.swapaxes(sm.R0, -1, -2)) / (2 * h)
+    np.testing.assert_allclose(s.omega0, omega_fd, atol=1e-7)
+    np.testing.assert_allclose(s.alpha0, (sp.omega0 - sm.omega0) / (2 * h), atol=1e-6)
+    np.testing.assert_allclose(np.einsum('nij,nkj->nik', s.R0, s.R0),
+                               np.broadcast_to(np.eye(3), s.R0.shape), atol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(s.u_t, axis=1), 1.0, atol=1e-12)
+    np.testing.assert_allclose(np.einsum('ni,ni->n', s.u_t, s.w), 0.0, atol=1e-12)
+    return s
+
+
+def test_paper_circle_is_consistent(circle):
+    s = _check_derivatives(circle, np.array([0.3, 0.99, 1.01, 5.0, 8.99, 9.01, 9.7]))
+    ends = circle.sample(np.array([0.0, 10.0]), 0.1)
+    np.testing.assert_allclose(ends.P[0], [0.1, 0.0, 0.15])
+    np.testing.assert_allclose(ends.P_dot, 0.0, atol=1e-12)
+    assert circle.is_closed(0.1)
+    # u_t opposes the tool tip's feed
+    tip_velocity = s.P_dot + 0.1 * np.cross(s.omega0, s.w)
+    assert np.all(np.einsum('ni,ni->n', tip_velocity, s.u_t) < 0)
+
+
+def _wavy_cl(reference='tool_tip'):
+    t = np.linspace(0.0, 4.0, 21)
+    pos = np.c_[0.08 * np.cos(0.5 * np.pi * t), 0.08 * np.sin(0.5 * np.pi * t),
+                0.26 + 0.01 * np.sin(np.pi * t)]
+    tilt = 0.3 * np.sin(0.5 * np.pi * t)
+    axes = np.c_[np.sin(tilt), 0.1 * np.cos(t), np.cos(tilt)]
+    axes /= np.linalg.norm(axes, axis=1)[:, None]
+    return CutterLocationContour(t, pos, axes, reference=reference), t, pos, axes
+
+
+def test_cutter_location_contour_interpolates_and_is_consistent():
+    contour, t, pos, axes = _wavy_cl()
+    s = contour.sample(t, 0.1)
+    np.testing.assert_allclose(s.P + 0.1 * s.w, pos, atol=1e-12)      # P = tip - l_t w
+    np.testing.assert_allclose(s.w, axes, atol=1e-12)
+    _check_derivatives(contour, np.array([0.13, 1.0, 2.21, 3.9]))
+    ends = contour.sample(np.array([0.0, 4.0]), 0.1)
+    np.testing.assert_allclose(ends.P_dot, 0.0, atol=1e-12)
+    np.testing.assert_allclose(ends.P_ddot, 0.0, atol=1e-10)
+    np.testing.assert_allclose(ends.omega0, 0.0, atol=1e-12)
+    # parallel transport: no twist about the axis
+    mid = contour.sample(np.linspace(0.1, 3.9, 9), 0.1)
+    np.testing.assert_allclose(np.einsum('ni,ni->n', mid.omega0, mid.w), 0.0, atol=1e-12)
+
+
+def test_platform_reference_is_taken_literally():
+    contour, t, pos, axes = _wavy_cl('platform')
+    np.testing.assert_allclose(contour.sample(t, 0.1).P, pos, atol=1e-12)
+
+
+def test_csv_and_yaml_contours_load(tmp_path):
+    _, t, pos, axes = _wavy_cl()
+    csv = tmp_path / 'cl.csv'
+    np.savetxt(csv, np.c_[t, pos, axes, 50 + t], delimiter=',', header='t,x,y,z,wx,wy,wz,force',
+               comments='')
+    contour = load_contour(csv)
+    assert contour.duration == pytest.approx(4.0)
+    assert contour.force_profile(np.array([2.0]))[0] == pytest.approx(52.0)
+    yml = tmp_path / 'cl.yaml'
+    import yaml
+    yml.write_text(yaml.safe_dump({'type': 'cutter_location', 'reference': 'platform',
+                                   't': t.tolist(), 'positions': pos.tolist(),
+                                   'axes': axes.tolist(), 'force': 80.0}))
+    contour = load_contour(yml)
+    assert contour.reference == 'platform'
+    assert load_contour(yml, reference='tool_tip').reference == 'tool_tip'
+    assert contour.force_profile(np.array([1.0, 3.0])).tolist() == [80.0, 80.0]
