@@ -127,7 +127,13 @@ class Linearisation:
     K: np.ndarray
     q: np.ndarray
     q_dot: np.ndarray
+    q_dot_dphi: np.ndarray       # d q_dot / d phi      (N, 6)
+    q_dot_dphi_dot: np.ndarray   # d q_dot / d phi_dot  (N, 6), exact: q_dot is linear in it
     condition: np.ndarray
+
+    def take(self, index):
+        """The linearisation at a subset (or repetition) of its points."""
+        return Linearisation(**{k: v[index] for k, v in self.__dict__.items()})
 
 
 def linearise(robot, samples, phi, phi_dot, phi_ddot, f):
@@ -148,10 +154,15 @@ def linearise(robot, samples, phi, phi_dot, phi_ddot, f):
     tau, tp, tm, ta, tf = actuator_forces(robot, tiled, None, None, None, batch_f,
                                           motion=motion).reshape(5, n, 6)
     B, C, E = ta - tau, (tp - tm) / 2.0, tf - tau
-    D = dtau_dphi(robot, samples, phi, phi_dot, phi_ddot, f)
+    cs = robot.motion(samples, phi + 1j * COMPLEX_STEP, phi_dot.astype(complex),
+                      phi_ddot.astype(complex))
+    D = actuator_forces(robot, samples, None, None, None, f, motion=cs).imag / COMPLEX_STEP
     K = tau - B * phi_ddot[:, None] - C * phi_dot[:, None] - D * phi[:, None] - E * f[:, None]
-    return Linearisation(tau=tau, B=B, C=C, D=D, E=E, K=K, q=motion.q[:n],
-                         q_dot=motion.q_dot[:n], condition=np.linalg.cond(motion.jacobian[:n]))
+    qd = motion.q_dot.reshape(5, n, 6)
+    return Linearisation(tau=tau, B=B, C=C, D=D, E=E, K=K, q=motion.q[:n], q_dot=qd[0],
+                         q_dot_dphi=cs.q_dot.imag / COMPLEX_STEP,
+                         q_dot_dphi_dot=(qd[1] - qd[2]) / 2.0,
+                         condition=np.linalg.cond(motion.jacobian[:n]))
 
 
 def energy(robot, motion):

@@ -82,7 +82,7 @@ class InfeasibleReference(Exception):
         super().__init__(f'{limit} limit violated at grid point {index}')
 
 
-def phi_bounds(robot, samples, reference, span=np.pi, step=0.02, refine=14):
+def phi_bounds(robot, samples, reference, span=np.pi, step=0.05, refine=10):
     """The connected feasible interval of ``phi`` around ``reference`` (N,) at every point.
 
     Parameters

@@ -1,0 +1,237 @@
+r"""The linearised problems of one MAP iteration, each built once with cvxpy Parameters.
+
+Every problem shares the linearised dynamics (Eq. 32) and the actuator constraint in the
+normalised form
+
+.. math::
+
+    g_{rk} = \frac{\tau_{rk} + c_k \dot q_{rk}}{F_k} \in [-1, 1]
+
+which is Eq. 26 / 38: ``tau_l = -F - c q_dot <= tau <= F - c q_dot``. ``q_dot`` is either
+frozen at the iterate (the paper's Eq. 37) or linearised with it (the default). The mid-point
+of the bounds is ``-c q_dot``, so Eq. 45's ``(T - U)^T (T - U)`` is ``sum F^2 g^2``.
+
+Constraints hold at collocation rows ``r``: the grid points and, for the default method, the
+segment midpoints (for P1 twice, once with the force of either end; see ``rows``).
+
+Kinds:
+
+``p1``              maximise ``mean_j f_j``, ``f_j >= 0``                       (Eq. 38-40)
+``p2_force``        maximise a constant ``f >= 0``                              (direct P2)
+``p2_distribution`` minimise ``mean sum_k g^2`` at a fixed ``f``                 (Eq. 45-46)
+``margin``          maximise ``s`` with ``|g| <= 1 - 2 s`` at a fixed ``f(t)``   (given force)
+``phase1``          minimise the mean excess ``max(|g| - 1, 0)`` at a fixed ``f`` (diagnosis)
+"""
+import cvxpy as cp
+import numpy as np
+import scipy.sparse as sp
+
+from .discretisation import difference_matrices, recursion_constraints
+
+KINDS = ('p1', 'p2_force', 'p2_distribution', 'margin', 'phase1')
+
+
+def collocation_maps(n, h, midpoints, p1):
+    """Constant sparse maps from the grid values to the collocation rows.
+
+    Returns ``(Mp, Mv, Ma, Mf)``: ``phi_r = Mp @ [phi; phi_dot; phi_ddot]`` and likewise for
+    ``phi_dot`` (Mv) and ``phi_ddot`` (Ma), each ``(R, 3n)``; ``f_r = Mf @ f`` (``(R, n)``).
+    Rows: the ``n`` grid points, then the ``n - 1`` midpoints (the cubic scheme's exact
+    values, see ``discretisation.midpoint_values``), and for P1 the midpoints once more: P1's
+    force is linear between grid points and is feasible at a midpoint if it is with the
+    force of either end there (the feasible forces at a point form ``[0, f_max]``).
+    """
+    eye = sp.identity(n, format='csr')
+    zero = sp.csr_matrix((n, n))
+    grid = [sp.hstack([eye, zero, zero]), sp.hstack([zero, eye, zero]),
+            sp.hstack([zero, zero, eye])]
+    if not midpoints:
+        return (*grid, eye)
+    m = n - 1
+    left = sp.eye(m, n, 0, format='csr')
+    right = sp.eye(m, n, 1, format='csr')
+    mid_p = sp.hstack([left, (h / 2) * left, (h * h / 8) * left + (h * h / 48) * (right - left)])
+    mid_v = sp.hstack([sp.csr_matrix((m, n)), left, (h / 2) * left + (h / 8) * (right - left)])
+    mid_a = sp.hstack([sp.csr_matrix((m, n)), sp.csr_matrix((m, n)), (left + right) / 2])
+    copies = 2 if p1 else 1
+    stack = (lambda g, mm: sp.vstack([g] + [mm] * copies, format='csr'))
+    mf = [left, right] if p1 else [(left + right) / 2]
+    return (stack(grid[0], mid_p), stack(grid[1], mid_v), stack(grid[2], mid_a),
+            sp.vstack([eye] + mf, format='csr'))
+
+
+class LinearisedProblem:
+    """One parametrised LP/QP over the grid.
+
+    Parameters
+    ----------
+    n : int
+        Grid points (``segments + 1``).
+    h : float
+        Step, s.
+    scheme : {'cubic', 'euler'}
+    kind : str, one of ``KINDS``
+    force_limit, speed_coefficient : ndarray, shape (6,)
+    condensed : bool
+        Eliminate ``phi``, ``phi_dot`` through Eq. 30-31 (the paper's dense Eq. 33) instead
+        of keeping them as variables linked by the sparse difference equations.
+    trust_region : bool
+        Add ``|phi_ddot - phi_ddot^k| <= rho``.
+    force_rate : float or None
+        Bound on ``|d tau / dt|`` between grid points, N/s (fixed-force kinds only).
+    midpoints : bool
+        Also enforce the force bounds at the segment midpoints (``cubic`` scheme only). This
+        keeps an LP from exploiting the grid with a ``phi_ddot`` that alternates between
+        grid points.
+
+    Attributes
+    ----------
+    rows : int
+        Collocation rows ``R``; every coefficient Parameter has this length.
+    row_points : ndarray of int, shape (R,)
+        The distinct collocation point (grid, then midpoints) of each row.
+    maps : tuple of scipy.sparse matrices
+        :func:`collocation_maps`, to evaluate iterates at the rows.
+    """
+
+    def __init__(self, n, h, scheme, kind, force_limit, speed_coefficient, condensed=False,
+                 trust_region=True, force_rate=None, midpoints=False):
+        if kind not in KINDS:
+            raise ValueError(f'unknown problem kind {kind!r}')
+        if midpoints and scheme != 'cubic':
+            raise ValueError('midpoints need the cubic scheme')
+        self.kind, self.n = kind, n
+        self.force_limit = np.asarray(force_limit, dtype=float)
+        self.speed_coefficient = np.asarray(speed_coefficient, dtype=float)
+        self.maps = collocation_maps(n, h, midpoints, kind == 'p1')
+        R = self.rows = self.maps[0].shape[0]
+        self.points = points = 2 * n - 1 if midpoints else n
+        self.row_points = np.concatenate([np.arange(points), np.arange(n, points)])[:R]
+        # one vector Parameter per actuator and coefficient: cvxpy compiles
+        # multiply(vector parameter, variable) quickly; sliced matrix parameters it does not
+        names = ('B', 'C', 'D', 'E', 'K') + (('Bt', 'Ct', 'Dt', 'Kt') if force_rate else ())
+        self.columns = {name: [cp.Parameter(R, name=f'{name}{k + 1}') for k in range(6)]
+                        for name in names}
+        p = self.params = {'phi_lower': cp.Parameter(points, name='phi_lower'),
+                           'phi_upper': cp.Parameter(points, name='phi_upper'),
+                           'phi0': cp.Parameter(name='phi0')}
+        phidd = self.phi_ddot = cp.Variable(n, name='phi_ddot')
+        cons = [phidd[-1] == 0]
+        if condensed:
+            Ap, Av = difference_matrices(n - 1, h, scheme)
+            start = cp.Variable(name='phi_start')      # keeps phi affine in variables (DPP)
+            cons.append(start == p['phi0'])
+            phi = start + Ap @ phidd
+            phid = Av @ phidd
+            cons.append(phid[-1] == 0)
+        else:
+            phi = cp.Variable(n, name='phi')
+            phid = cp.Variable(n, name='phi_dot')
+            cons += recursion_constraints(phi, phid, phidd, h, scheme)
+            cons += [phi[0] == p['phi0'], phid[0] == 0, phid[-1] == 0]
+        self.phi, self.phi_dot = phi, phid
+        if trust_region:
+            p['phi_ddot_ref'] = cp.Parameter(n, name='phi_ddot_ref')
+            p['rho'] = cp.Parameter(nonneg=True, name='rho')
+            cons.append(cp.abs(phidd - p['phi_ddot_ref']) <= p['rho'])
+        if midpoints:
+            z = cp.hstack([phi, phid, phidd])
+            rp, rv, ra = (cp.Variable(R, name=nm) for nm in ('phi_r', 'phi_dot_r', 'phi_ddot_r'))
+            cons += [rp == self.maps[0] @ z, rv == self.maps[1] @ z, ra == self.maps[2] @ z]
+        else:
+            rp, rv, ra = phi, phid, phidd
+        cons += [rp[:points] >= p['phi_lower'], rp[:points] <= p['phi_upper']]
+        self.f = None
+        f_r = None
+        if kind == 'p1':
+            self.f = cp.Variable(n, nonneg=True, name='f')
+            if midpoints:
+                f_r = cp.Variable(R, name='f_r')
+                cons.append(f_r == self.maps[3] @ self.f)
+            else:
+                f_r = self.f
+        elif kind == 'p2_force':
+            self.f = f_r = cp.Variable(nonneg=True, name='f')
+        col = self.columns
+        gs, taus = [], []
+        for k in range(6):
+            g = (cp.multiply(col['B'][k], ra) + cp.multiply(col['C'][k], rv)
+                 + cp.multiply(col['D'][k], rp) + col['K'][k])
+            if f_r is not None:
+                g = g + cp.multiply(col['E'][k], f_r)
+            gs.append(g)
+            if force_rate:
+                taus.append((cp.multiply(col['Bt'][k], ra) + cp.multiply(col['Ct'][k], rv)
+                             + cp.multiply(col['Dt'][k], rp) + col['Kt'][k])[:n])
+        self.s = None
+        if kind == 'margin':
+            self.s = cp.Variable(name='margin')
+            cons += [g <= 1 - 2 * self.s for g in gs] + [g >= -1 + 2 * self.s for g in gs]
+            objective = cp.Maximize(self.s)
+        elif kind == 'phase1':
+            self.slack = [cp.Variable(R, nonneg=True, name=f'excess{k + 1}') for k in range(6)]
+            cons += [g <= 1 + e for g, e in zip(gs, self.slack)]
+            cons += [g >= -1 - e for g, e in zip(gs, self.slack)]
+            objective = cp.Minimize(sum(cp.sum(e) for e in self.slack) / R)
+        else:
+            cons += [g <= 1 for g in gs] + [g >= -1 for g in gs]
+            if kind == 'p1':
+                objective = cp.Maximize(cp.sum(self.f) / n)
+            elif kind == 'p2_force':
+                objective = cp.Maximize(self.f)
+            else:
+                objective = cp.Minimize(sum(cp.sum_squares(g) for g in gs) / R)
+        if force_rate:
+            cons += [cp.abs(tau[1:] - tau[:-1]) <= force_rate * h for tau in taus]
+        self.problem = cp.Problem(objective, cons)
+
+    def set(self, lin, lower, upper, phi0, phi_r, phi_dot_r, f_fixed=None, phi_ddot_ref=None,
+            rho=None, frozen_speed=False):
+        """Load one iteration's data.
+
+        Parameters
+        ----------
+        lin : Linearisation
+            At the collocation rows (``R`` points).
+        lower, upper : ndarray, shape (points,)
+            The phi band at the distinct collocation points (grid, then midpoints).
+        phi0 : float
+        phi_r, phi_dot_r : ndarray, shape (R,)
+            The iterate at the rows (the linearised ``q_dot`` is expanded about it).
+        f_fixed : ndarray, shape (R,), optional
+            A fixed force; its term ``E f`` is folded into ``K``.
+        frozen_speed : bool
+            Freeze ``q_dot`` at the iterate (the paper's Eq. 37).
+        """
+        c, F = self.speed_coefficient, self.force_limit
+        if frozen_speed:
+            qd_v = qd_p = np.zeros_like(lin.q_dot)
+        else:
+            qd_v, qd_p = lin.q_dot_dphi_dot, lin.q_dot_dphi
+        q0 = lin.q_dot - qd_v * phi_dot_r[:, None] - qd_p * phi_r[:, None]
+        K = lin.K if f_fixed is None else lin.K + lin.E * np.asarray(f_fixed)[:, None]
+        data = {'B': lin.B / F, 'C': (lin.C + c * qd_v) / F, 'D': (lin.D + c * qd_p) / F,
+                'E': lin.E / F, 'K': (K + c * q0) / F}
+        if 'Bt' in self.columns:
+            data.update(Bt=lin.B, Ct=lin.C, Dt=lin.D, Kt=K)
+        for name, value in data.items():
+            for k, param in enumerate(self.columns[name]):
+                param.value = value[:, k]
+        p = self.params
+        p['phi_lower'].value = lower
+        p['phi_upper'].value = upper
+        p['phi0'].value = phi0
+        if 'rho' in p:
+            p['phi_ddot_ref'].value = phi_ddot_ref
+            p['rho'].value = rho
+
+    def at_rows(self, phi, phi_dot, phi_ddot, f):
+        """An iterate's values at the collocation rows: ``phi, phi_dot, phi_ddot, f``."""
+        z = np.concatenate([phi, phi_dot, phi_ddot])
+        return (self.maps[0] @ z, self.maps[1] @ z, self.maps[2] @ z, self.maps[3] @ f)
+
+    def solution(self):
+        """``phi, phi_dot, phi_ddot`` and ``f`` (or ``None``) of the last solve."""
+        f = None if self.f is None else np.broadcast_to(self.f.value, (self.n,)).copy()
+        return (np.asarray(self.phi.value), np.asarray(self.phi_dot.value),
+                np.asarray(self.phi_ddot.value), f)

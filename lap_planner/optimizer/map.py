@@ -1,0 +1,520 @@
+"""The method of approximate programming (MAP): iterated LP/QP on the linearised dynamics.
+
+``plan(robot, contour, options)`` runs P1, P2 or the given-force margin problem, verifies
+the result with the full nonlinear model and returns a :class:`PlanResult`. Nothing here
+knows about ROS.
+
+Each iteration linearises Eq. 25 about the iterate (Eq. 32), solves one LP/QP built once
+(``formulations.LinearisedProblem``) and then evaluates the candidate exactly:
+
+* ``paper``: the candidate is taken as it is (Algorithms 1 and 2);
+* ``default``: the true merit (objective minus a penalty on the exact bound violation) is
+  compared with the LP/QP's prediction; poor steps are rejected and the trust region on
+  ``phi_ddot`` shrinks, good ones may grow it. For P1 and P2 the force of a candidate is the
+  largest one its trajectory allows exactly (a projection), so accepted iterates are feasible.
+"""
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..constraints.actuator_forces import force_bounds, normalised_margin, pointwise_max_force
+from ..constraints.phi_bounds import check_workspace, phi_bounds
+from ..dynamics import (actuator_forces, cutting_force_coefficient, cutting_wrench, linearise,
+                        spindle_motor_power)
+from ..errors import LapPlannerError, PlanningError
+from ..verification import dense_times, verify
+from ..contours import MotionSamples
+from .discretisation import initial_trajectory, interpolate, midpoint_values
+from .formulations import LinearisedProblem
+from .options import PlanOptions
+from .solverwrapper import solve
+
+PENALTY = 1e3      # merit penalty per unit of normalised bound violation
+VIOLATION_TOL = 1e-6   # normalised bound violation treated as zero (solver accuracy)
+BAND_MARGIN = 0.005   # rad kept from the edges of the phi band
+FLAT = 1e-6        # converged when the LP/QP predicts less relative gain than this: the
+                   # objectives are flat in phi_ddot (A4 is small), so max |delta phi_ddot|
+                   # alone may never fall below the tolerance
+FLAT_QP = 1e-4     # the same for P2's force distribution, a secondary objective
+
+
+class PlanCancelled(LapPlannerError):
+    """The caller's ``cancel()`` returned true."""
+
+
+@dataclass
+class State:
+    phi: np.ndarray
+    phi_dot: np.ndarray
+    phi_ddot: np.ndarray
+    f: np.ndarray
+
+
+@dataclass
+class Iteration:
+    """One MAP iteration, as reported to the user."""
+
+    index: int
+    stage: str            # p1 | p2_force | p2_distribution | margin | phase1 | bisection
+    objective: float      # the stage's objective at the new iterate (exact)
+    step: float           # max |delta phi_ddot|, rad/s^2
+    max_violation_N: float
+    accepted: bool
+    trust_radius: float
+    seconds: float
+    force: float = float('nan')   # the (constant or minimum) cutting force, N
+
+    def as_dict(self):
+        return {k: (None if isinstance(v, float) and not np.isfinite(v) else v)
+                for k, v in self.__dict__.items()}
+
+
+@dataclass
+class Exact:
+    """The exact (nonlinear) evaluation of a trajectory on the grid."""
+
+    tau: np.ndarray
+    q: np.ndarray
+    q_dot: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    f_max: np.ndarray       # pointwise maximum cutting force, N (-inf: infeasible at f = 0)
+    violation: np.ndarray   # (N, 6) normalised excess over the bounds
+    R: np.ndarray
+
+
+@dataclass
+class PlanResult:
+    """A plan and everything known about it. ``success`` only if converged and verified."""
+
+    options: PlanOptions
+    robot: str
+    converged: bool = False
+    iterations: list = field(default_factory=list)
+    t: np.ndarray = None
+    phi: np.ndarray = None
+    phi_dot: np.ndarray = None
+    phi_ddot: np.ndarray = None
+    f: np.ndarray = None
+    tau: np.ndarray = None
+    q: np.ndarray = None
+    q_dot: np.ndarray = None
+    tau_lower: np.ndarray = None
+    tau_upper: np.ndarray = None
+    phi_lower: np.ndarray = None
+    phi_upper: np.ndarray = None
+    initial: dict = None
+    f_const: float = None
+    margin: float = None
+    verification: object = None
+    work: dict = None
+    solve_time_s: float = 0.0
+    error: str = ''
+    explanation: dict = None
+    interpolant: object = None
+
+    @property
+    def success(self):
+        return (self.converged and not self.error and self.verification is not None
+                and self.verification.passed)
+
+    @property
+    def f_min(self):
+        return None if self.f is None else float(np.min(self.f))
+
+    @property
+    def f_max(self):
+        return None if self.f is None else float(np.max(self.f))
+
+    @property
+    def objective(self):
+        if self.f is None:
+            return None
+        if self.options.problem == 'p1':
+            return float(np.mean(self.f))
+        if self.options.problem == 'p2':
+            return self.f_const
+        return self.margin
+
+    @property
+    def max_violation_N(self):
+        return None if self.verification is None else self.verification.dense.newtons
+
+    def summary(self):
+        """The JSON summary (scalars) shared by the CLI and the node."""
+        v = self.verification
+        return {
+            'problem': self.options.problem, 'method': self.options.method,
+            'robot': self.robot, 'success': self.success, 'converged': self.converged,
+            'iterations': len(self.iterations), 'segments': self.options.segments,
+            'f_min': self.f_min, 'f_max': self.f_max, 'f_const': self.f_const,
+            'margin': self.margin, 'objective': self.objective,
+            'max_violation_N': self.max_violation_N,
+            'max_violation_fraction': None if v is None else v.dense.fraction,
+            'grid_violation_N': None if v is None else v.grid.newtons,
+            'solve_time_s': self.solve_time_s, 'work': self.work, 'error': self.error,
+            'explanation': self.explanation,
+        }
+
+    def to_json(self):
+        """Summary plus the grid time series and the iteration log."""
+        out = self.summary()
+        out['progress'] = [it.as_dict() for it in self.iterations]
+        if self.t is not None:
+            for key in ('t', 'phi', 'phi_dot', 'phi_ddot', 'f', 'tau', 'phi_lower', 'phi_upper',
+                        'tau_lower', 'tau_upper'):
+                out[key] = np.asarray(getattr(self, key)).tolist()
+        return out
+
+    def sample(self, t):
+        """The planned motion at times ``t`` (any rate): phi and its derivatives, f."""
+        phi = self.interpolant(t, 0)
+        f = np.interp(t, self.t, self.f)
+        return phi, self.interpolant(t, 1), self.interpolant(t, 2), f
+
+
+class _Context:
+    def __init__(self, robot, contour, options, progress, cancel):
+        self.robot, self.contour, self.options = robot, contour, options
+        self.progress, self.cancel = progress or (lambda it: None), cancel or (lambda: False)
+        cfg = robot.config
+        self.samples = contour.grid(options.segments, cfg.tool_length)
+        self.n = len(self.samples)
+        self.h = contour.duration / options.segments
+        self.midpoints = options.method == 'default'
+        self.points = self.samples
+        if self.midpoints:
+            t = self.samples.t
+            self.points = MotionSamples.concatenate(
+                [self.samples, contour.sample(0.5 * (t[:-1] + t[1:]), cfg.tool_length)])
+        self.problems = {}
+        self.log = []
+        self.start = time.perf_counter()
+
+    def problem(self, kind):
+        if kind not in self.problems:
+            paper = self.options.method == 'paper'
+            cfg = self.robot.config
+            rate = self.options.force_rate if kind in ('margin', 'p2_distribution') else None
+            self.problems[kind] = LinearisedProblem(
+                self.n, self.h, self.options.scheme, kind, cfg.force_limit,
+                cfg.speed_coefficient, condensed=paper, trust_region=True,
+                force_rate=rate, midpoints=self.midpoints)
+        return self.problems[kind]
+
+    def collocation(self, s):
+        """``phi, phi_dot, phi_ddot, f`` at the collocation points (grid, then midpoints)."""
+        if not self.midpoints:
+            return s.phi, s.phi_dot, s.phi_ddot, s.f
+        mid = midpoint_values(s.phi, s.phi_dot, s.phi_ddot, self.h)
+        return (np.concatenate([s.phi, mid[0]]), np.concatenate([s.phi_dot, mid[1]]),
+                np.concatenate([s.phi_ddot, mid[2]]),
+                np.concatenate([s.f, 0.5 * (s.f[:-1] + s.f[1:])]))
+
+    def exact(self, s):
+        """Exact evaluation of ``s`` at every collocation point (rows: grid, then midpoints)."""
+        robot, samples = self.robot, self.points
+        phi, phid, phidd, f = self.collocation(s)
+        motion = robot.motion(samples, phi, phid, phidd)
+        tau0 = actuator_forces(robot, samples, None, None, None, 0.0, motion=motion)
+        a1 = cutting_force_coefficient(robot, samples, motion.R)
+        lower, upper = force_bounds(robot.config, motion.q_dot)
+        tau = tau0 + a1 * f[:, None]
+        viol = np.maximum(np.maximum(tau - upper, lower - tau), 0.0) / (upper - lower)
+        return Exact(tau=tau, q=motion.q, q_dot=motion.q_dot, lower=lower, upper=upper,
+                     f_max=pointwise_max_force(tau0, a1, lower, upper), violation=viol,
+                     R=motion.R)
+
+    def merit(self, kind, s, project=True):
+        """Score ``s`` exactly; with ``project``, P1/P2's force is first replaced by the
+        largest one the trajectory allows (grid and midpoints)."""
+        ex = self.exact(s)
+        if kind in ('p1', 'p2_force') and not project:
+            value = float(np.mean(s.f)) if kind == 'p1' else float(s.f[0])
+            return s, value - _penalty(ex), value, ex
+        if kind in ('p1', 'p2_force'):
+            fmax = np.clip(ex.f_max, 0.0, None)
+            if self.midpoints:
+                mid = fmax[self.n:]
+                fmax = fmax[:self.n].copy()
+                fmax[:-1] = np.minimum(fmax[:-1], mid)
+                fmax[1:] = np.minimum(fmax[1:], mid)
+            f = fmax if kind == 'p1' else np.full(self.n, fmax.min())
+            s = State(s.phi, s.phi_dot, s.phi_ddot, f)
+            ex = self.exact(s)
+            value = float(np.mean(f)) if kind == 'p1' else float(f[0])
+            return s, value - _penalty(ex), value, ex
+        g = (ex.tau + self.robot.config.speed_coefficient * ex.q_dot) / self.robot.config.force_limit
+        if kind == 'margin':
+            value = float(normalised_margin(ex.tau, ex.lower, ex.upper).min())
+            return s, value, value, ex
+        if kind == 'phase1':
+            value = float(np.mean(np.sum(np.maximum(np.abs(g) - 1.0, 0.0), axis=1)))
+            return s, -value, value, ex
+        value = float(np.mean(np.sum(g**2, axis=1)))
+        return s, -value - _penalty(ex), value, ex
+
+    def record(self, **kw):
+        it = Iteration(index=len(self.log) + 1, seconds=time.perf_counter() - self.start, **kw)
+        self.log.append(it)
+        self.progress(it)
+        return it
+
+
+def _penalty(ex):
+    """Merit penalty of an exact evaluation; violations within solver accuracy are free."""
+    return PENALTY * max(float(ex.violation.max()) - VIOLATION_TOL, 0.0)
+
+
+def _predicted(kind, lp_value):
+    return -lp_value if kind in ('p2_distribution', 'phase1') else lp_value
+
+
+def iterate(ctx, kind, state, f_fixed=None):
+    """One MAP loop of ``kind`` from ``state``; returns ``(state, converged, status)``."""
+    opts = ctx.options
+    paper = opts.method == 'paper'
+    lp = ctx.problem(kind)
+    backend = opts.qp_solver if kind == 'p2_distribution' else opts.lp_solver
+    lower, upper = ctx.band
+    phi0 = ctx.phi0
+    rho = opts.trust_region
+    if f_fixed is not None:
+        state = State(state.phi, state.phi_dot, state.phi_ddot, np.asarray(f_fixed, float))
+    state, merit, value, ex = ctx.merit(kind, state, project=not paper)
+    for _ in range(opts.max_iterations):
+        if ctx.cancel():
+            raise PlanCancelled('planning cancelled')
+        coll = ctx.collocation(state)
+        rows = lp.row_points
+        lin = linearise(ctx.robot, ctx.points, *coll).take(rows)
+        lp.set(lin, lower, upper, phi0, coll[0][rows], coll[1][rows],
+               f_fixed=None if f_fixed is None else coll[3][rows],
+               phi_ddot_ref=state.phi_ddot,
+            rho=min(rho, 1e6), frozen_speed=paper)
+        res = solve(lp.problem, backend)
+        if not res.ok:
+            ctx.record(stage=kind, objective=value, step=0.0, accepted=False,
+                       max_violation_N=_newtons(ex), trust_radius=rho)
+            return state, False, res.status
+        phi, phid, phidd, f = lp.solution()
+        step = float(np.max(np.abs(phidd - state.phi_ddot)))
+        cand = State(phi, phid, phidd, f if f is not None else state.f)
+        cand, cand_merit, cand_value, cand_ex = ctx.merit(kind, cand, project=not paper)
+        gain = _predicted(kind, res.value) - merit
+        actual = cand_merit - merit
+        ratio = actual / gain if gain > 1e-12 * (1 + abs(merit)) else (1.0 if actual >= 0
+                                                                         else -1.0)
+        accepted = ratio >= 0.1 or (actual >= 0 and step <= opts.tolerance)
+        if accepted:
+            state, merit, value, ex = cand, cand_merit, cand_value, cand_ex
+            if ratio > 0.75 and np.isfinite(rho):
+                rho = max(rho, 2.0 * step)
+        else:
+            rho = 0.25 * step
+        ctx.record(stage=kind, objective=value, step=step, accepted=accepted,
+                   max_violation_N=_newtons(ex), trust_radius=rho, force=float(np.min(state.f)))
+        flat = gain <= (FLAT_QP if kind == 'p2_distribution' else FLAT) * (1 + abs(merit))
+        if (accepted and step <= opts.tolerance) or flat or rho <= opts.tolerance:
+            return state, True, res.status
+    return state, False, 'max_iterations'
+
+
+def _newtons(ex):
+    return float(np.max(ex.violation * (ex.upper - ex.lower)))
+
+
+def plan(robot, contour, options=None, progress=None, cancel=None):
+    """Plan ``phi(t)`` and the feed-forward forces for ``contour`` on ``robot``.
+
+    Invalid input raises :class:`ConfigError`; a plan that cannot be made (infeasible, not
+    converged, failed verification) comes back with ``success = False`` and ``error`` (and
+    ``explanation`` for infeasibility) set.
+    """
+    options = options or PlanOptions()
+    ctx = _Context(robot, contour, options, progress, cancel)
+    result = PlanResult(options=options, robot=robot.config.name, iterations=ctx.log)
+    samples = ctx.samples
+    reference = check_workspace(robot, samples, contour.reference_phi(samples.t)[0])
+    ctx.bounds = phi_bounds(robot, samples, reference)
+    ctx.band = _band(ctx)
+    ctx.phi0 = reference[0] if options.phi0 is None else float(options.phi0)
+    result.t, result.phi_lower, result.phi_upper = samples.t, ctx.bounds.lower, ctx.bounds.upper
+    if not ctx.bounds.lower[0] < ctx.phi0 < ctx.bounds.upper[0]:
+        from ..errors import ConfigError
+        raise ConfigError('phi0', f'{ctx.phi0:.4f} rad is outside the feasible band '
+                          f'[{ctx.bounds.lower[0]:.4f}, {ctx.bounds.upper[0]:.4f}] at t = 0')
+    try:
+        phi, phid, phidd = initial_trajectory(reference, ctx.bounds.lower, ctx.bounds.upper,
+                                              ctx.h, options.scheme, ctx.phi0)
+    except ValueError as exc:
+        result.error = f'initial trajectory: {exc}'
+        return _finish(ctx, result, None)
+    state = State(phi, phid, phidd, _given_force(ctx) if options.problem == 'margin'
+                  else np.zeros(ctx.n))
+    init_ex = ctx.exact(state)
+    result.initial = {'phi': phi, 'f_max': init_ex.f_max.copy()}
+    try:
+        state, converged, status = _solve_problem(ctx, result, state)
+    except PlanCancelled as exc:
+        result.error = str(exc)
+        return _finish(ctx, result, None)
+    except PlanningError as exc:
+        result.error = str(exc)
+        return _finish(ctx, result, None)
+    result.converged = converged
+    if not converged and not result.error:
+        result.error = f'did not converge ({status}) in {options.max_iterations} iterations'
+    return _finish(ctx, result, state)
+
+
+def _band(ctx):
+    """The phi band the LP/QP sees at its collocation points: the grid's, linearly
+    interpolated to the midpoints, shrunk by ``BAND_MARGIN`` (the limits bend between
+    points; the dense verification checks the exact ones)."""
+    lo, hi = ctx.bounds.lower, ctx.bounds.upper
+    if ctx.midpoints:
+        lo = np.concatenate([lo, 0.5 * (lo[:-1] + lo[1:])])
+        hi = np.concatenate([hi, 0.5 * (hi[:-1] + hi[1:])])
+    margin = np.minimum(BAND_MARGIN, 0.25 * (hi - lo))
+    return lo + margin, hi - margin
+
+
+def _given_force(ctx):
+    if ctx.options.force is not None:
+        return np.full(ctx.n, float(ctx.options.force))
+    if ctx.contour.force_profile is not None:
+        return np.asarray(ctx.contour.force_profile(ctx.samples.t), dtype=float)
+    from ..errors import ConfigError
+    raise ConfigError('force', 'the margin problem needs a force (option or contour file)')
+
+
+def _feasible_start(ctx, result, state, f_fixed):
+    """If ``state`` violates the force bounds at ``f_fixed``, minimise the violation first."""
+    ex = ctx.exact(State(state.phi, state.phi_dot, state.phi_ddot, f_fixed))
+    if ex.violation.max() <= 1e-9:
+        return state
+    state, _, _ = iterate(ctx, 'phase1', state, f_fixed=f_fixed)
+    ex = ctx.exact(State(state.phi, state.phi_dot, state.phi_ddot, f_fixed))
+    if ex.violation.max() > 1e-9:
+        from .explain import explain
+        result.explanation = explain(ctx, state, f_fixed, ex)
+        raise PlanningError(result.explanation['message'])
+    return state
+
+
+def _solve_problem(ctx, result, state):
+    opts = ctx.options
+    zero = np.zeros(ctx.n)
+    if opts.problem == 'p1':
+        state = _feasible_start(ctx, result, state, zero)
+        state, conv, status = iterate(ctx, 'p1', state)
+        _check_lp(ctx, result, state, status, zero)
+        return state, conv, status
+    if opts.problem == 'margin':
+        f = _given_force(ctx)
+        state, conv, status = iterate(ctx, 'margin', state, f_fixed=f)
+        _check_lp(ctx, result, state, status, f)
+        _, _, result.margin, ex = ctx.merit('margin', state)
+        if result.margin < 0:
+            from .explain import explain
+            result.explanation = explain(ctx, state, f, ex)
+            raise PlanningError(result.explanation['message'])
+        return state, conv, status
+    state = _feasible_start(ctx, result, state, zero)
+    if opts.search == 'direct':
+        state, conv1, status = iterate(ctx, 'p2_force', state)
+        _check_lp(ctx, result, state, status, zero)
+        f_const = float(state.f[0]) * (1.0 - 1e-4)
+        state, conv2, status = iterate(ctx, 'p2_distribution', state,
+                                       f_fixed=np.full(ctx.n, f_const))
+        conv = conv1 and conv2
+    else:
+        state, f_const, conv, status = _bisection(ctx, state)
+    result.f_const = f_const
+    return state, conv, status
+
+
+def _check_lp(ctx, result, state, status, f):
+    if status not in ('optimal', 'optimal_inaccurate', 'max_iterations'):
+        from .explain import explain
+        result.explanation = explain(ctx, state, f, ctx.exact(state))
+        raise PlanningError(f'LP/QP {status}: ' + result.explanation['message'])
+
+
+def _bisection(ctx, state):
+    """P2's outer loop (Algorithm 2): step the constant force up by ``force_step`` while the
+    inner QP loop stays feasible, then halve the bracket until it is ``force_tolerance``."""
+    opts = ctx.options
+    lo, hi, f = 0.0, None, 0.0
+    best, conv_best, status_best = state, False, ''
+    for _ in range(200):
+        if hi is not None and hi - lo <= opts.force_tolerance:
+            break
+        trial, conv, status = iterate(ctx, 'p2_distribution', best, f_fixed=np.full(ctx.n, f))
+        ex = ctx.exact(trial)
+        ok = status in ('optimal', 'optimal_inaccurate') and conv and \
+            ex.violation.max() <= 1e-3 * opts.max_violation_fraction
+        ctx.record(stage='bisection', objective=f, step=0.0, accepted=ok,
+                   max_violation_N=_newtons(ex), trust_radius=np.inf, force=f)
+        if not ok and f == 0.0:
+            raise PlanningError(f'the force-distribution QP fails even at f = 0 ({status})')
+        if ok:
+            lo, best, conv_best, status_best = f, trial, conv, status
+            f = f + opts.force_step if hi is None else 0.5 * (lo + hi)
+        else:
+            hi = f
+            f = 0.5 * (lo + hi)
+    return best, lo, conv_best, status_best
+
+
+def _finish(ctx, result, state):
+    opts = ctx.options
+    result.solve_time_s = time.perf_counter() - ctx.start
+    if state is None:
+        return result
+    robot, samples = ctx.robot, ctx.samples
+    ex = ctx.exact(state)
+    n = ctx.n
+    result.phi, result.phi_dot, result.phi_ddot, result.f = (state.phi, state.phi_dot,
+                                                             state.phi_ddot, state.f)
+    result.tau, result.q, result.q_dot = ex.tau[:n], ex.q[:n], ex.q_dot[:n]
+    result.tau_lower, result.tau_upper = ex.lower[:n], ex.upper[:n]
+    if opts.problem == 'margin' and result.margin is None:
+        result.margin = float(normalised_margin(ex.tau, ex.lower, ex.upper).min())
+    if opts.problem == 'margin':
+        result.f = np.asarray(state.f, dtype=float)
+    result.interpolant = interpolate(samples.t, state.phi, state.phi_dot, opts.scheme)
+    td = dense_times(ctx.contour.duration, opts.verify_rate)
+    phi_d, pd_d, pdd_d, f_d = result.sample(td)
+    if opts.problem == 'margin':
+        f_d = _dense_given_force(ctx, td)
+    result.verification, _, _ = verify(robot, ctx.contour, td, phi_d, pd_d, pdd_d, f_d,
+                                       samples.t, result.tau, result.q_dot, opts.verify_rate,
+                                       opts.max_violation_fraction)
+    result.work = work_done(robot, samples, state, result.tau, result.q_dot)
+    if not result.error and not result.verification.passed:
+        result.error = 'verification failed: ' + result.verification.failure()
+    result.solve_time_s = time.perf_counter() - ctx.start
+    return result
+
+
+def _dense_given_force(ctx, t):
+    if ctx.options.force is not None:
+        return np.full(len(t), float(ctx.options.force))
+    return np.asarray(ctx.contour.force_profile(t), dtype=float)
+
+
+def work_done(robot, samples, state, tau, q_dot):
+    """Work of the actuators, the cutting force and the spindle motor over the contour, J
+    (trapezoidal rule on the grid). On a closed contour the first two add up to ~0 (Fig. 15)."""
+    motion = robot.motion(samples, state.phi, state.phi_dot, state.phi_ddot)
+    twist = np.concatenate([samples.P_dot, motion.omega], axis=1)
+    cut = np.sum(cutting_wrench(robot.config, samples, state.f) * twist, axis=1)
+    act = np.sum(tau * q_dot, axis=1)
+    motor = spindle_motor_power(robot, motion)
+    w = {k: float(np.trapezoid(v, samples.t)) for k, v in
+         (('actuators_J', act), ('cutting_J', cut), ('spindle_motor_J', motor))}
+    w['total_J'] = w['actuators_J'] + w['cutting_J']
+    return w
