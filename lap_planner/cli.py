@@ -59,6 +59,98 @@ def cmd_dynamics(args):
     print(json.dumps({k: np.asarray(v).tolist() for k, v in out.items()}))
 
 
+def _options(args):
+    from .optimizer import PlanOptions
+    kw = {k: getattr(args, k) for k in ('problem', 'method', 'segments', 'tolerance',
+                                        'max_iterations', 'force', 'force_rate', 'phi0',
+                                        'p2_search') if getattr(args, k, None) is not None}
+    return PlanOptions(**kw)
+
+
+def _progress(it):
+    print(f'[{it.stage:>15}] iteration {it.index:3d}: objective {it.objective:12.6g}  '
+          f'step {it.step:10.3g}  worst violation {it.max_violation_N:9.3g} N  '
+          f'{"accepted" if it.accepted else "rejected"}  ({it.seconds:.2f} s)',
+          file=sys.stderr, flush=True)
+
+
+def cmd_plan(args):
+    from .optimizer import plan
+    from .optimizer.map import energy_closure
+    robot, contour = _load(args)
+    options = _options(args)
+    result = plan(robot, contour, options, progress=None if args.quiet else _progress)
+    data = result.to_json()
+    closure = None
+    if args.closure:
+        closure = energy_closure(robot, contour, options, args.closure)
+        data['energy_closure'] = [{'segments': m, 'total_J': w, 'dense_total_J': d}
+                                  for m, w, d in closure]
+    if args.bag:
+        from .recording import record_offline_plan
+        data['bag'] = str(record_offline_plan(args.bag, robot, contour, options, result))
+    if args.out:
+        from .plots import plot_plan
+        files = plot_plan(data, args.out, closure)
+        if not args.json:
+            print('plots: ' + ', '.join(files))
+    if args.json:
+        print(json.dumps(_json_safe(data)))
+    else:
+        print(_format_plan(result, closure))
+    return 0 if result.success else 1
+
+
+def _json_safe(obj):
+    if isinstance(obj, float):
+        return obj if np.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return _json_safe(obj.item())
+    return obj
+
+
+def _format_plan(result, closure):
+    s = result.summary()
+    head = (f"{s['robot']} {s['problem'].upper()} ({s['method']}, {s['segments']} segments): "
+            + ('OK' if result.success else 'FAILED'))
+    lines = [head, f"  iterations {s['iterations']}, converged {s['converged']}, "
+                   f"{s['solve_time_s']:.2f} s"]
+    if result.f is not None:
+        lines.append(f"  cutting force: min {s['f_min']:.2f} N, max {s['f_max']:.2f} N"
+                     + (f", constant {s['f_const']:.2f} N" if s['f_const'] is not None else '')
+                     + (f", smallest margin {100 * s['margin']:.2f} % of the range"
+                        if s['margin'] is not None else ''))
+        init = result.initial['f_max']
+        lines.append(f"  initial trajectory allowed at least {np.min(init):.2f} N pointwise")
+    if s['max_violation_N'] is not None:
+        lines.append(f"  verification (nonlinear, {result.options.verify_rate:g} Hz): worst "
+                     f"violation {s['max_violation_N']:.3g} N "
+                     f"({100 * s['max_violation_fraction']:.3g} % of the range)")
+    if s['work']:
+        lines.append(f"  work: actuators {s['work']['actuators_J']:.4f} J, cutting "
+                     f"{s['work']['cutting_J']:.4f} J, total {s['work']['total_J']:.2e} J")
+    if closure:
+        lines.append('  energy closure (grid / dense): ' + ', '.join(
+            f'm={m}: {w:.2e} / {d:.2e} J' for m, w, d in closure))
+    if s['error']:
+        lines.append(f"  error: {s['error']}")
+    return '\n'.join(lines)
+
+
+def _segments_list(text):
+    try:
+        values = [int(v) for v in text.split(',') if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected comma-separated integers, got {text!r}')
+    if not values or min(values) < 4:
+        raise argparse.ArgumentTypeError('segment counts must be at least 4')
+    return values
+
+
 def _common(p):
     p.add_argument('--robot', default=str(paths.default_robot()),
                    help='robot configuration YAML (default: the Stewart example)')
@@ -83,6 +175,24 @@ def build_parser():
                           ('--phi-ddot', 0.0), ('--f', 0.0)):
         p.add_argument(name, type=float, default=default, required=default is None)
     p.set_defaults(func=cmd_dynamics)
+    p = sub.add_parser('plan', help='plan phi(t) and the feed-forward forces')
+    _common(p)
+    p.add_argument('--problem', choices=('p1', 'p2', 'margin'), default='p2')
+    p.add_argument('--method', choices=('default', 'paper'), default='default')
+    p.add_argument('--segments', type=int, default=200)
+    p.add_argument('--force', type=float, help='given cutting force for margin, N')
+    p.add_argument('--force-rate', type=float, help='bound on |d tau/dt|, N/s (margin, p2)')
+    p.add_argument('--tolerance', type=float)
+    p.add_argument('--max-iterations', type=int)
+    p.add_argument('--phi0', type=float, help='phi(0), rad (default: the reference)')
+    p.add_argument('--p2-search', choices=('direct', 'bisection'))
+    p.add_argument('--closure', type=_segments_list,
+                   help='also plan at these segment counts and report the energy closure')
+    p.add_argument('--out', help='directory for PNG plots')
+    p.add_argument('--bag', help='directory to record the session to, as MCAP')
+    p.add_argument('--json', action='store_true', help='print one JSON object')
+    p.add_argument('--quiet', action='store_true', help='no progress on stderr')
+    p.set_defaults(func=cmd_plan)
     return parser
 
 
@@ -91,13 +201,12 @@ def main(argv=None):
         args = build_parser().parse_args(argv)
         if getattr(args, 'segments', 2) is not None and getattr(args, 'segments', 2) < 2:
             raise UsageError('--segments: must be at least 2')
-        args.func(args)
+        return args.func(args) or 0
     except LapPlannerError as exc:
         print(f'lap-planner: error: {exc}', file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 130
-    return 0
 
 
 if __name__ == '__main__':

@@ -75,10 +75,11 @@ def interpolate(t, phi, phi_dot, scheme):
     return lambda tt, nu=0: spline(tt, nu)
 
 
-def initial_trajectory(reference, lower, upper, h, scheme, phi0, margin=0.05):
+def initial_trajectory(reference, lower, upper, h, scheme, phi0, margin=0.05, phi_end=None):
     """The initial guess: the discrete trajectory closest to ``reference`` that satisfies the
     difference equations and boundary conditions and stays inside the phi band (shrunk by
-    ``margin`` of its width). A small QP; the paper's Appendix B is lost (method.md §6).
+    ``margin`` of its width), ending at ``phi_end`` if given. A small QP; the paper's
+    Appendix B is lost (method.md §6).
 
     Returns ``(phi, phi_dot, phi_ddot)`` or raises ``ValueError`` if no such trajectory.
     """
@@ -89,6 +90,8 @@ def initial_trajectory(reference, lower, upper, h, scheme, phi0, margin=0.05):
     cons = recursion_constraints(phi, phid, phidd, h, scheme) + [
         phi[0] == phi0, phid[0] == 0, phid[-1] == 0, phidd[-1] == 0,
         phi >= lower + margin * width, phi <= upper - margin * width]
+    if phi_end is not None:
+        cons.append(phi[-1] == phi_end)
     scale = max(1.0, float(np.max(np.abs(reference))))
     objective = cp.sum_squares(phi - reference) / scale**2 + 1e-8 * h * cp.sum_squares(phidd)
     problem = cp.Problem(cp.Minimize(objective), cons)

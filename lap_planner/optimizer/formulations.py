@@ -79,6 +79,9 @@ class LinearisedProblem:
         Add ``|phi_ddot - phi_ddot^k| <= rho``.
     force_rate : float or None
         Bound on ``|d tau / dt|`` between grid points, N/s (fixed-force kinds only).
+    closed : bool
+        Add ``phi_m = phi_end`` (a Parameter): on a closed contour the platform returns to
+        its start pose, so the cycle can repeat and the energy balance closes.
     midpoints : bool
         Also enforce the force bounds at the segment midpoints (``cubic`` scheme only). This
         keeps an LP from exploiting the grid with a ``phi_ddot`` that alternates between
@@ -95,7 +98,7 @@ class LinearisedProblem:
     """
 
     def __init__(self, n, h, scheme, kind, force_limit, speed_coefficient, condensed=False,
-                 trust_region=True, force_rate=None, midpoints=False):
+                 trust_region=True, force_rate=None, midpoints=False, closed=False):
         if kind not in KINDS:
             raise ValueError(f'unknown problem kind {kind!r}')
         if midpoints and scheme != 'cubic':
@@ -130,6 +133,9 @@ class LinearisedProblem:
             cons += recursion_constraints(phi, phid, phidd, h, scheme)
             cons += [phi[0] == p['phi0'], phid[0] == 0, phid[-1] == 0]
         self.phi, self.phi_dot = phi, phid
+        if closed:
+            p['phi_end'] = cp.Parameter(name='phi_end')
+            cons.append(phi[-1] == p['phi_end'])
         if trust_region:
             p['phi_ddot_ref'] = cp.Parameter(n, name='phi_ddot_ref')
             p['rho'] = cp.Parameter(nonneg=True, name='rho')
@@ -186,7 +192,7 @@ class LinearisedProblem:
         self.problem = cp.Problem(objective, cons)
 
     def set(self, lin, lower, upper, phi0, phi_r, phi_dot_r, f_fixed=None, phi_ddot_ref=None,
-            rho=None, frozen_speed=False):
+            rho=None, frozen_speed=False, phi_end=None):
         """Load one iteration's data.
 
         Parameters
@@ -221,6 +227,8 @@ class LinearisedProblem:
         p['phi_lower'].value = lower
         p['phi_upper'].value = upper
         p['phi0'].value = phi0
+        if 'phi_end' in p:
+            p['phi_end'].value = phi_end
         if 'rho' in p:
             p['phi_ddot_ref'].value = phi_ddot_ref
             p['rho'].value = rho

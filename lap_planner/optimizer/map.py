@@ -161,6 +161,10 @@ class PlanResult:
         """Summary plus the grid time series and the iteration log."""
         out = self.summary()
         out['progress'] = [it.as_dict() for it in self.iterations]
+        if self.initial is not None:
+            out['initial_phi'] = np.asarray(self.initial['phi']).tolist()
+            out['initial_f_max'] = np.where(np.isfinite(self.initial['f_max']),
+                                            self.initial['f_max'], -1.0).tolist()
         if self.t is not None:
             for key in ('t', 'phi', 'phi_dot', 'phi_ddot', 'f', 'tau', 'phi_lower', 'phi_upper',
                         'tau_lower', 'tau_upper'):
@@ -189,6 +193,7 @@ class _Context:
             self.points = MotionSamples.concatenate(
                 [self.samples, contour.sample(0.5 * (t[:-1] + t[1:]), cfg.tool_length)])
         self.problems = {}
+        self.phi_end = None
         self.log = []
         self.start = time.perf_counter()
 
@@ -200,7 +205,7 @@ class _Context:
             self.problems[kind] = LinearisedProblem(
                 self.n, self.h, self.options.scheme, kind, cfg.force_limit,
                 cfg.speed_coefficient, condensed=paper, trust_region=True,
-                force_rate=rate, midpoints=self.midpoints)
+                force_rate=rate, midpoints=self.midpoints, closed=self.phi_end is not None)
         return self.problems[kind]
 
     def collocation(self, s):
@@ -291,8 +296,8 @@ def iterate(ctx, kind, state, f_fixed=None):
         lin = linearise(ctx.robot, ctx.points, *coll).take(rows)
         lp.set(lin, lower, upper, phi0, coll[0][rows], coll[1][rows],
                f_fixed=None if f_fixed is None else coll[3][rows],
-               phi_ddot_ref=state.phi_ddot,
-            rho=min(rho, 1e6), frozen_speed=paper)
+               phi_ddot_ref=state.phi_ddot, rho=min(rho, 1e6), frozen_speed=paper,
+               phi_end=ctx.phi_end)
         res = solve(lp.problem, backend)
         if not res.ok:
             ctx.record(stage=kind, objective=value, step=0.0, accepted=False,
@@ -340,6 +345,9 @@ def plan(robot, contour, options=None, progress=None, cancel=None):
     ctx.bounds = phi_bounds(robot, samples, reference)
     ctx.band = _band(ctx)
     ctx.phi0 = reference[0] if options.phi0 is None else float(options.phi0)
+    # a closed contour returns the platform to its start pose: phi winds like the reference
+    ctx.phi_end = (ctx.phi0 + reference[-1] - reference[0]
+                   if contour.is_closed(robot.config.tool_length) else None)
     result.t, result.phi_lower, result.phi_upper = samples.t, ctx.bounds.lower, ctx.bounds.upper
     if not ctx.bounds.lower[0] < ctx.phi0 < ctx.bounds.upper[0]:
         from ..errors import ConfigError
@@ -347,14 +355,15 @@ def plan(robot, contour, options=None, progress=None, cancel=None):
                           f'[{ctx.bounds.lower[0]:.4f}, {ctx.bounds.upper[0]:.4f}] at t = 0')
     try:
         phi, phid, phidd = initial_trajectory(reference, ctx.bounds.lower, ctx.bounds.upper,
-                                              ctx.h, options.scheme, ctx.phi0)
+                                              ctx.h, options.scheme, ctx.phi0,
+                                              phi_end=ctx.phi_end)
     except ValueError as exc:
         result.error = f'initial trajectory: {exc}'
         return _finish(ctx, result, None)
     state = State(phi, phid, phidd, _given_force(ctx) if options.problem == 'margin'
                   else np.zeros(ctx.n))
     init_ex = ctx.exact(state)
-    result.initial = {'phi': phi, 'f_max': init_ex.f_max.copy()}
+    result.initial = {'phi': phi, 'f_max': init_ex.f_max[:ctx.n].copy()}
     try:
         state, converged, status = _solve_problem(ctx, result, state)
     except PlanCancelled as exc:
@@ -490,10 +499,14 @@ def _finish(ctx, result, state):
     phi_d, pd_d, pdd_d, f_d = result.sample(td)
     if opts.problem == 'margin':
         f_d = _dense_given_force(ctx, td)
-    result.verification, _, _ = verify(robot, ctx.contour, td, phi_d, pd_d, pdd_d, f_d,
-                                       samples.t, result.tau, result.q_dot, opts.verify_rate,
-                                       opts.max_violation_fraction)
+    result.verification, tau_d, motion_d = verify(
+        robot, ctx.contour, td, phi_d, pd_d, pdd_d, f_d, samples.t, result.tau, result.q_dot,
+        opts.verify_rate, opts.max_violation_fraction)
     result.work = work_done(robot, samples, state, result.tau, result.q_dot)
+    dense = ctx.contour.sample(td, robot.config.tool_length)
+    dense_work = work_done(robot, dense, State(phi_d, pd_d, pdd_d, f_d), tau_d,
+                           motion_d.q_dot, motion_d)
+    result.work['dense_total_J'] = dense_work['total_J']
     if not result.error and not result.verification.passed:
         result.error = 'verification failed: ' + result.verification.failure()
     result.solve_time_s = time.perf_counter() - ctx.start
@@ -506,10 +519,27 @@ def _dense_given_force(ctx, t):
     return np.asarray(ctx.contour.force_profile(t), dtype=float)
 
 
-def work_done(robot, samples, state, tau, q_dot):
+def energy_closure(robot, contour, options, segments=(25, 50, 100, 200)):
+    """Total work of actuators and cutting force (J) of the same plan at several grid sizes:
+    on a closed contour it should vanish, and the residual shows the discretisation error
+    (the paper's Fig. 15). Returns ``[(m, grid_total_J, dense_total_J), ...]``: the first
+    from the grid values (the paper's measure), the second from the interpolated trajectory
+    at the verification rate (what the controllers execute)."""
+    from dataclasses import replace
+    out = []
+    for m in segments:
+        res = plan(robot, contour, replace(options, segments=int(m)))
+        if res.work is not None:
+            out.append((int(m), res.work['total_J'], res.work['dense_total_J']))
+    return out
+
+
+def work_done(robot, samples, state, tau, q_dot, motion=None):
     """Work of the actuators, the cutting force and the spindle motor over the contour, J
-    (trapezoidal rule on the grid). On a closed contour the first two add up to ~0 (Fig. 15)."""
-    motion = robot.motion(samples, state.phi, state.phi_dot, state.phi_ddot)
+    (trapezoidal rule on the samples' grid). On a closed contour the first two add up to ~0
+    (Fig. 15): the residual is the discretisation error."""
+    if motion is None:
+        motion = robot.motion(samples, state.phi, state.phi_dot, state.phi_ddot)
     twist = np.concatenate([samples.P_dot, motion.omega], axis=1)
     cut = np.sum(cutting_wrench(robot.config, samples, state.f) * twist, axis=1)
     act = np.sum(tau * q_dot, axis=1)

@@ -1,8 +1,33 @@
 """Solver back-ends behind one call: HiGHS for LPs, Clarabel or OSQP for QPs, via cvxpy."""
+import os
+import sys
 import time
 from dataclasses import dataclass
 
 import cvxpy as cp
+
+
+def _silence_highs_banner():
+    """HiGHS prints its banner on standard output (from C++) when the first solver object
+    is made; make that object with stdout pointed at /dev/null, so ``--json`` output and
+    piped CLI output stay clean."""
+    try:
+        import highspy
+    except ImportError:     # pragma: no cover - highspy is a dependency
+        return
+    sys.stdout.flush()
+    saved = os.dup(1)
+    null = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(null, 1)
+        highspy.Highs()
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(null)
+
+
+_silence_highs_banner()
 
 # COO canonicalisation: compiling the parametrised problems is many times faster than with
 # the default backend for elementwise parameter-variable products (bench/README numbers).
@@ -41,7 +66,7 @@ def solve(problem, backend):
             problem.solve(**BACKENDS[attempt])
             status = problem.status
             break
-        except cp.error.SolverError as exc:
+        except (cp.error.SolverError, ValueError) as exc:
             status = f'solver_error ({attempt}): {str(exc).splitlines()[0]}'
     value = problem.value if status in OK else float('nan')
     return SolveResult(status=status, value=float(value), seconds=time.perf_counter() - start)

@@ -1,0 +1,107 @@
+"""PNG plots of a plan, after the paper's Figs. 5-15 (matplotlib, no display needed)."""
+from pathlib import Path
+
+import numpy as np
+
+
+def _pyplot():
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def plot_plan(data, out_dir, closure=None):
+    """Write the plots of one plan; ``data`` is :meth:`PlanResult.to_json` (or the same
+    dict read back from a bag). Returns the list of files written."""
+    plt = _pyplot()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t = np.asarray(data['t'])
+    title = f"{data['robot']} {data['problem'].upper()} ({data['method']})"
+    files = []
+
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.fill_between(t, data['phi_lower'], data['phi_upper'], color='0.9', label='phi bounds')
+    if data.get('initial_phi') is not None:
+        ax.plot(t, data['initial_phi'], 'k--', lw=1, label='initial')
+    ax.plot(t, data['phi'], 'C0', lw=2, label='optimal')
+    ax.set(xlabel='t [s]', ylabel='phi [rad]', title=f'{title}: rotation about the spindle')
+    ax.legend()
+    files.append(_save(fig, out / 'phi.png'))
+
+    tau, lo, hi = (np.asarray(data[k]) for k in ('tau', 'tau_lower', 'tau_upper'))
+    fig, axes = plt.subplots(3, 2, figsize=(10, 8), sharex=True)
+    for k, ax in enumerate(axes.T.ravel()):
+        ax.fill_between(t, lo[:, k], hi[:, k], color='0.92')
+        ax.plot(t, lo[:, k], 'r', lw=0.8)
+        ax.plot(t, hi[:, k], 'r', lw=0.8)
+        ax.plot(t, tau[:, k], 'C0', lw=1.5)
+        ax.set_ylabel(f'tau_{k + 1} [N]')
+    for ax in axes[-1]:
+        ax.set_xlabel('t [s]')
+    fig.suptitle(f'{title}: actuator forces and their speed-dependent bounds')
+    files.append(_save(fig, out / 'actuator_forces.png'))
+
+    fig, ax = plt.subplots(figsize=(8, 4))
+    if data.get('initial_f_max') is not None:
+        ax.plot(t, np.clip(data['initial_f_max'], 0, None), 'k--', lw=1,
+                label='initial (pointwise maximum)')
+    ax.plot(t, data['f'], 'C1', lw=2, label='optimal')
+    ax.set(xlabel='t [s]', ylabel='cutting force f [N]', title=f'{title}: cutting force')
+    ax.legend()
+    files.append(_save(fig, out / 'cutting_force.png'))
+
+    if closure:
+        m, work, dense = zip(*closure)
+        fig, ax = plt.subplots(figsize=(6, 4))
+        ax.semilogx(m, np.abs(work), 'o-', label='grid values (trapezoid)')
+        ax.semilogx(m, np.abs(dense), 's--', label='interpolated, verification rate')
+        ax.legend()
+        ax.set_yscale('log')
+        ax.set(xlabel='segments m', ylabel='|total work| [J]',
+               title=f'{title}: energy closure (closed contour)')
+        files.append(_save(fig, out / 'energy_closure.png'))
+    return files
+
+
+def _save(fig, path):
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    import matplotlib.pyplot as plt
+    plt.close(fig)
+    return str(path)
+
+
+def plot_layout(robot, path, contour=None):
+    """3-D picture of a robot at its home pose (and the contour), for the README."""
+    plt = _pyplot()
+    from .geometry import axis_angle
+    cfg = robot.config
+    w = cfg.home_axis
+    k = np.cross([0, 0, 1.0], w)
+    R = axis_angle(k / np.linalg.norm(k), np.arccos(w[2])) if np.linalg.norm(k) > 1e-9 \
+        else np.eye(3)
+    geo = robot.geometry(cfg.home_position, R)
+    fig = plt.figure(figsize=(7, 6))
+    ax = fig.add_subplot(projection='3d')
+    if cfg.type == 'hexaglide':
+        for b, e in zip(cfg.base_joints, cfg.rail_directions):
+            ends = np.array([b, b + cfg.stroke[1] * e])
+            ax.plot(*ends.T, color='0.5', lw=3)
+    for i in range(6):
+        seg = np.array([geo.lower[i], geo.joints[i]])
+        ax.plot(*seg.T, 'C0', lw=2)
+        ax.text(*geo.lower[i], f'{i + 1}', color='C3')
+    ring = np.vstack([geo.joints, geo.joints[:1]])
+    ax.plot(*ring.T, 'k-', lw=1)
+    tip = cfg.home_position + cfg.tool_length * w
+    ax.plot(*np.array([cfg.home_position, tip]).T, 'C1', lw=3, label='spindle axis')
+    if contour is not None:
+        s = contour.sample(np.linspace(0, contour.duration, 200), cfg.tool_length)
+        ax.plot(*s.P.T, 'C2--', lw=1, label='contour (platform centre)')
+    ax.set(xlabel='X [m]', ylabel='Y [m]', zlabel='Z [m]',
+           title=f'{cfg.name}: home pose, legs numbered at their lower joints')
+    ax.legend(loc='upper left')
+    ax.set_box_aspect((np.ptp(ax.get_xlim()), np.ptp(ax.get_ylim()), np.ptp(ax.get_zlim())))
+    return _save(fig, Path(path))

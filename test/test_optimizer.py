@@ -1,0 +1,119 @@
+"""The optimizer: plans satisfy every constraint when checked independently, P2 is maximal,
+P1 improves on its start, the given-force margin behaves, both methods converge."""
+import numpy as np
+import pytest
+
+from lap_planner.constraints.actuator_forces import force_bounds
+from lap_planner.constraints.phi_bounds import kinematically_feasible
+from lap_planner.dynamics import actuator_forces
+from lap_planner.optimizer import PlanOptions, plan
+from lap_planner.optimizer.map import energy_closure
+
+M = 100
+
+
+@pytest.fixture(scope='module')
+def plans(robots, circle):
+    cache = {}
+
+    def get(robot, problem, method='default', segments=M, **kw):
+        key = (robot, problem, method, segments, tuple(sorted(kw.items())))
+        if key not in cache:
+            cache[key] = plan(robots[robot], circle,
+                              PlanOptions(problem=problem, method=method, segments=segments,
+                                          **kw))
+        return cache[key]
+    return get
+
+
+def _independent_check(robot, contour, result, rate=2000.0):
+    """Recompute everything from phi(t) and f(t) alone with the nonlinear model."""
+    t = np.linspace(0.0, contour.duration, int(contour.duration * rate) + 1)
+    phi, phi_dot, phi_ddot, f = result.sample(t)
+    if result.options.problem == 'margin':
+        f = np.full_like(t, result.options.force)
+    s = contour.sample(t, robot.config.tool_length)
+    motion = robot.motion(s, phi, phi_dot, phi_ddot)
+    tau = actuator_forces(robot, s, phi, phi_dot, phi_ddot, f, motion=motion)
+    lower, upper = force_bounds(robot.config, motion.q_dot)
+    excess = np.maximum(np.maximum(tau - upper, lower - tau), 0.0) / (upper - lower)
+    ok, why = kinematically_feasible(robot, s, phi)
+    return float(excess.max()), bool(ok.all()), f
+
+
+@pytest.mark.parametrize('robot_name,problem,extra', [
+    ('stewart', 'p1', {}), ('stewart', 'p2', {}), ('stewart', 'margin', {'force': 150.0}),
+    ('hexaglide', 'p1', {}), ('hexaglide', 'p2', {})])
+def test_every_plan_meets_all_constraints_when_checked_independently(
+        plans, robots, circle, robot_name, problem, extra):
+    result = plans(robot_name, problem, **extra)
+    assert result.success, result.error
+    excess, kinematics_ok, f = _independent_check(robots[robot_name], circle, result)
+    assert kinematics_ok
+    assert excess <= 0.005
+    assert np.all(f >= 0)
+    # boundary conditions of the paper: phi(0) given, at rest at both ends
+    assert result.phi_dot[0] == pytest.approx(0.0, abs=1e-12)
+    assert result.phi_dot[-1] == pytest.approx(0.0, abs=1e-9)
+    assert result.phi_ddot[-1] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_p1_does_not_fall_below_its_initial_trajectory(plans):
+    for name in ('stewart', 'hexaglide'):
+        result = plans(name, 'p1')
+        initial = np.clip(result.initial['f_max'], 0.0, None)
+        assert result.f_min >= initial.min() - 1e-6
+        assert np.mean(result.f) >= np.mean(np.minimum(initial, result.f.max())) - 1.0
+
+
+def test_p2_force_is_maximal_and_direct_equals_bisection(plans, robots, circle):
+    direct = plans('stewart', 'p2')
+    bisection = plans('stewart', 'p2', p2_search='bisection')
+    assert direct.success and bisection.success
+    assert bisection.f_const == pytest.approx(direct.f_const, abs=0.5)
+    over = plan(robots['stewart'], circle, PlanOptions(problem='margin', segments=M,
+                                                       force=direct.f_const * 1.01))
+    assert over.margin < 0 and not over.success
+    assert over.explanation['smaller_force_helps'] if 'smaller_force_helps' in \
+        over.explanation else over.explanation['feasible_at_zero_force']
+
+
+def test_margin_is_positive_below_p2_force_falls_with_force_and_vanishes_at_it(plans):
+    f2 = plans('stewart', 'p2').f_const
+    margins = [plans('stewart', 'margin', force=round(frac * f2, 6)).margin
+               for frac in (0.3, 0.7, 1.0)]
+    assert margins[0] > margins[1] > margins[2] > -2e-3
+    assert margins[2] < 0.01
+
+
+def test_both_methods_converge_and_the_default_needs_fewer_iterations(plans):
+    for name in ('stewart', 'hexaglide'):
+        paper = plans(name, 'p1', method='paper', segments=50)
+        default = plans(name, 'p1', method='default', segments=50)
+        assert paper.converged and default.converged
+        assert len(default.iterations) <= len(paper.iterations)
+        assert default.f_min >= paper.f_min - 1.0
+
+
+def test_energy_closure_shrinks_with_the_number_of_segments(robots, circle):
+    closure = energy_closure(robots['stewart'], circle, PlanOptions(problem='p1'),
+                             segments=(25, 50, 100))
+    grid = [abs(w) for _, w, _ in closure]
+    assert grid[0] > grid[1] > grid[2]
+    dense = [abs(d) for _, _, d in closure]
+    assert max(dense) < 1e-4       # the executed trajectory balances energy exactly
+
+
+def test_drives_too_weak_for_gravity_yield_an_explanation(robots, circle):
+    import copy
+
+    from lap_planner.robots import make_robot
+    weak = copy.deepcopy(robots['stewart'].config)
+    object.__setattr__(weak, 'force_limit', np.full(6, 5.0))
+    result = plan(make_robot(weak), circle, PlanOptions(problem='p2', segments=40))
+    assert not result.success
+    facts = result.explanation
+    assert facts['constraint'] == 'actuator_force' and 1 <= facts['actuator'] <= 6
+    assert facts['feasible_at_zero_force'] is False
+    assert 'a smaller force will not help' in facts['message'] or \
+        'even without cutting' in facts['message']
