@@ -10,6 +10,7 @@ import numpy as np
 
 from .errors import LapPlannerError
 from . import paths
+from .summary import json_safe
 
 
 class UsageError(LapPlannerError):
@@ -95,22 +96,10 @@ def cmd_plan(args):
         if not args.json:
             print('plots: ' + ', '.join(files))
     if args.json:
-        print(json.dumps(_json_safe(data)))
+        print(json.dumps(json_safe(data)))
     else:
         print(_format_plan(result, closure))
     return 0 if result.success else 1
-
-
-def _json_safe(obj):
-    if isinstance(obj, float):
-        return obj if np.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, np.generic):
-        return _json_safe(obj.item())
-    return obj
 
 
 def _format_plan(result, closure):
@@ -197,6 +186,17 @@ def build_parser():
 
 
 def main(argv=None):
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ['node']:
+        from .node import main as node_main
+        return node_main(['lap-planner-node'] + argv[1:])
+    if argv[:1] in (['replay'], ['report']):
+        from . import replay
+        try:
+            return replay.main(argv)
+        except LapPlannerError as exc:
+            print(f'lap-planner: error: {exc}', file=sys.stderr)
+            return 2
     try:
         args = build_parser().parse_args(argv)
         if getattr(args, 'segments', 2) is not None and getattr(args, 'segments', 2) < 2:

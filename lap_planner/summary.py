@@ -49,3 +49,16 @@ def format_summary(s):
              f"{s['pointwise_max_cutting_force_N'][1]:.1f} N (lowest at "
              f"t = {s['pointwise_max_cutting_force_at_s']:.2f} s)"]
     return '\n'.join(lines)
+
+
+def json_safe(obj):
+    """``obj`` with numpy scalars made plain and non-finite floats made ``None`` (JSON)."""
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float):
+        return obj if np.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    return obj

@@ -1,0 +1,226 @@
+"""Conversions between the plain-Python core and standard ROS 2 messages.
+
+Only common_interfaces types are used (nav_msgs, trajectory_msgs, geometry_msgs, std_msgs,
+diagnostic_msgs), so any ROS 2 Jazzy system can talk to the node.
+"""
+import os
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+from builtin_interfaces.msg import Duration, Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Pose, PoseStamped, Quaternion, Transform, Twist, Vector3
+from nav_msgs.msg import Path as PathMsg
+from trajectory_msgs.msg import (JointTrajectory, JointTrajectoryPoint,
+                                 MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint)
+from scipy.spatial.transform import Rotation
+
+from .contours import CutterLocationContour
+from .errors import ConfigError
+
+ACTUATOR_JOINTS = [f'actuator_{i}' for i in range(1, 7)]
+
+
+def stamp_seconds(stamp):
+    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+
+
+def to_duration(seconds):
+    ns = int(round(seconds * 1e9))
+    return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def to_time(seconds):
+    ns = int(round(seconds * 1e9))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def path_to_contour(path, reference='tool_tip'):
+    """A ``nav_msgs/Path`` of cutter-location points as a contour.
+
+    Time along the contour is ``pose.header.stamp - path.header.stamp``; the orientation's
+    Z axis is the spindle axis (its rotation about Z is ignored: it is the redundant DOF).
+    """
+    if len(path.poses) == 0:
+        raise ConfigError('contour', 'the path has no poses')
+    t0 = stamp_seconds(path.header.stamp)
+    t = np.array([stamp_seconds(p.header.stamp) - t0 for p in path.poses])
+    pos = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z]
+                    for p in path.poses])
+    quat = np.array([[p.pose.orientation.x, p.pose.orientation.y, p.pose.orientation.z,
+                      p.pose.orientation.w] for p in path.poses])
+    qn = np.linalg.norm(quat, axis=1)
+    if not np.all(np.isfinite(quat)):
+        raise ConfigError('contour.axes', 'an orientation is not finite')
+    if np.any(qn < 1e-9):
+        bad = int(np.argmin(qn))
+        raise ConfigError('contour.axes', f'the orientation of pose {bad} is a zero quaternion '
+                          f'(no spindle axis)')
+    axes = Rotation.from_quat(quat / qn[:, None]).as_matrix()[:, :, 2]
+    return CutterLocationContour(t, pos, axes, reference=reference)
+
+
+def contour_to_path(t, positions, axes, frame_id='base', start=0.0):
+    """The inverse of :func:`path_to_contour`, for supervisors and tests."""
+    msg = PathMsg()
+    msg.header.frame_id = frame_id
+    msg.header.stamp = to_time(start)
+    z = np.array([0.0, 0.0, 1.0])
+    for ti, p, w in zip(t, positions, axes):
+        w = np.asarray(w, float) / np.linalg.norm(w)
+        axis = np.cross(z, w)
+        s = np.linalg.norm(axis)
+        rot = (Rotation.from_rotvec(axis / s * np.arctan2(s, w @ z)) if s > 1e-12 else
+               Rotation.identity() if w[2] > 0 else Rotation.from_rotvec([np.pi, 0, 0]))
+        q = rot.as_quat()
+        ps = PoseStamped()
+        ps.header.frame_id = frame_id
+        ps.header.stamp = to_time(start + float(ti))
+        ps.pose = Pose()
+        ps.pose.position.x, ps.pose.position.y, ps.pose.position.z = map(float, p)
+        ps.pose.orientation = Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]),
+                                         w=float(q[3]))
+        msg.poses.append(ps)
+    return msg
+
+
+def trajectory_samples(robot, contour, result, rate):
+    """The plan at ``rate`` Hz: times, phi derivatives, f, and the exact q, q_dot, q_ddot,
+    tau, platform pose and twist (full nonlinear model), as arrays."""
+    from .dynamics import actuator_forces
+    n = max(2, int(np.floor(contour.duration * rate + 1e-9)) + 1)
+    t = np.arange(n) / rate
+    if t[-1] < contour.duration - 1e-12:
+        t = np.append(t, contour.duration)
+    phi, phi_dot, phi_ddot, f = result.sample(t)
+    if result.options.problem == 'margin':
+        f = (np.full(len(t), result.options.force) if result.options.force is not None
+             else contour.force_profile(t))
+    s = contour.sample(t, robot.config.tool_length)
+    motion = robot.motion(s, phi, phi_dot, phi_ddot)
+    tau = actuator_forces(robot, s, phi, phi_dot, phi_ddot, f, motion=motion)
+    return {'t': t, 'phi': phi, 'phi_dot': phi_dot, 'phi_ddot': phi_ddot, 'f': f,
+            'q': motion.q, 'q_dot': motion.q_dot, 'q_ddot': motion.q_ddot, 'tau': tau,
+            'P': s.P, 'P_dot': s.P_dot, 'P_ddot': s.P_ddot, 'R': motion.R,
+            'omega': motion.omega, 'alpha': motion.alpha}
+
+
+def _point(pos, vel, acc, eff, t):
+    return JointTrajectoryPoint(positions=[float(v) for v in pos],
+                                velocities=[float(v) for v in vel],
+                                accelerations=[float(v) for v in acc],
+                                effort=[float(v) for v in eff], time_from_start=to_duration(t))
+
+
+def joint_trajectory(samples, frame_id='base'):
+    """``~/joint_trajectory``: actuator displacement, speed, acceleration, force."""
+    msg = JointTrajectory(joint_names=list(ACTUATOR_JOINTS))
+    msg.header.frame_id = frame_id
+    q_dot = samples['q_dot'].copy()
+    q_dot[-1] = 0.0      # at rest at the end (exactly, not to rounding)
+    msg.points = [_point(q, v, a, e, t) for q, v, a, e, t in
+                  zip(samples['q'], q_dot, samples['q_ddot'], samples['tau'], samples['t'])]
+    return msg
+
+
+def phi_trajectory(samples, frame_id='base'):
+    """``~/phi_trajectory``: phi (rad) and its derivatives; effort = cutting force f (N)."""
+    msg = JointTrajectory(joint_names=['phi'])
+    msg.header.frame_id = frame_id
+    phi_dot = samples['phi_dot'].copy()
+    phi_dot[-1] = 0.0
+    msg.points = [_point([p], [v], [a], [f], t) for p, v, a, f, t in
+                  zip(samples['phi'], phi_dot, samples['phi_ddot'], samples['f'], samples['t'])]
+    return msg
+
+
+def _vec(v):
+    return Vector3(x=float(v[0]), y=float(v[1]), z=float(v[2]))
+
+
+def platform_trajectory(samples, frame_id='base'):
+    """``~/platform_trajectory``: the platform pose (phi applied), twist and acceleration."""
+    msg = MultiDOFJointTrajectory(joint_names=['platform'])
+    msg.header.frame_id = frame_id
+    quats = Rotation.from_matrix(samples['R']).as_quat()
+    for k, t in enumerate(samples['t']):
+        q = quats[k]
+        tf = Transform(translation=_vec(samples['P'][k]),
+                       rotation=Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]),
+                                           w=float(q[3])))
+        msg.points.append(MultiDOFJointTrajectoryPoint(
+            transforms=[tf],
+            velocities=[Twist(linear=_vec(samples['P_dot'][k]), angular=_vec(samples['omega'][k]))],
+            accelerations=[Twist(linear=_vec(samples['P_ddot'][k]),
+                                 angular=_vec(samples['alpha'][k]))],
+            time_from_start=to_duration(t)))
+    return msg
+
+
+def status_message(name, level, message, values, stamp):
+    """A one-status ``diagnostic_msgs/DiagnosticArray``."""
+    if isinstance(level, int):
+        level = bytes([level])
+    arr = DiagnosticArray()
+    arr.header.stamp = stamp
+    st = DiagnosticStatus(level=level, name=name, message=message, hardware_id='lap_planner')
+    st.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
+    arr.status = [st]
+    return arr
+
+
+# -- message definitions for MCAP schemas (ros2msg, with dependencies) -------------------
+
+def _share_dirs():
+    dirs = [Path(p) / 'share' for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep)
+            if p]
+    dirs.append(Path(sys.prefix) / 'share')
+    return dirs
+
+
+def _msg_file(pkg, name):
+    for d in _share_dirs():
+        f = d / pkg / 'msg' / f'{name}.msg'
+        if f.is_file():
+            return f
+    raise FileNotFoundError(f'message definition {pkg}/msg/{name} not found')
+
+
+_BUILTIN = {'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16',
+            'int32', 'uint32', 'int64', 'uint64', 'string', 'wstring'}
+
+
+def message_definition(datatype):
+    """Full ros2msg text of ``pkg/msg/Name`` with every nested type appended, as rosbag2
+    writes it (``=====`` separators, ``MSG: pkg/Name`` headers)."""
+    pkg, _, name = datatype.split('/')
+    seen, order = set(), []
+
+    def visit(p, n):
+        text = _msg_file(p, n).read_text()
+        for line in text.splitlines():
+            line = line.split('#', 1)[0].strip()
+            if not line:
+                continue
+            ftype = re.split(r'\s+', line)[0]
+            if '=' in line.split()[1] if len(line.split()) > 1 else False:
+                continue          # constant
+            base = re.sub(r'\[.*\]$', '', ftype).split('<=')[0]
+            if base in _BUILTIN:
+                continue
+            dep = tuple(base.split('/')) if '/' in base else (p, base)
+            if len(dep) == 3:
+                dep = (dep[0], dep[2])
+            if dep not in seen:
+                seen.add(dep)
+                order.append(dep)
+                visit(*dep)
+        return text
+
+    main = visit(pkg, name)
+    parts = [main.rstrip('\n')]
+    for p, n in order:
+        parts.append('=' * 80 + f'\nMSG: {p}/{n}\n' + _msg_file(p, n).read_text().rstrip('\n'))
+    return '\n'.join(parts) + '\n'
