@@ -57,3 +57,22 @@ def test_bad_input_is_one_line_on_stderr_with_status_2(args, words):
     assert out.returncode == 2
     assert out.stderr.count('\n') == 1 and words in out.stderr, out.stderr
     assert 'Traceback' not in out.stderr
+
+
+def test_plan_json_plots_and_bag_then_report_from_the_bag(tmp_path):
+    out = run('plan', '--robot', ROBOT_FILES['stewart'], '--contour', CIRCLE, '--problem', 'p1',
+              '--segments', 100, '--json', '--out', tmp_path / 'plots', '--bag', tmp_path / 'bags')
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    for key in ('converged', 'iterations', 'f_min', 'f_max', 'f_const', 'objective',
+                'max_violation_N', 'solve_time_s', 't', 'phi', 'phi_dot', 'phi_ddot', 'f', 'tau'):
+        assert key in data
+    assert data['converged'] and len(data['t']) == 101 and np.shape(data['tau']) == (101, 6)
+    assert 'iteration' in out.stderr        # progress per iteration
+    for name in ('phi.png', 'actuator_forces.png', 'cutting_force.png'):
+        assert (tmp_path / 'plots' / name).stat().st_size > 10000
+    report = run('report', data['bag'], '--out', tmp_path / 'report')
+    assert report.returncode == 0, report.stderr
+    assert 'OK' in report.stdout and (tmp_path / 'report' / 'phi.png').is_file()
+    from lap_planner.replay import bag_result
+    assert bag_result(data['bag'])['f_min'] == pytest.approx(data['f_min'])
