@@ -121,7 +121,8 @@ def inertia_matrix(value, name, axisymmetric=False):
     eig = np.linalg.eigvalsh(arr)
     if np.any(eig < -1e-12):
         raise ConfigError(name, 'must be positive semi-definite (a moment is negative)')
-    if np.any(np.diag(arr) > 0) and np.any(eig[[0, 0, 1]] + eig[[1, 2, 2]] < eig[[2, 1, 0]] - 1e-9):
+    pairs = eig[[0, 0, 1]] + eig[[1, 2, 2]]
+    if np.any(np.diag(arr) > 0) and np.any(pairs < eig[[2, 1, 0]] - 1e-9):
         raise ConfigError(name, 'violates the triangle inequality of principal moments')
     if axisymmetric and (abs(arr[0, 0] - arr[1, 1]) > 1e-9 * max(arr[0, 0], 1e-30)
                          or np.any(np.abs(arr[[0, 0, 1], [1, 2, 2]]) > 1e-12)):

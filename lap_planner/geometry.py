@@ -73,8 +73,8 @@ def segment_distances(a0, a1, b0, b1):
     with np.errstate(divide='ignore', invalid='ignore'):
         s = np.where(denom > 1e-15 * a * e, np.clip((b * f - c * e) / denom, 0.0, 1.0), 0.0)
         t = (b * s + f) / e
-        s = np.where(t < 0.0, np.clip(-c / a, 0.0, 1.0), np.where(t > 1.0, np.clip((b - c) / a,
-                                                                                  0.0, 1.0), s))
+        s = np.where(t < 0.0, np.clip(-c / a, 0.0, 1.0),
+                     np.where(t > 1.0, np.clip((b - c) / a, 0.0, 1.0), s))
     t = np.clip(t, 0.0, 1.0)
     diff = (a0 + d1 * s[..., None]) - (b0 + d2 * t[..., None])
     return np.sqrt(dot(diff, diff))

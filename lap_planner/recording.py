@@ -79,8 +79,9 @@ class BagRecorder:
                 schema_id=self._schemas[name], metadata={'offered_qos_profiles': qos})
         now = time.time_ns() if stamp_ns is None else int(stamp_ns)
         self._seq += 1
-        self._writer.add_message(channel_id=self._channels[topic], log_time=now, data=
-                                 serialize_message(msg), publish_time=now, sequence=self._seq)
+        self._writer.add_message(channel_id=self._channels[topic], log_time=now,
+                                 data=serialize_message(msg), publish_time=now,
+                                 sequence=self._seq)
 
     def close(self):
         if not self.closed:

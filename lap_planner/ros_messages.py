@@ -152,7 +152,8 @@ def platform_trajectory(samples, frame_id='base'):
                                            w=float(q[3])))
         msg.points.append(MultiDOFJointTrajectoryPoint(
             transforms=[tf],
-            velocities=[Twist(linear=_vec(samples['P_dot'][k]), angular=_vec(samples['omega'][k]))],
+            velocities=[Twist(linear=_vec(samples['P_dot'][k]),
+                              angular=_vec(samples['omega'][k]))],
             accelerations=[Twist(linear=_vec(samples['P_ddot'][k]),
                                  angular=_vec(samples['alpha'][k]))],
             time_from_start=to_duration(t)))

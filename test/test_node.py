@@ -14,7 +14,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import CONFIG, ROBOT_FILES
+from conftest import ROBOT_FILES
 
 DOMAIN = random.Random(os.getpid() * 7919 + int(time.time())).randrange(20, 100)
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'

@@ -26,8 +26,8 @@ def explain(ctx, state, f, ex):
     limit = ctx.robot.config.force_limit[k]
     facts = {'constraint': 'actuator_force', 'actuator': int(k) + 1, 't': float(t[j]),
              'bound': side, 'excess_N': excess, 'force_limit_N': float(limit),
-             'tau_N': float(ex.tau[j, k]), 'bound_N': float((ex.upper if side == 'upper'
-                                                              else ex.lower)[j, k]),
+             'tau_N': float(ex.tau[j, k]),
+             'bound_N': float((ex.upper if side == 'upper' else ex.lower)[j, k]),
              'cutting_force_N': float(np.max(f))}
     band = ctx.bounds
     facts['phi_band_at_t'] = [float(band.lower[g]), float(band.upper[g])]

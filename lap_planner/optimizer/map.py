@@ -7,11 +7,13 @@ knows about ROS.
 Each iteration linearises Eq. 25 about the iterate (Eq. 32), solves one LP/QP built once
 (``formulations.LinearisedProblem``) and then evaluates the candidate exactly:
 
-* ``paper``: the candidate is taken as it is (Algorithms 1 and 2);
-* ``default``: the true merit (objective minus a penalty on the exact bound violation) is
-  compared with the LP/QP's prediction; poor steps are rejected and the trust region on
-  ``phi_ddot`` shrinks, good ones may grow it. For P1 and P2 the force of a candidate is the
-  largest one its trajectory allows exactly (a projection), so accepted iterates are feasible.
+the true merit (objective minus a penalty on the exact bound violation) is compared with the
+LP/QP's prediction; poor steps are rejected and the move limit (trust region) on
+``phi_ddot`` shrinks, good ones may grow it. The first step is unlimited, as in the paper's
+Algorithms 1-2; the paper's method is kept otherwise as published (Euler, condensed, frozen
+speed bounds, the LP's own force), while the default method also projects a candidate's
+P1/P2 force onto the largest one its trajectory allows exactly, so accepted iterates are
+feasible.
 """
 import time
 from dataclasses import dataclass, field
@@ -33,9 +35,9 @@ from .solverwrapper import solve
 PENALTY = 1e3      # merit penalty per unit of normalised bound violation
 VIOLATION_TOL = 1e-6   # normalised bound violation treated as zero (solver accuracy)
 BAND_MARGIN = 0.005   # rad kept from the edges of the phi band
-FLAT = 1e-6        # converged when the LP/QP predicts less relative gain than this: the
-                   # objectives are flat in phi_ddot (A4 is small), so max |delta phi_ddot|
-                   # alone may never fall below the tolerance
+# Converged when the LP/QP predicts less relative gain than FLAT: the objectives are flat in
+# phi_ddot (A4 is small), so max |delta phi_ddot| alone may never fall below the tolerance.
+FLAT = 1e-6
 FLAT_QP = 1e-4     # the same for P2's force distribution, a secondary objective
 
 
@@ -250,7 +252,8 @@ class _Context:
             ex = self.exact(s)
             value = float(np.mean(f)) if kind == 'p1' else float(f[0])
             return s, value - _penalty(ex), value, ex
-        g = (ex.tau + self.robot.config.speed_coefficient * ex.q_dot) / self.robot.config.force_limit
+        cfg = self.robot.config
+        g = (ex.tau + cfg.speed_coefficient * ex.q_dot) / cfg.force_limit
         if kind == 'margin':
             value = float(normalised_margin(ex.tau, ex.lower, ex.upper).min())
             return s, value, value, ex
@@ -309,8 +312,10 @@ def iterate(ctx, kind, state, f_fixed=None):
         cand, cand_merit, cand_value, cand_ex = ctx.merit(kind, cand, project=not paper)
         gain = _predicted(kind, res.value) - merit
         actual = cand_merit - merit
-        ratio = actual / gain if gain > 1e-12 * (1 + abs(merit)) else (1.0 if actual >= 0
-                                                                         else -1.0)
+        if gain > 1e-12 * (1 + abs(merit)):
+            ratio = actual / gain
+        else:
+            ratio = 1.0 if actual >= 0 else -1.0
         accepted = ratio >= 0.1 or (actual >= 0 and step <= opts.tolerance)
         if accepted:
             state, merit, value, ex = cand, cand_merit, cand_value, cand_ex

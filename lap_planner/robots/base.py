@@ -186,10 +186,10 @@ class Robot:
         ``+W``); the deflection is the angle between the link and that axis.
         """
         cfg = self.config
-        l = np.real(geo.direction)
-        base = np.arccos(np.clip(dot(l, cfg.base_joint_axes), -1.0, 1.0))
+        lhat = np.real(geo.direction)
+        base = np.arccos(np.clip(dot(lhat, cfg.base_joint_axes), -1.0, 1.0))
         plat_axes = np.einsum('...ij,kj->...ki', np.real(R), cfg.platform_joint_axes)
-        plat = np.arccos(np.clip(dot(l, plat_axes), -1.0, 1.0))
+        plat = np.arccos(np.clip(dot(lhat, plat_axes), -1.0, 1.0))
         return base, plat
 
     def check_home(self):

@@ -33,33 +33,33 @@ class Hexaglide(Robot):
         e = cfg.rail_directions
         sliders = cfg.base_joints + q[..., None] * e
         joints = np.asarray(P)[..., None, :] + arms
-        l = (joints - sliders) / cfg.rod_lengths[:, None]
-        le = dot(l, e)[..., None]
-        jac = np.concatenate([l, np.cross(arms, l)], axis=-1) / le     # Eq. 10
-        return LegGeometry(q=q, joints=joints, lower=sliders, direction=l, arms=arms,
+        lhat = (joints - sliders) / cfg.rod_lengths[:, None]
+        le = dot(lhat, e)[..., None]
+        jac = np.concatenate([lhat, np.cross(arms, lhat)], axis=-1) / le     # Eq. 10
+        return LegGeometry(q=q, joints=joints, lower=sliders, direction=lhat, arms=arms,
                            jacobian=jac)
 
     def leg_motion(self, geo, p_dot, p_ddot):
         cfg = self.config
         e = cfg.rail_directions
         rod = cfg.rod_lengths[:, None]
-        l = geo.direction
-        le = dot(l, e)
-        q_dot = dot(l, p_dot) / le
+        lhat = geo.direction
+        le = dot(lhat, e)
+        q_dot = dot(lhat, p_dot) / le
         v = p_dot - q_dot[..., None] * e
-        q_ddot = (dot(l, p_ddot) + dot(v, v) / cfg.rod_lengths) / le
+        q_ddot = (dot(lhat, p_ddot) + dot(v, v) / cfg.rod_lengths) / le
         a = p_ddot - q_ddot[..., None] * e
-        omega = np.cross(l, v) / rod
-        alpha = np.cross(l, a) / rod
+        omega = np.cross(lhat, v) / rod
+        alpha = np.cross(lhat, a) / rod
         rho2 = cfg.link2.offset[:, None]
-        slide = e[:, :, None] * l[..., None, :] / le[..., None, None]     # dS = slide dp
+        slide = e[:, :, None] * lhat[..., None, :] / le[..., None, None]     # dS = slide dp
         zero3 = np.zeros_like(slide)
         dl = (np.eye(3) - slide) / rod[..., None]
         slider = leg_body('slider', cfg.link1.mass, geo.lower, q_dot[..., None] * e,
                           q_ddot[..., None] * e, np.zeros_like(omega), np.zeros_like(alpha),
                           np.zeros_like(zero3), slide, zero3, geo.arms)
-        rod_body = leg_body('rod', cfg.link2.mass, geo.joints - rho2 * l,
+        rod_body = leg_body('rod', cfg.link2.mass, geo.joints - rho2 * lhat,
                             p_dot - rho2 * v / rod, p_ddot - rho2 * a / rod, omega, alpha,
-                            axial_inertia(cfg.link2.inertia, l),
-                            np.eye(3) - rho2[..., None] * dl, skew(l) @ dl, geo.arms)
+                            axial_inertia(cfg.link2.inertia, lhat),
+                            np.eye(3) - rho2[..., None] * dl, skew(lhat) @ dl, geo.arms)
         return q_dot, q_ddot, [slider, rod_body]

@@ -20,29 +20,30 @@ class StewartPlatform(Robot):
         joints = np.asarray(P)[..., None, :] + arms
         L = joints - cfg.base_joints
         q = norm(L)
-        l = L / q[..., None]
-        jac = np.concatenate([l, np.cross(arms, l)], axis=-1)     # Eq. 10
+        lhat = L / q[..., None]
+        jac = np.concatenate([lhat, np.cross(arms, lhat)], axis=-1)     # Eq. 10
         lower = np.broadcast_to(cfg.base_joints, L.shape)
-        return LegGeometry(q=q, joints=joints, lower=lower, direction=l, arms=arms, jacobian=jac)
+        return LegGeometry(q=q, joints=joints, lower=lower, direction=lhat, arms=arms,
+                           jacobian=jac)
 
     def leg_motion(self, geo, p_dot, p_ddot):
         cfg = self.config
-        q, l = geo.q[..., None], geo.direction
-        q_dot = dot(l, p_dot)
-        omega = np.cross(l, p_dot) / q
-        alpha = (np.cross(l, p_ddot) - 2.0 * q_dot[..., None] * omega) / q
-        q_ddot = dot(l, p_ddot) + (dot(p_dot, p_dot) - q_dot**2) / geo.q
-        l_dot = np.cross(omega, l)
-        l_ddot = np.cross(alpha, l) + np.cross(omega, l_dot)
+        q, lhat = geo.q[..., None], geo.direction
+        q_dot = dot(lhat, p_dot)
+        omega = np.cross(lhat, p_dot) / q
+        alpha = (np.cross(lhat, p_ddot) - 2.0 * q_dot[..., None] * omega) / q
+        q_ddot = dot(lhat, p_ddot) + (dot(p_dot, p_dot) - q_dot**2) / geo.q
+        l_dot = np.cross(omega, lhat)
+        l_ddot = np.cross(alpha, lhat) + np.cross(omega, l_dot)
         rho1, rho2 = cfg.link1.offset[:, None], cfg.link2.offset[:, None]
-        proj = (np.eye(3) - l[..., :, None] * l[..., None, :]) / q[..., None]
-        rot = skew(l) / q[..., None]
+        proj = (np.eye(3) - lhat[..., :, None] * lhat[..., None, :]) / q[..., None]
+        rot = skew(lhat) / q[..., None]
         eye = np.broadcast_to(np.eye(3), proj.shape)
-        cyl = leg_body('cylinder', cfg.link1.mass, geo.lower + rho1 * l, rho1 * l_dot,
-                       rho1 * l_ddot, omega, alpha, axial_inertia(cfg.link1.inertia, l),
+        cyl = leg_body('cylinder', cfg.link1.mass, geo.lower + rho1 * lhat, rho1 * l_dot,
+                       rho1 * l_ddot, omega, alpha, axial_inertia(cfg.link1.inertia, lhat),
                        rho1[..., None] * proj, rot, geo.arms)
-        piston = leg_body('piston', cfg.link2.mass, geo.joints - rho2 * l, p_dot - rho2 * l_dot,
-                          p_ddot - rho2 * l_ddot, omega, alpha,
-                          axial_inertia(cfg.link2.inertia, l),
+        piston = leg_body('piston', cfg.link2.mass, geo.joints - rho2 * lhat,
+                          p_dot - rho2 * l_dot, p_ddot - rho2 * l_ddot, omega, alpha,
+                          axial_inertia(cfg.link2.inertia, lhat),
                           eye - rho2[..., None] * proj, rot, geo.arms)
         return q_dot, q_ddot, [cyl, piston]
