@@ -14,7 +14,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import ROBOT_FILES
+from conftest import CONFIG, ROBOT_FILES
 
 DOMAIN = random.Random(os.getpid() * 7919 + int(time.time())).randrange(20, 100)
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -113,11 +113,19 @@ def bag_dir(tmp_path_factory):
 
 @pytest.fixture(scope='module')
 def node_process(bag_dir):
+    """The planner as a user starts it: its own process, parameters from a params file."""
+    import yaml
+    params = yaml.safe_load((CONFIG / 'planner.yaml').read_text())
+    params['lap_planner']['ros__parameters'].update(
+        segments=40, bag_dir=str(bag_dir), robot_config=str(ROBOT_FILES['stewart']),
+        contour=str(CONFIG / 'contours' / 'paper_circle.yaml'))
+    params_file = bag_dir / 'planner.yaml'
+    params_file.write_text(yaml.safe_dump(params))
     env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN))
     proc = subprocess.Popen(
-        [sys.executable, '-m', 'lap_planner.node', '--ros-args', '-p', 'segments:=40',
-         '-p', f'bag_dir:={bag_dir}'], env=env, stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT, text=True)
+        [sys.executable, '-m', 'lap_planner.node', '--ros-args', '--params-file',
+         str(params_file)], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+        text=True)
     yield proc
     proc.terminate()
     try:

@@ -117,3 +117,13 @@ def test_drives_too_weak_for_gravity_yield_an_explanation(robots, circle):
     assert facts['feasible_at_zero_force'] is False
     assert 'a smaller force will not help' in facts['message'] or \
         'even without cutting' in facts['message']
+
+
+def test_force_rate_limit_bounds_every_actuator_force_change(plans):
+    free = plans('stewart', 'margin', force=120.0)
+    rate = 0.7 * float(np.max(np.abs(np.diff(free.tau, axis=0)))) / (free.t[1] - free.t[0])
+    limited = plans('stewart', 'margin', force=120.0, force_rate=rate)
+    assert limited.success, limited.error
+    slope = np.abs(np.diff(limited.tau, axis=0)) / np.diff(limited.t)[:, None]
+    assert slope.max() <= rate * 1.02
+    assert limited.margin <= free.margin + 1e-6

@@ -454,6 +454,13 @@ def _check_lp(ctx, result, state, status, f):
     if status not in ('optimal', 'optimal_inaccurate', 'max_iterations'):
         from .explain import explain
         result.explanation = explain(ctx, state, f, ctx.exact(state))
+        if ctx.options.force_rate is not None:
+            rate = np.abs(np.diff(ctx.exact(state).tau[:ctx.n], axis=0)).max() / ctx.h
+            result.explanation['force_rate_N_per_s'] = [ctx.options.force_rate, float(rate)]
+            result.explanation['message'] = (
+                f'the force-rate limit of {ctx.options.force_rate:g} N/s cannot be met from '
+                f'the current trajectory (it needs {rate:.1f} N/s); a looser limit would '
+                f'help. Force bounds: ' + result.explanation['message'])
         raise PlanningError(f'LP/QP {status}: ' + result.explanation['message'])
 
 
