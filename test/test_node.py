@@ -50,10 +50,10 @@ def small_circle(radius=0.03, duration=4.0, n=41, centre=(0.0, 0.0, 0.25)):
 class Supervisor:
     """The test's client node, spun in a background thread."""
 
-    def __init__(self, domain):
+    def __init__(self, domain, name='supervisor'):
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain)
-        self.node = rclpy.create_node('supervisor', context=self.context)
+        self.node = rclpy.create_node(name, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.received = {'joint': [], 'phi': [], 'platform': [], 'status': []}
@@ -152,9 +152,9 @@ def _publish_contour(sup, msg, expect):
     return status
 
 
-def test_switch_robot_send_contour_plan_and_receive_matching_trajectories(supervisor):
-    from lap_planner.optimizer import PlanOptions, plan
-    from lap_planner.robots import load_robot
+@pytest.fixture(scope='module')
+def hexaglide_plan(supervisor):
+    """The supervisor switches to the Hexaglide, sends a contour and plans."""
     sup = supervisor
     result = sup.set(robot_config=str(ROBOT_FILES['hexaglide']))
     assert result[0].successful, result[0].reason
@@ -162,13 +162,21 @@ def test_switch_robot_send_contour_plan_and_receive_matching_trajectories(superv
     msg = rm.contour_to_path(t, pos, axes, start=1000.0)
     _publish_contour(sup, msg, 'contour accepted')
     ok, report = sup.plan()
+    assert sup.wait_for(lambda: all(sup.received[k] for k in ('joint', 'phi', 'platform')))
+    return ok, report, msg, sup.received['joint'][-1], sup.received['phi'][-1]
+
+
+def test_switch_robot_send_contour_plan_and_receive_matching_trajectories(supervisor,
+                                                                          hexaglide_plan):
+    from lap_planner.optimizer import PlanOptions, plan
+    from lap_planner.robots import load_robot
+    sup = supervisor
+    ok, report, msg, joint, phi = hexaglide_plan
     assert ok, report
     assert report['robot'] == 'hexaglide' and report['problem'] == 'p2'
     for key in ('plan_id', 'converged', 'iterations', 'f_min', 'f_max', 'f_const',
                 'max_violation_N', 'solve_time_s', 'bag', 'error'):
         assert key in report
-    assert sup.wait_for(lambda: all(sup.received[k] for k in ('joint', 'phi', 'platform')))
-    joint, phi = sup.received['joint'][-1], sup.received['phi'][-1]
     assert joint.joint_names == [f'actuator_{i}' for i in range(1, 7)]
     times = [p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec for p in joint.points]
     assert np.all(np.diff(times) > 0) and times[-1] == pytest.approx(4.0)
@@ -190,11 +198,10 @@ def test_switch_robot_send_contour_plan_and_receive_matching_trajectories(superv
     assert sup.wait_for(lambda: late)
     assert [p.effort for p in late[0].points] == [p.effort for p in joint.points]
     sup.node.destroy_subscription(sub)
-    supervisor.last_report = report
-    supervisor.last_joint = joint
 
 
-def test_bad_robot_files_are_refused_and_the_old_robot_stays(supervisor, tmp_path):
+def test_bad_robot_files_are_refused_and_the_old_robot_stays(supervisor, hexaglide_plan,
+                                                             tmp_path):
     sup = supervisor
     missing = sup.set(robot_config=str(tmp_path / 'missing.yaml'))[0]
     assert not missing.successful and 'file not found' in missing.reason
@@ -271,13 +278,13 @@ def test_second_plan_while_one_runs_is_busy_and_cancel_stops_it(supervisor):
     assert ok, report
 
 
-def test_bags_are_read_by_rosbags_and_mcap_ros2_and_equal_what_was_published(supervisor):
+def test_bags_are_read_by_rosbags_and_mcap_ros2_and_equal_what_was_published(hexaglide_plan):
     from pathlib import Path
 
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
     from rosbags.highlevel import AnyReader
-    report, joint = supervisor.last_report, supervisor.last_joint
+    _, report, _, joint, _ = hexaglide_plan
     bag = Path(report['bag'])
     with AnyReader([bag]) as reader:
         topics = {c.topic: c.msgtype for c in reader.connections}
@@ -305,19 +312,21 @@ def test_bags_are_read_by_rosbags_and_mcap_ros2_and_equal_what_was_published(sup
     assert 'robot_config' in seen[f'{NODE}/request'].data
 
 
-def test_replay_republishes_identical_messages(supervisor):
-    bag = supervisor.last_report['bag']
+def test_replay_republishes_identical_messages(hexaglide_plan):
+    _, report, _, ref, _ = hexaglide_plan
+    bag = report['bag']
     domain = (DOMAIN + 1) % 100 + 1
-    listener = Supervisor(domain)
+    listener = Supervisor(domain, 'controller_under_test')
     try:
         env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
-        out = subprocess.run([sys.executable, '-m', 'lap_planner.cli', 'replay', bag,
-                              '--rate', '20', '--linger', '1.0'], env=env, capture_output=True,
-                             text=True, timeout=120)
-        assert out.returncode == 0, out.stderr
-        assert listener.wait_for(lambda: listener.received['joint'], timeout=10)
+        proc = subprocess.Popen([sys.executable, '-m', 'lap_planner.cli', 'replay', bag,
+                                 '--rate', '20', '--linger', '10'], env=env,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        received = listener.wait_for(lambda: listener.received['joint'], timeout=30)
+        out, err = proc.communicate(timeout=60)
+        assert proc.returncode == 0, err
+        assert received and 'replayed' in out
         got = listener.received['joint'][-1]
-        ref = supervisor.last_joint
         assert [p.effort for p in got.points] == [p.effort for p in ref.points]
         assert [p.time_from_start for p in got.points] == [p.time_from_start for p in ref.points]
     finally:
