@@ -33,7 +33,9 @@ _silence_highs_banner()
 # the default backend for elementwise parameter-variable products (bench/README numbers).
 _CANON = dict(canon_backend='COO')
 BACKENDS = {
-    'highs': dict(solver=cp.HIGHS, **_CANON),
+    # presolve off: HiGHS 1.16's presolve crashed the process (segfault, stack overflow) on
+    # the P1 LP at m = 800 in our benchmark; without it the same LP solves
+    'highs': dict(solver=cp.HIGHS, presolve='off', **_CANON),
     'clarabel': dict(solver=cp.CLARABEL, **_CANON),
     'osqp': dict(solver=cp.OSQP, eps_abs=1e-8, eps_rel=1e-8, max_iter=200000, polish=True,
                  **_CANON),
