@@ -34,10 +34,15 @@ def row(robot_name, problem, method, m, robot, contour):
     start = time.perf_counter()
     res = plan(robot, contour, opts)
     total = time.perf_counter() - start
-    its = max(len(res.iterations), 1)
+    its = len(res.iterations)
     obj = res.objective
-    return (f'| {robot_name} | {problem} | {method} | {m} | {its} | {1e3 * total / its:.0f} | '
-            f'{total:.2f} | {"" if obj is None else f"{obj:.4g}"} | '
+    # steady-state cost of one iteration: from the end of the first (which includes the
+    # one-off cvxpy compilation) to the end of the last; setup = bounds, initial guess, first
+    # iteration; the rest of the total is the dense verification
+    first = res.iterations[0].seconds if its else total
+    steady = ((res.iterations[-1].seconds - first) / (its - 1)) if its > 1 else float('nan')
+    return (f'| {robot_name} | {problem} | {method} | {m} | {its} | {1e3 * steady:.0f} | '
+            f'{first:.2f} | {total:.2f} | {"" if obj is None else f"{obj:.4g}"} | '
             f'{"ok" if res.success else "FAILED"} |'), res
 
 
@@ -126,9 +131,9 @@ def main():
     ap.add_argument('--peer-segments', default='50,200')
     args = ap.parse_args()
     contour = load_contour(config_dir() / 'contours' / 'paper_circle.yaml')
-    print('| robot | problem | method | m | iterations | ms/iteration | total s | objective '
-          '| verified |')
-    print('|---|---|---|---|---|---|---|---|---|')
+    print('| robot | problem | method | m | iterations | ms per iteration (steady) | '
+          'setup + first iteration, s | total s | objective | verified |')
+    print('|---|---|---|---|---|---|---|---|---|---|')
     for name in args.robots.split(','):
         robot = load_robot(config_dir() / f'{name}.yaml')
         for problem in args.problems.split(','):
