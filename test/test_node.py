@@ -331,3 +331,21 @@ def test_replay_republishes_identical_messages(hexaglide_plan):
         assert [p.time_from_start for p in got.points] == [p.time_from_start for p in ref.points]
     finally:
         listener.close()
+
+
+def test_namespace_remapping_moves_every_interface(tmp_path):
+    domain = (DOMAIN + 7) % 100 + 1
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
+    proc = subprocess.Popen([sys.executable, '-m', 'lap_planner.cli', 'node', '--ros-args',
+                             '-r', '__ns:=/cell2', '-p', f'bag_dir:={tmp_path}'], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    probe = Supervisor(domain, 'probe')
+    try:
+        client = probe.node.create_client(Trigger, '/cell2/lap_planner/plan')
+        assert client.wait_for_service(timeout_sec=60)
+        assert probe.wait_for(lambda: '/cell2/lap_planner/joint_trajectory' in
+                              dict(probe.node.get_topic_names_and_types()), timeout=30)
+    finally:
+        probe.close()
+        proc.terminate()
+        proc.wait(timeout=15)
