@@ -34,9 +34,8 @@ _silence_highs_banner()
 _CANON = dict(canon_backend='COO')
 BACKENDS = {
     # presolve off: HiGHS 1.16's presolve crashed the process (segfault, stack overflow) on
-    # the P1 LP at m = 800 in our benchmark; without it the same LP solves. Interior point
-    # (with crossover to a vertex) was 25-35 % faster than dual simplex at m = 200-400.
-    'highs': dict(solver=cp.HIGHS, presolve='off', highs_options={'solver': 'ipm'}, **_CANON),
+    # the P1 LP at m = 800 in our benchmark; without it the same LP solves
+    'highs': dict(solver=cp.HIGHS, presolve='off', **_CANON),
     'clarabel': dict(solver=cp.CLARABEL, **_CANON),
     'osqp': dict(solver=cp.OSQP, eps_abs=1e-8, eps_rel=1e-8, max_iter=200000, polish=True,
                  **_CANON),
