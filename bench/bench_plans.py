@@ -46,10 +46,11 @@ def row(robot_name, problem, method, m, robot, contour):
             f'{"ok" if res.success else "FAILED"} |'), res
 
 
-def peer_p2(robot, contour, m, reference):
+def peer_p2(robot, contour, m):
     """P2's maximal constant force by SLSQP on the same discretised problem (cubic scheme,
     grid + midpoint force bounds, same phi band and boundary conditions), with exact
-    nonlinear dynamics and their Jacobians from the project's model."""
+    nonlinear dynamics and their Jacobians from the project's model; it starts from the same
+    initial trajectory as our planner (the QP projection of the reference)."""
     from lap_planner.constraints.phi_bounds import phi_bounds
     cfg = robot.config
     s = contour.grid(m, cfg.tool_length)
@@ -114,7 +115,9 @@ def peer_p2(robot, contour, m, reference):
          'jac': lambda x: np.vstack([np.r_[np.zeros(n - 1), 1.0, 0.0],
                                      np.r_[Av[-1], 0.0], np.r_[Ap[-1], 0.0]])},
     ]
-    x0 = np.r_[reference.phi_ddot, 0.0]
+    from lap_planner.optimizer.discretisation import initial_trajectory
+    x0 = np.r_[initial_trajectory(ref, band.lower, band.upper, h, 'cubic', phi0,
+                                  phi_end=phi_end)[2], 0.0]
     start = time.perf_counter()
     sol = minimize(lambda x: -x[n], x0, jac=lambda x: np.r_[np.zeros(n), -1.0],
                    constraints=cons, bounds=[(None, None)] * n + [(0, None)], method='SLSQP',
@@ -129,12 +132,13 @@ def main():
     ap.add_argument('--problems', default='p1,p2,margin')
     ap.add_argument('--robots', default='stewart,hexaglide')
     ap.add_argument('--peer-segments', default='50,200')
+    ap.add_argument('--peer-only', action='store_true')
     args = ap.parse_args()
     contour = load_contour(config_dir() / 'contours' / 'paper_circle.yaml')
     print('| robot | problem | method | m | iterations | ms per iteration (steady) | '
           'setup + first iteration, s | total s | objective | verified |')
     print('|---|---|---|---|---|---|---|---|---|---|')
-    for name in args.robots.split(','):
+    for name in ([] if args.peer_only else args.robots.split(',')):
         robot = load_robot(config_dir() / f'{name}.yaml')
         for problem in args.problems.split(','):
             for m in map(int, args.segments.split(',')):
@@ -156,7 +160,7 @@ def peer_row(name, robot, contour, m):
     start = time.perf_counter()
     ours = plan(robot, contour, PlanOptions(problem='p2', segments=m))
     t_ours = time.perf_counter() - start
-    f_peer, t_peer, ok, nit = peer_p2(robot, contour, m, ours)
+    f_peer, t_peer, ok, nit = peer_p2(robot, contour, m)
     print(f'| {name} | {m} | {ours.f_const:.3f} | {t_ours:.2f} | {f_peer:.3f} | '
           f'{t_peer:.2f} | {ok} ({nit} it) | {f_peer - ours.f_const:+.3f} | '
           f'{t_peer / t_ours:.1f} |', flush=True)
