@@ -127,3 +127,11 @@ def test_force_rate_limit_bounds_every_actuator_force_change(plans):
     slope = np.abs(np.diff(limited.tau, axis=0)) / np.diff(limited.t)[:, None]
     assert slope.max() <= rate * 1.02
     assert limited.margin <= free.margin + 1e-6
+
+
+def test_violations_between_collocation_points_are_refined_away(robots, circle):
+    """On a coarse grid the Stewart P1 plan first exceeds a bound between collocation
+    points (0.504 % of the range, measured); refinement adds points there until it passes."""
+    result = plan(robots['stewart'], circle, PlanOptions(problem='p1', segments=50))
+    assert result.refined_points > 0
+    assert result.success and result.verification.dense.fraction < 0.0025

@@ -31,14 +31,15 @@ from .discretisation import difference_matrices, recursion_constraints
 KINDS = ('p1', 'p2_force', 'p2_distribution', 'margin', 'phase1')
 
 
-def collocation_maps(n, h, midpoints, p1):
+def collocation_maps(n, h, midpoints, p1, extra=None):
     """Constant sparse maps from the grid values to the collocation rows.
 
     Returns ``(Mp, Mv, Ma, Mf)``: ``phi_r = Mp @ [phi; phi_dot; phi_ddot]`` and likewise for
     ``phi_dot`` (Mv) and ``phi_ddot`` (Ma), each ``(R, 3n)``; ``f_r = Mf @ f`` (``(R, n)``).
-    Rows: the ``n`` grid points, then the ``n - 1`` midpoints (the cubic scheme's exact
-    values, see ``discretisation.midpoint_values``), and for P1 the midpoints once more: P1's
-    force is linear between grid points and is feasible at a midpoint if it is with the
+    Rows: the ``n`` grid points, then the sub-points inside segments — the ``n - 1``
+    midpoints and any ``extra = (segment, fraction)`` points added where a verification
+    failed — with the cubic scheme's exact values. For P1 the sub-points come once more: P1's
+    force is linear between grid points and is feasible at a sub-point if it is with the
     force of either end there (the feasible forces at a point form ``[0, f_max]``).
     """
     eye = sp.identity(n, format='csr')
@@ -47,17 +48,31 @@ def collocation_maps(n, h, midpoints, p1):
             sp.hstack([zero, zero, eye])]
     if not midpoints:
         return (*grid, eye)
-    m = n - 1
-    left = sp.eye(m, n, 0, format='csr')
-    right = sp.eye(m, n, 1, format='csr')
-    mid_p = sp.hstack([left, (h / 2) * left, (h * h / 8) * left + (h * h / 48) * (right - left)])
-    mid_v = sp.hstack([sp.csr_matrix((m, n)), left, (h / 2) * left + (h / 8) * (right - left)])
-    mid_a = sp.hstack([sp.csr_matrix((m, n)), sp.csr_matrix((m, n)), (left + right) / 2])
+    seg, frac = subpoints(n, extra)
+    m = len(seg)
+    rows = np.arange(m)
+    left = sp.csr_matrix((np.ones(m), (rows, seg)), shape=(m, n))
+    right = sp.csr_matrix((np.ones(m), (rows, seg + 1)), shape=(m, n))
+    s = sp.diags(frac * h)
+    s2, s3 = sp.diags((frac * h) ** 2 / 2), sp.diags((frac * h) ** 3 / (6 * h))
+    z = sp.csr_matrix((m, n))
+    sub_p = sp.hstack([left, s @ left, s2 @ left + s3 @ (right - left)])
+    sub_v = sp.hstack([z, left, s @ left + sp.diags((frac * h) ** 2 / (2 * h)) @ (right - left)])
+    sub_a = sp.hstack([z, z, left + sp.diags(frac) @ (right - left)])
     copies = 2 if p1 else 1
     stack = (lambda g, mm: sp.vstack([g] + [mm] * copies, format='csr'))
-    mf = [left, right] if p1 else [(left + right) / 2]
-    return (stack(grid[0], mid_p), stack(grid[1], mid_v), stack(grid[2], mid_a),
+    mf = [left, right] if p1 else [left + sp.diags(frac) @ (right - left)]
+    return (stack(grid[0], sub_p), stack(grid[1], sub_v), stack(grid[2], sub_a),
             sp.vstack([eye] + mf, format='csr'))
+
+
+def subpoints(n, extra=None):
+    """Segments and fractions of the sub-points: every midpoint, then ``extra``."""
+    seg, frac = np.arange(n - 1), np.full(n - 1, 0.5)
+    if extra is not None and len(extra[0]):
+        seg = np.concatenate([seg, np.asarray(extra[0], dtype=int)])
+        frac = np.concatenate([frac, np.asarray(extra[1], dtype=float)])
+    return seg, frac
 
 
 class LinearisedProblem:
@@ -86,6 +101,8 @@ class LinearisedProblem:
         Also enforce the force bounds at the segment midpoints (``cubic`` scheme only). This
         keeps an LP from exploiting the grid with a ``phi_ddot`` that alternates between
         grid points.
+    extra : tuple of arrays (segment, fraction), optional
+        More sub-points (with ``midpoints``), where a dense verification found violations.
 
     Attributes
     ----------
@@ -98,7 +115,7 @@ class LinearisedProblem:
     """
 
     def __init__(self, n, h, scheme, kind, force_limit, speed_coefficient, condensed=False,
-                 trust_region=True, force_rate=None, midpoints=False, closed=False):
+                 trust_region=True, force_rate=None, midpoints=False, closed=False, extra=None):
         if kind not in KINDS:
             raise ValueError(f'unknown problem kind {kind!r}')
         if midpoints and scheme != 'cubic':
@@ -106,9 +123,9 @@ class LinearisedProblem:
         self.kind, self.n = kind, n
         self.force_limit = np.asarray(force_limit, dtype=float)
         self.speed_coefficient = np.asarray(speed_coefficient, dtype=float)
-        self.maps = collocation_maps(n, h, midpoints, kind == 'p1')
+        self.maps = collocation_maps(n, h, midpoints, kind == 'p1', extra)
         R = self.rows = self.maps[0].shape[0]
-        self.points = points = 2 * n - 1 if midpoints else n
+        self.points = points = n + len(subpoints(n, extra)[0]) if midpoints else n
         self.row_points = np.concatenate([np.arange(points), np.arange(n, points)])[:R]
         # one vector Parameter per actuator and coefficient: cvxpy compiles
         # multiply(vector parameter, variable) quickly; sliced matrix parameters it does not

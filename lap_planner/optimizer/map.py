@@ -27,13 +27,15 @@ from ..dynamics import (actuator_forces, cutting_force_coefficient, cutting_wren
 from ..errors import LapPlannerError, PlanningError
 from ..verification import dense_times, verify
 from ..contours import MotionSamples
-from .discretisation import initial_trajectory, interpolate, midpoint_values
-from .formulations import LinearisedProblem
+from .discretisation import initial_trajectory, interpolate
+from .formulations import LinearisedProblem, collocation_maps, subpoints
 from .options import PlanOptions
 from .solverwrapper import solve
 
 PENALTY = 1e3      # merit penalty per unit of normalised bound violation
 VIOLATION_TOL = 1e-6   # normalised bound violation treated as zero (solver accuracy)
+REFINE_AT = 0.5       # refine where the dense violation exceeds this share of the limit
+REFINE_ROUNDS = 3
 BAND_MARGIN = 0.005   # rad kept from the edges of the phi band
 # Converged when the LP/QP predicts less relative gain than FLAT: the objectives are flat in
 # phi_ddot (A4 is small), so max |delta phi_ddot| alone may never fall below the tolerance.
@@ -115,6 +117,7 @@ class PlanResult:
     error: str = ''
     explanation: dict = None
     interpolant: object = None
+    refined_points: int = 0       # collocation points added by verification-driven refinement
 
     @property
     def success(self):
@@ -156,6 +159,7 @@ class PlanResult:
             'max_violation_fraction': None if v is None else v.dense.fraction,
             'grid_violation_N': None if v is None else v.grid.newtons,
             'solve_time_s': self.solve_time_s, 'work': self.work, 'error': self.error,
+            'refined_points': self.refined_points,
             'explanation': self.explanation,
         }
 
@@ -189,15 +193,23 @@ class _Context:
         self.n = len(self.samples)
         self.h = contour.duration / options.segments
         self.midpoints = options.method == 'default'
-        self.points = self.samples
-        if self.midpoints:
-            t = self.samples.t
-            self.points = MotionSamples.concatenate(
-                [self.samples, contour.sample(0.5 * (t[:-1] + t[1:]), cfg.tool_length)])
+        self.set_subpoints(None)
         self.problems = {}
         self.phi_end = None
         self.log = []
         self.start = time.perf_counter()
+
+    def set_subpoints(self, extra):
+        """Collocate at the midpoints and at ``extra = (segment, fraction)`` points too."""
+        self.extra = extra
+        self.problems = {}
+        self.points = self.samples
+        if self.midpoints:
+            self.sub_seg, self.sub_frac = subpoints(self.n, extra)
+            t = self.samples.t[self.sub_seg] + self.sub_frac * self.h
+            self.points = MotionSamples.concatenate(
+                [self.samples, self.contour.sample(t, self.robot.config.tool_length)])
+            self.point_maps = collocation_maps(self.n, self.h, True, False, extra)
 
     def problem(self, kind):
         if kind not in self.problems:
@@ -207,17 +219,17 @@ class _Context:
             self.problems[kind] = LinearisedProblem(
                 self.n, self.h, self.options.scheme, kind, cfg.force_limit,
                 cfg.speed_coefficient, condensed=paper, trust_region=True,
-                force_rate=rate, midpoints=self.midpoints, closed=self.phi_end is not None)
+                force_rate=rate, midpoints=self.midpoints, closed=self.phi_end is not None,
+                extra=self.extra)
         return self.problems[kind]
 
     def collocation(self, s):
         """``phi, phi_dot, phi_ddot, f`` at the collocation points (grid, then midpoints)."""
         if not self.midpoints:
             return s.phi, s.phi_dot, s.phi_ddot, s.f
-        mid = midpoint_values(s.phi, s.phi_dot, s.phi_ddot, self.h)
-        return (np.concatenate([s.phi, mid[0]]), np.concatenate([s.phi_dot, mid[1]]),
-                np.concatenate([s.phi_ddot, mid[2]]),
-                np.concatenate([s.f, 0.5 * (s.f[:-1] + s.f[1:])]))
+        z = np.concatenate([s.phi, s.phi_dot, s.phi_ddot])
+        Mp, Mv, Ma, Mf = self.point_maps
+        return Mp @ z, Mv @ z, Ma @ z, Mf @ s.f
 
     def exact(self, s):
         """Exact evaluation of ``s`` at every collocation point (rows: grid, then midpoints)."""
@@ -243,10 +255,10 @@ class _Context:
         if kind in ('p1', 'p2_force'):
             fmax = np.clip(ex.f_max, 0.0, None)
             if self.midpoints:
-                mid = fmax[self.n:]
+                sub_max = fmax[self.n:]
                 fmax = fmax[:self.n].copy()
-                fmax[:-1] = np.minimum(fmax[:-1], mid)
-                fmax[1:] = np.minimum(fmax[1:], mid)
+                np.minimum.at(fmax, self.sub_seg, sub_max)
+                np.minimum.at(fmax, self.sub_seg + 1, sub_max)
             f = fmax if kind == 'p1' else np.full(self.n, fmax.min())
             s = State(s.phi, s.phi_dot, s.phi_ddot, f)
             ex = self.exact(s)
@@ -377,6 +389,14 @@ def plan(robot, contour, options=None, progress=None, cancel=None):
     except PlanningError as exc:
         result.error = str(exc)
         return _finish(ctx, result, None)
+    if converged and ctx.midpoints and not (options.problem == 'p2'
+                                            and options.search == 'bisection'):
+        try:
+            state, converged = _refine(ctx, result, state)
+            result.refined_points = 0 if ctx.extra is None else len(ctx.extra[0])
+        except PlanCancelled as exc:
+            result.error = str(exc)
+            return _finish(ctx, result, None)
     result.converged = converged
     if not converged and not result.error:
         result.error = f'did not converge ({status}) in {options.max_iterations} iterations'
@@ -389,8 +409,9 @@ def _band(ctx):
     points; the dense verification checks the exact ones)."""
     lo, hi = ctx.bounds.lower, ctx.bounds.upper
     if ctx.midpoints:
-        lo = np.concatenate([lo, 0.5 * (lo[:-1] + lo[1:])])
-        hi = np.concatenate([hi, 0.5 * (hi[:-1] + hi[1:])])
+        j, a = ctx.sub_seg, ctx.sub_frac
+        lo = np.concatenate([lo, (1 - a) * lo[j] + a * lo[j + 1]])
+        hi = np.concatenate([hi, (1 - a) * hi[j] + a * hi[j + 1]])
     margin = np.minimum(BAND_MARGIN, 0.25 * (hi - lo))
     return lo + margin, hi - margin
 
@@ -448,6 +469,60 @@ def _solve_problem(ctx, result, state):
         state, f_const, conv, status = _bisection(ctx, state)
     result.f_const = f_const
     return state, conv, status
+
+
+def _dense_violations(ctx, state):
+    """Sub-points ``(segment, fraction)`` where the plan, interpolated and evaluated exactly
+    at the verification rate, exceeds a force bound by more than REFINE_AT of its range."""
+    opts, robot = ctx.options, ctx.robot
+    td = dense_times(ctx.contour.duration, opts.verify_rate)
+    interp = interpolate(ctx.samples.t, state.phi, state.phi_dot, opts.scheme)
+    phi, pd, pdd = interp(td, 0), interp(td, 1), interp(td, 2)
+    f = np.interp(td, ctx.samples.t, state.f)
+    s = ctx.contour.sample(td, robot.config.tool_length)
+    motion = robot.motion(s, phi, pd, pdd)
+    tau = actuator_forces(robot, s, phi, pd, pdd, f, motion=motion)
+    lower, upper = force_bounds(robot.config, motion.q_dot)
+    frac = (np.maximum(np.maximum(tau - upper, lower - tau), 0.0) / (upper - lower)).max(axis=1)
+    idx = np.flatnonzero(frac > REFINE_AT * opts.max_violation_fraction)
+    seg = np.minimum((td[idx] / ctx.h).astype(int), ctx.n - 2)
+    where = np.round((td[idx] / ctx.h - seg) * 8) / 8
+    keep = (where > 0) & (where < 1) & (where != 0.5)
+    have = set(zip(*ctx.extra)) if ctx.extra is not None else set()
+    return sorted(set(zip(seg[keep].tolist(), where[keep].tolist())) - have)
+
+
+def _refine(ctx, result, state):
+    """Verification-driven refinement: where the dense check finds force violations between
+    collocation points, add those points to the LP/QP and re-run the last stage from the
+    current plan (up to REFINE_ROUNDS times). Returns ``(state, converged)``."""
+    opts = ctx.options
+    for _ in range(REFINE_ROUNDS):
+        new = _dense_violations(ctx, state)
+        if not new:
+            break
+        old = list(zip(*ctx.extra)) if ctx.extra is not None else []
+        seg, frac = zip(*(old + new))
+        ctx.set_subpoints((np.array(seg), np.array(frac)))
+        ctx.band = _band(ctx)
+        if opts.problem == 'p1':
+            trial, conv, status = iterate(ctx, 'p1', state)
+        elif opts.problem == 'margin':
+            trial, conv, status = iterate(ctx, 'margin', state, f_fixed=state.f)
+        else:
+            trial, conv, status = iterate(ctx, 'p2_force', state)
+            if status in ('optimal', 'optimal_inaccurate', 'max_iterations'):
+                f_const = float(trial.f[0]) * (1.0 - 1e-4)
+                trial, conv2, status = iterate(ctx, 'p2_distribution', trial,
+                                               f_fixed=np.full(ctx.n, f_const))
+                conv = conv and conv2
+                result.f_const = f_const
+        if status not in ('optimal', 'optimal_inaccurate'):
+            break
+        state = trial
+        if not conv:
+            return state, False
+    return state, True
 
 
 def _check_lp(ctx, result, state, status, f):
