@@ -18,7 +18,8 @@ Kinds:
 
 ``p1``              maximise ``mean_j f_j``, ``f_j >= 0``                       (Eq. 38-40)
 ``p2_force``        maximise a constant ``f >= 0``                              (direct P2)
-``p2_distribution`` minimise ``mean sum_k g^2`` at a fixed ``f``                 (Eq. 45-46)
+``p2_distribution`` minimise ``mean sum_k g^2`` at a fixed ``f`` (Eq. 45-46), plus a tiny
+                    jerk term ``SMOOTHING h sum (delta phi_ddot / h)^2``
 ``margin``          maximise ``s`` with ``|g| <= 1 - 2 s`` at a fixed ``f(t)``   (given force)
 ``phase1``          minimise the mean excess ``max(|g| - 1, 0)`` at a fixed ``f`` (diagnosis)
 """
@@ -29,6 +30,10 @@ import scipy.sparse as sp
 from .discretisation import difference_matrices, recursion_constraints
 
 KINDS = ('p1', 'p2_force', 'p2_distribution', 'margin', 'phase1')
+# weight of the squared jerk (rad/s^3)^2 s in P2's force-distribution QP: the QP objective is
+# flat in phi_ddot (A4 is small); this tie-breaker picks the smooth trajectory among the
+# near-optimal ones (Stewart m = 200: 37 -> 22 iterations, same force, smaller violations)
+SMOOTHING = 1e-6
 
 
 def collocation_maps(n, h, midpoints, p1, extra=None):
@@ -203,7 +208,9 @@ class LinearisedProblem:
             elif kind == 'p2_force':
                 objective = cp.Maximize(self.f)
             else:
-                objective = cp.Minimize(sum(cp.sum_squares(g) for g in gs) / R)
+                jerk = cp.diff(phidd) / h
+                objective = cp.Minimize(sum(cp.sum_squares(g) for g in gs) / R
+                                        + SMOOTHING * h * cp.sum_squares(jerk))
         if force_rate:
             cons += [cp.abs(tau[1:] - tau[:-1]) <= force_rate * h for tau in taus]
         self.problem = cp.Problem(objective, cons)
