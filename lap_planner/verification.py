@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .constraints.actuator_forces import force_bounds
+from .constraints.actuator_forces import bound_excess, force_bounds
 from .constraints.phi_bounds import kinematically_feasible
 from .dynamics import actuator_forces
 
@@ -56,7 +56,7 @@ class Verification:
 
 def force_violation(config, t, tau, q_dot):
     lower, upper = force_bounds(config, q_dot)
-    excess = np.maximum(np.maximum(tau - upper, lower - tau), 0.0)
+    excess = bound_excess(tau, lower, upper)
     frac = excess / (upper - lower)
     j, k = np.unravel_index(int(np.argmax(frac)), frac.shape)
     return Violation(newtons=float(excess.max()), fraction=float(frac[j, k]), time=float(t[j]),

@@ -27,6 +27,11 @@ def pointwise_max_force(tau_without_cut, dtau_df, lower, upper):
     return np.where(ok, fmax, -np.inf)
 
 
+def bound_excess(tau, lower, upper):
+    """Excess over the nearer violated bound, N, ``(N, 6)``: 0 where ``tau`` is inside."""
+    return np.maximum(np.maximum(tau - upper, lower - tau), 0.0)
+
+
 def normalised_margin(tau, lower, upper):
     """Distance to the nearer bound over the bound range, ``(N, 6)``: 0.5 at mid, < 0 outside."""
     return np.minimum(tau - lower, upper - tau) / (upper - lower)

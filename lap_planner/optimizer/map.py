@@ -20,7 +20,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..constraints.actuator_forces import force_bounds, normalised_margin, pointwise_max_force
+from ..constraints.actuator_forces import (bound_excess, force_bounds, normalised_margin,
+                                           pointwise_max_force)
 from ..constraints.phi_bounds import check_workspace, phi_bounds
 from ..dynamics import (actuator_forces, cutting_force_coefficient, cutting_wrench, linearise,
                         spindle_motor_power)
@@ -240,7 +241,7 @@ class _Context:
         a1 = cutting_force_coefficient(robot, samples, motion.R)
         lower, upper = force_bounds(robot.config, motion.q_dot)
         tau = tau0 + a1 * f[:, None]
-        viol = np.maximum(np.maximum(tau - upper, lower - tau), 0.0) / (upper - lower)
+        viol = bound_excess(tau, lower, upper) / (upper - lower)
         return Exact(tau=tau, q=motion.q, q_dot=motion.q_dot, lower=lower, upper=upper,
                      f_max=pointwise_max_force(tau0, a1, lower, upper), violation=viol,
                      R=motion.R)
@@ -483,7 +484,7 @@ def _dense_violations(ctx, state):
     motion = robot.motion(s, phi, pd, pdd)
     tau = actuator_forces(robot, s, phi, pd, pdd, f, motion=motion)
     lower, upper = force_bounds(robot.config, motion.q_dot)
-    frac = (np.maximum(np.maximum(tau - upper, lower - tau), 0.0) / (upper - lower)).max(axis=1)
+    frac = (bound_excess(tau, lower, upper) / (upper - lower)).max(axis=1)
     idx = np.flatnonzero(frac > REFINE_AT * opts.max_violation_fraction)
     seg = np.minimum((td[idx] / ctx.h).astype(int), ctx.n - 2)
     where = np.round((td[idx] / ctx.h - seg) * 8) / 8
