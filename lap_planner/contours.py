@@ -210,11 +210,8 @@ class CutterLocationContour(Contour):
         self.axes = axes
         self.force_profile = force
         self._transport = self._integrate_frame()
-        fine = np.linspace(0.0, self.duration, 2001)
-        self._fine_t = fine
-        self._fine_u_t = self._sample(fine, 0.0, None).u_t
-        if self.reference == 'platform':
-            self._fine_u_t = None      # depends on the tool length: computed per call
+        self._fine_t = np.linspace(0.0, self.duration, 2001)
+        self._fine_u_t = {}        # tool length -> u_t on the fine grid (the dwell fallback)
 
     def _axis_derivatives(self, t):
         a, ad, add = (self._axis(t, nu) for nu in range(3))
@@ -241,13 +238,11 @@ class CutterLocationContour(Contour):
         return sol.sol
 
     def sample(self, t, tool_length):
-        fallback = None
         t = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), 0.0, self.duration)
-        if self._fine_u_t is not None:
-            fallback = self._fine_u_t[np.searchsorted(self._fine_t, t).clip(0, 2000)]
-        else:
-            fine = self._sample(self._fine_t, tool_length, None).u_t
-            fallback = fine[np.searchsorted(self._fine_t, t).clip(0, 2000)]
+        key = 0.0 if self.reference == 'tool_tip' else float(tool_length)
+        if key not in self._fine_u_t:
+            self._fine_u_t[key] = self._sample(self._fine_t, tool_length, None).u_t
+        fallback = self._fine_u_t[key][np.searchsorted(self._fine_t, t).clip(0, 2000)]
         return self._sample(t, tool_length, fallback)
 
     def _sample(self, t, tool_length, fallback):

@@ -17,7 +17,7 @@ def pointwise_max_force(tau_without_cut, dtau_df, lower, upper):
     """Largest cutting force ``f >= 0`` that each point allows on its own, ``(N,)`` N.
 
     ``tau = tau_without_cut + dtau_df f`` must lie in ``[lower, upper]``; a point whose
-    bounds fail already at ``f = 0`` gets ``-inf``... expressed as the negative violation.
+    bounds fail already at ``f = 0`` gets ``-inf``.
     """
     with np.errstate(divide='ignore', invalid='ignore'):
         up = np.where(dtau_df > 0, (upper - tau_without_cut) / dtau_df, np.inf)

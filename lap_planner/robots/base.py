@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import KinematicsError
-from ..geometry import dot, rot_z, skew, vee_log
+from ..geometry import axis_angle, dot, rot_z, skew, vee_log
 
 
 @dataclass
@@ -119,7 +119,6 @@ class Robot:
                 return P, R
             step = np.linalg.solve(geo.jacobian, err)
             P = P + step[:3]
-            from ..geometry import axis_angle
             ang = np.linalg.norm(step[3:])
             if ang > 0:
                 R = axis_angle(step[3:] / ang, ang) @ R
@@ -203,7 +202,6 @@ class Robot:
         if sin < 1e-12:
             R = np.eye(3) if w[2] > 0 else np.diag([1.0, -1.0, -1.0])
         else:
-            from ..geometry import axis_angle
             R = axis_angle(k / sin, np.arctan2(sin, w[2]))
         if not self.reachable(cfg.home_position, R):
             raise ConfigError('home', 'home pose is not reachable: a link cannot span the '
