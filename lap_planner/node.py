@@ -255,7 +255,8 @@ class PlannerNode(Node):
                 report['explanation'] = result.explanation
             names = dict(self.topics)
             msgs = record_plan(recorder, names, robot, contour, result, p['output_rate']) \
-                if recorder is not None else self._messages(robot, contour, result, p)
+                if recorder is not None else rm.plan_messages(robot, contour, result,
+                                                              p['output_rate'])
             if result.success:
                 for key, msg in msgs.items():
                     self.pub[key].publish(msg)
@@ -269,14 +270,6 @@ class PlannerNode(Node):
             self._recorder = None
             if recorder is not None:
                 recorder.close()
-
-    def _messages(self, robot, contour, result, p):
-        if not result.success:
-            return {}
-        samples = rm.trajectory_samples(robot, contour, result, p['output_rate'])
-        return {'joint_trajectory': rm.joint_trajectory(samples),
-                'phi_trajectory': rm.phi_trajectory(samples),
-                'platform_trajectory': rm.platform_trajectory(samples)}
 
     def _progress(self, it):
         self._status('progress', OK, f'{it.stage} iteration {it.index}', {

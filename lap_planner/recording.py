@@ -122,14 +122,9 @@ def record_plan(recorder, names, robot, contour, result, rate, stamp_ns=None):
 
     from . import ros_messages as rm
     latched = qos_yaml(reliable=True, transient_local=True, depth=1)
-    msgs = {}
-    if result.success:
-        samples = rm.trajectory_samples(robot, contour, result, rate)
-        msgs = {'joint_trajectory': rm.joint_trajectory(samples),
-                'phi_trajectory': rm.phi_trajectory(samples),
-                'platform_trajectory': rm.platform_trajectory(samples)}
-        for key, msg in msgs.items():
-            recorder.write(names[key], msg, latched, stamp_ns)
+    msgs = rm.plan_messages(robot, contour, result, rate)
+    for key, msg in msgs.items():
+        recorder.write(names[key], msg, latched, stamp_ns)
     from .summary import json_safe
     recorder.write(names['result'], String(data=json.dumps(json_safe(result.to_json()))),
                    latched, stamp_ns)

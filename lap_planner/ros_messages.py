@@ -95,9 +95,6 @@ def trajectory_samples(robot, contour, result, rate):
     if t[-1] < contour.duration - 1e-12:
         t = np.append(t, contour.duration)
     phi, phi_dot, phi_ddot, f = result.sample(t)
-    if result.options.problem == 'margin':
-        f = (np.full(len(t), result.options.force) if result.options.force is not None
-             else contour.force_profile(t))
     s = contour.sample(t, robot.config.tool_length)
     motion = robot.motion(s, phi, phi_dot, phi_ddot)
     tau = actuator_forces(robot, s, phi, phi_dot, phi_ddot, f, motion=motion)
@@ -105,6 +102,16 @@ def trajectory_samples(robot, contour, result, rate):
             'q': motion.q, 'q_dot': motion.q_dot, 'q_ddot': motion.q_ddot, 'tau': tau,
             'P': s.P, 'P_dot': s.P_dot, 'P_ddot': s.P_ddot, 'R': motion.R,
             'omega': motion.omega, 'alpha': motion.alpha}
+
+
+def plan_messages(robot, contour, result, rate):
+    """The three output trajectories of a successful plan (``{}`` for a failed one)."""
+    if not result.success:
+        return {}
+    samples = trajectory_samples(robot, contour, result, rate)
+    return {'joint_trajectory': joint_trajectory(samples),
+            'phi_trajectory': phi_trajectory(samples),
+            'platform_trajectory': platform_trajectory(samples)}
 
 
 def _point(pos, vel, acc, eff, t):

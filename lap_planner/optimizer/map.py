@@ -119,6 +119,7 @@ class PlanResult:
     explanation: dict = None
     interpolant: object = None
     refined_points: int = 0       # collocation points added by verification-driven refinement
+    force_profile: object = None  # the given force f(t) of the margin problem
 
     @property
     def success(self):
@@ -181,7 +182,8 @@ class PlanResult:
     def sample(self, t):
         """The planned motion at times ``t`` (any rate): phi and its derivatives, f."""
         phi = self.interpolant(t, 0)
-        f = np.interp(t, self.t, self.f)
+        f = (np.interp(t, self.t, self.f) if self.force_profile is None
+             else self.force_profile(t))
         return phi, self.interpolant(t, 1), self.interpolant(t, 2), f
 
 
@@ -195,7 +197,6 @@ class _Context:
         self.h = contour.duration / options.segments
         self.midpoints = options.method == 'default'
         self.set_subpoints(None)
-        self.problems = {}
         self.phi_end = None
         self.log = []
         self.start = time.perf_counter()
@@ -479,7 +480,8 @@ def _dense_violations(ctx, state):
     td = dense_times(ctx.contour.duration, opts.verify_rate)
     interp = interpolate(ctx.samples.t, state.phi, state.phi_dot, opts.scheme)
     phi, pd, pdd = interp(td, 0), interp(td, 1), interp(td, 2)
-    f = np.interp(td, ctx.samples.t, state.f)
+    f = (_dense_given_force(ctx, td) if opts.problem == 'margin'
+         else np.interp(td, ctx.samples.t, state.f))
     s = ctx.contour.sample(td, robot.config.tool_length)
     motion = robot.motion(s, phi, pd, pdd)
     tau = actuator_forces(robot, s, phi, pd, pdd, f, motion=motion)
@@ -580,13 +582,11 @@ def _finish(ctx, result, state):
     result.tau_lower, result.tau_upper = ex.lower[:n], ex.upper[:n]
     if opts.problem == 'margin' and result.margin is None:
         result.margin = float(normalised_margin(ex.tau, ex.lower, ex.upper).min())
-    if opts.problem == 'margin':
-        result.f = np.asarray(state.f, dtype=float)
     result.interpolant = interpolate(samples.t, state.phi, state.phi_dot, opts.scheme)
+    if opts.problem == 'margin':
+        result.force_profile = lambda t: _dense_given_force(ctx, t)
     td = dense_times(ctx.contour.duration, opts.verify_rate)
     phi_d, pd_d, pdd_d, f_d = result.sample(td)
-    if opts.problem == 'margin':
-        f_d = _dense_given_force(ctx, td)
     result.verification, tau_d, motion_d = verify(
         robot, ctx.contour, td, phi_d, pd_d, pdd_d, f_d, samples.t, result.tau, result.q_dot,
         opts.verify_rate, opts.max_violation_fraction)
