@@ -97,6 +97,12 @@ class LinearisedProblem:
         of keeping them as variables linked by the sparse difference equations.
     trust_region : bool
         Add ``|phi_ddot - phi_ddot^k| <= rho``.
+    step_penalty : bool
+        Subtract ``w mean_j |phi_ddot_j - phi_ddot_j^k|`` from the objective (``w`` the
+        Parameter ``step_weight``; with ``trust_region``). The LPs' objectives (one force, one
+        margin) leave most of ``phi_ddot`` free, so an unpenalised LP vertex moves every
+        point to the trust-region boundary and the linearisation fails where nothing was
+        gained; the penalty moves only the points that pay.
     force_rate : float or None
         Bound on ``|d tau / dt|`` between grid points, N/s (fixed-force kinds only).
     closed : bool
@@ -120,7 +126,8 @@ class LinearisedProblem:
     """
 
     def __init__(self, n, h, scheme, kind, force_limit, speed_coefficient, condensed=False,
-                 trust_region=True, force_rate=None, midpoints=False, closed=False, extra=None):
+                 trust_region=True, force_rate=None, midpoints=False, closed=False, extra=None,
+                 step_penalty=False):
         if kind not in KINDS:
             raise ValueError(f'unknown problem kind {kind!r}')
         if midpoints and scheme != 'cubic':
@@ -161,7 +168,11 @@ class LinearisedProblem:
         if trust_region:
             p['phi_ddot_ref'] = cp.Parameter(n, name='phi_ddot_ref')
             p['rho'] = cp.Parameter(nonneg=True, name='rho')
-            cons.append(cp.abs(phidd - p['phi_ddot_ref']) <= p['rho'])
+            # |phi_ddot - ref| <= move <= rho; the move also carries the step penalty (DPP:
+            # the penalty weight multiplies a variable, not a parametrised expression)
+            self.move = cp.Variable(n, nonneg=True, name='move')
+            cons += [phidd - p['phi_ddot_ref'] <= self.move,
+                     p['phi_ddot_ref'] - phidd <= self.move, self.move <= p['rho']]
         if midpoints:
             z = cp.hstack([phi, phid, phidd])
             rp, rv, ra = (cp.Variable(R, name=nm) for nm in ('phi_r', 'phi_dot_r', 'phi_ddot_r'))
@@ -213,6 +224,13 @@ class LinearisedProblem:
                                         + SMOOTHING * h * cp.sum_squares(jerk))
         if force_rate:
             cons += [cp.abs(tau[1:] - tau[:-1]) <= force_rate * h for tau in taus]
+        if trust_region and step_penalty:
+            # mean |delta phi_ddot| at the price step_weight (objective units per rad/s^2)
+            p['step_weight'] = cp.Parameter(nonneg=True, name='step_weight', value=0.0)
+            penalty = p['step_weight'] * cp.sum(self.move) / n
+            objective = (cp.Maximize(objective.args[0] - penalty)
+                         if isinstance(objective, cp.Maximize)
+                         else cp.Minimize(objective.args[0] + penalty))
         self.problem = cp.Problem(objective, cons)
 
     def set(self, lin, lower, upper, phi0, phi_r, phi_dot_r, f_fixed=None, phi_ddot_ref=None,
@@ -256,6 +274,16 @@ class LinearisedProblem:
         if 'rho' in p:
             p['phi_ddot_ref'].value = phi_ddot_ref
             p['rho'].value = rho
+
+    def objective_value(self):
+        """The last solve's objective without the step penalty: the linear model's
+        prediction of the stage objective."""
+        value = self.problem.value
+        if 'step_weight' in self.params:
+            pen = float(self.params['step_weight'].value * np.mean(np.abs(
+                self.phi_ddot.value - self.params['phi_ddot_ref'].value)))
+            value = value + pen if isinstance(self.problem.objective, cp.Maximize) else value - pen
+        return value
 
     def at_rows(self, phi, phi_dot, phi_ddot, f):
         """An iterate's values at the collocation rows: ``phi, phi_dot, phi_ddot, f``."""

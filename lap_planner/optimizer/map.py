@@ -29,7 +29,7 @@ from ..errors import LapPlannerError, PlanningError
 from ..verification import dense_times, verify
 from ..contours import MotionSamples
 from .discretisation import initial_trajectory, interpolate
-from .formulations import LinearisedProblem, collocation_maps, subpoints
+from .formulations import SMOOTHING, LinearisedProblem, collocation_maps, subpoints
 from .options import PlanOptions
 from .solverwrapper import solve
 
@@ -40,8 +40,9 @@ REFINE_ROUNDS = 3
 BAND_MARGIN = 0.005   # rad kept from the edges of the phi band
 # Converged when the LP/QP predicts less relative gain than FLAT: the objectives are flat in
 # phi_ddot (A4 is small), so max |delta phi_ddot| alone may never fall below the tolerance.
-FLAT = 1e-6
+FLAT = 1e-5
 FLAT_QP = 1e-4     # the same for P2's force distribution, a secondary objective
+LINE_SEARCH = 0.25  # the fraction of a rejected step tried before the radius shrinks
 
 
 class PlanCancelled(LapPlannerError):
@@ -221,6 +222,7 @@ class _Context:
             self.problems[kind] = LinearisedProblem(
                 self.n, self.h, self.options.scheme, kind, cfg.force_limit,
                 cfg.speed_coefficient, condensed=paper, trust_region=True,
+                step_penalty=not paper and kind != 'p2_distribution',
                 force_rate=rate, midpoints=self.midpoints, closed=self.phi_end is not None,
                 extra=self.extra)
         return self.problems[kind]
@@ -274,7 +276,9 @@ class _Context:
         if kind == 'phase1':
             value = float(np.mean(np.sum(np.maximum(np.abs(g) - 1.0, 0.0), axis=1)))
             return s, -value, value, ex
-        value = float(np.mean(np.sum(g**2, axis=1)))
+        # the QP's objective, Eq. 45 plus its jerk tie-breaker, so predictions compare
+        jerk = np.diff(s.phi_ddot) / self.h
+        value = float(np.mean(np.sum(g**2, axis=1)) + SMOOTHING * self.h * np.sum(jerk**2))
         return s, -value - _penalty(ex), value, ex
 
     def record(self, **kw):
@@ -294,27 +298,36 @@ def _predicted(kind, lp_value):
 
 
 def iterate(ctx, kind, state, f_fixed=None):
-    """One MAP loop of ``kind`` from ``state``; returns ``(state, converged, status)``."""
+    """One MAP loop of ``kind`` from ``state``; returns ``(state, converged, status)``.
+
+    Per iteration: linearise at the iterate, solve the LP/QP inside the trust region, score
+    the candidate exactly and compare the actual with the predicted gain (ratio test).
+    The default method backtracks once along a rejected step (``LINE_SEARCH``: one exact
+    evaluation, cheaper than another solve) before it shrinks the radius.
+    """
     opts = ctx.options
     paper = opts.method == 'paper'
     lp = ctx.problem(kind)
     backend = opts.qp_solver if kind == 'p2_distribution' else opts.lp_solver
     lower, upper = ctx.band
-    phi0 = ctx.phi0
     rho = opts.trust_region
     if f_fixed is not None:
         state = State(state.phi, state.phi_dot, state.phi_ddot, np.asarray(f_fixed, float))
     state, merit, value, ex = ctx.merit(kind, state, project=not paper)
+    flat_tol = FLAT_QP if kind == 'p2_distribution' else FLAT
     for _ in range(opts.max_iterations):
         if ctx.cancel():
             raise PlanCancelled('planning cancelled')
         coll = ctx.collocation(state)
         rows = lp.row_points
         lin = linearise(ctx.robot, ctx.points, *coll).take(rows)
-        lp.set(lin, lower, upper, phi0, coll[0][rows], coll[1][rows],
+        lp.set(lin, lower, upper, ctx.phi0, coll[0][rows], coll[1][rows],
                f_fixed=None if f_fixed is None else coll[3][rows],
                phi_ddot_ref=state.phi_ddot, rho=min(rho, 1e6), frozen_speed=paper,
                phi_end=ctx.phi_end)
+        if 'step_weight' in lp.params:
+            scale = max(1.0, abs(value)) if kind in ('p1', 'p2_force') else 1.0
+            lp.params['step_weight'].value = opts.step_penalty * scale
         res = solve(lp.problem, backend)
         if not res.ok:
             ctx.record(stage=kind, objective=value, step=0.0, accepted=False,
@@ -322,27 +335,44 @@ def iterate(ctx, kind, state, f_fixed=None):
             return state, False, res.status
         phi, phid, phidd, f = lp.solution()
         step = float(np.max(np.abs(phidd - state.phi_ddot)))
-        cand = State(phi, phid, phidd, f if f is not None else state.f)
-        cand, cand_merit, cand_value, cand_ex = ctx.merit(kind, cand, project=not paper)
-        gain = _predicted(kind, res.value) - merit
-        actual = cand_merit - merit
-        if gain > 1e-12 * (1 + abs(merit)):
-            ratio = actual / gain
-        else:
-            ratio = 1.0 if actual >= 0 else -1.0
-        accepted = ratio >= 0.1 or (actual >= 0 and step <= opts.tolerance)
+        gain = _predicted(kind, lp.objective_value()) - merit
+        direction = State(phi, phid, phidd, f if f is not None else state.f)
+        for alpha in (1.0,) if paper else (1.0, LINE_SEARCH):
+            cand = _towards(state, direction, alpha)
+            cand, cand_merit, cand_value, cand_ex = ctx.merit(kind, cand, project=not paper)
+            actual = cand_merit - merit
+            if gain > 1e-12 * (1 + abs(merit)):
+                ratio = actual / (alpha * gain)
+            else:
+                ratio = 1.0 if actual >= 0 else -1.0
+            accepted = ratio >= 0.1 or (actual >= 0 and step <= opts.tolerance)
+            if accepted:
+                break
+        taken = alpha * step
         if accepted:
             state, merit, value, ex = cand, cand_merit, cand_value, cand_ex
-            if ratio > 0.75 and np.isfinite(rho):
+            if alpha < 1.0:
+                rho = taken
+            elif ratio > 0.75 and np.isfinite(rho):
                 rho = max(rho, 2.0 * step)
         else:
-            rho = 0.25 * step
-        ctx.record(stage=kind, objective=value, step=step, accepted=accepted,
+            rho = 0.25 * taken
+        ctx.record(stage=kind, objective=value, step=taken, accepted=accepted,
                    max_violation_N=_newtons(ex), trust_radius=rho, force=float(np.min(state.f)))
-        flat = gain <= (FLAT_QP if kind == 'p2_distribution' else FLAT) * (1 + abs(merit))
-        if (accepted and step <= opts.tolerance) or flat or rho <= opts.tolerance:
+        flat = gain <= flat_tol * (1 + abs(merit))
+        if (accepted and taken <= opts.tolerance) or flat or rho <= opts.tolerance:
             return state, True, res.status
     return state, False, 'max_iterations'
+
+
+def _towards(state, target, alpha):
+    """The point ``alpha`` of the way from ``state`` to ``target`` (all constraints of the
+    LP/QP but the force bounds are linear, so it satisfies them too)."""
+    if alpha == 1.0:
+        return target
+    mix = (lambda a, b: a + alpha * (b - a))
+    return State(mix(state.phi, target.phi), mix(state.phi_dot, target.phi_dot),
+                 mix(state.phi_ddot, target.phi_ddot), mix(state.f, target.f))
 
 
 def _newtons(ex):

@@ -37,6 +37,7 @@ class PlanOptions:
     lp_solver: str = 'highs'
     qp_solver: str = 'clarabel'
     trust_region: float = math.inf   # rad/s^2, the initial trust radius (default method)
+    step_penalty: float = 1e-3       # price of mean |delta phi_ddot| in the LPs, relative
 
     def __post_init__(self):
         self.validate()
@@ -63,6 +64,9 @@ class PlanOptions:
             value = getattr(self, name)
             need(value is None or (isinstance(value, (int, float)) and math.isfinite(value)),
                  name, f'must be a finite number, got {value!r}')
+        need(isinstance(self.step_penalty, (int, float)) and math.isfinite(self.step_penalty)
+             and self.step_penalty >= 0, 'step_penalty',
+             f'must be a non-negative number, got {self.step_penalty!r}')
         need(self.force is None or self.force >= 0, 'force', 'must be non-negative')
         need(self.force_rate is None or self.force_rate > 0, 'force_rate', 'must be positive')
         need(self.p2_search in (None, 'direct', 'bisection'), 'p2_search',

@@ -5,6 +5,10 @@ import time
 from dataclasses import dataclass
 
 import cvxpy as cp
+import numpy as np
+from cvxpy import settings as s
+from cvxpy.reductions.solvers.conic_solvers.conic_solver import dims_to_solver_dict
+from cvxpy.reductions.solvers.conic_solvers.highs_conif import HIGHS
 
 
 def _silence_highs_banner():
@@ -29,13 +33,68 @@ def _silence_highs_banner():
 
 _silence_highs_banner()
 
+
+class WarmStartHighs(HIGHS):
+    """HiGHS's dual simplex, started from the optimal basis of the problem's previous solve.
+
+    A MAP iteration changes the LP's coefficients a little, so the last basis is nearly
+    optimal: re-solves take a fraction of the simplex iterations of a cold start (Stewart
+    P2, m = 200: about 30 ms instead of 130 ms). cvxpy's own HiGHS warm start passes only
+    the primal solution, which the simplex cannot use. The basis lives in the problem's
+    ``solver_cache`` (one per cvxpy problem); a warm start that fails is retried cold.
+    """
+
+    def name(self):
+        return 'HIGHS_WARM'
+
+    def solve_via_data(self, data, warm_start, verbose, solver_opts, solver_cache=None):
+        import highspy as hp
+        inf = hp.kHighsInf
+        dims = dims_to_solver_dict(data[s.DIMS])
+        A = data[s.A].tocsc()
+        b = data[s.B]
+        n_eq, n_leq = dims[s.EQ_DIM], dims[s.LEQ_DIM]
+        lp = hp.HighsLp()
+        lp.num_col_, lp.num_row_ = A.shape[1], A.shape[0]
+        lp.col_cost_ = data[s.C]
+        lp.row_lower_ = np.concatenate([b[:n_eq], np.full(n_leq, -inf)])
+        lp.row_upper_ = b
+        lp.a_matrix_.format_ = hp.MatrixFormat.kColwise
+        lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_ = (A.indptr, A.indices,
+                                                                         A.data)
+        lower, upper = data[s.LOWER_BOUNDS], data[s.UPPER_BOUNDS]
+        lp.col_lower_ = np.full(A.shape[1], -inf) if lower is None else lower
+        lp.col_upper_ = np.full(A.shape[1], inf) if upper is None else upper
+        cache = solver_cache if solver_cache is not None else {}
+        basis = cache.get(self.name()) if warm_start else None
+        for start in ((basis, None) if basis is not None else (None,)):
+            solver = hp.Highs()
+            solver.setOptionValue('output_flag', bool(verbose))
+            for name, value in solver_opts.items():
+                if solver.setOptionValue(name, value) == hp.HighsStatus.kError:
+                    raise ValueError(f'HiGHS option {name} = {value!r} refused')
+            solver.passModel(lp)
+            if start is not None:
+                solver.setBasis(start)
+            solver.run()
+            status = solver.getModelStatus().name
+            if status == 'kOptimal':
+                break
+        results = {'solution': solver.getSolution(), 'info': solver.getInfo(),
+                   'model_status': status, 'run_time': solver.getRunTime()}
+        if status == 'kOptimal':
+            cache[self.name()] = solver.getBasis()
+        elif status == 'kInfeasible':
+            results['dual_ray'] = solver.getDualRay()
+        return results
+
 # COO canonicalisation: compiling the parametrised problems is many times faster than with
 # the default backend for elementwise parameter-variable products (bench/README numbers).
 _CANON = dict(canon_backend='COO')
 BACKENDS = {
     # presolve off: HiGHS 1.16's presolve crashed the process (segfault, stack overflow) on
     # the P1 LP at m = 800 in our benchmark; without it the same LP solves
-    'highs': dict(solver=cp.HIGHS, presolve='off', **_CANON),
+    'highs': dict(solver=WarmStartHighs(), warm_start=True, presolve='off', **_CANON),
     'clarabel': dict(solver=cp.CLARABEL, **_CANON),
     'osqp': dict(solver=cp.OSQP, eps_abs=1e-8, eps_rel=1e-8, max_iter=200000, polish=True,
                  **_CANON),
