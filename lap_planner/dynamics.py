@@ -129,7 +129,6 @@ class Linearisation:
     q_dot: np.ndarray
     q_dot_dphi: np.ndarray       # d q_dot / d phi      (N, 6)
     q_dot_dphi_dot: np.ndarray   # d q_dot / d phi_dot  (N, 6), exact: q_dot is linear in it
-    condition: np.ndarray
 
     def take(self, index):
         """The linearisation at a subset (or repetition) of its points."""
@@ -161,8 +160,7 @@ def linearise(robot, samples, phi, phi_dot, phi_ddot, f):
     qd = motion.q_dot.reshape(5, n, 6)
     return Linearisation(tau=tau, B=B, C=C, D=D, E=E, K=K, q=motion.q[:n], q_dot=qd[0],
                          q_dot_dphi=cs.q_dot.imag / COMPLEX_STEP,
-                         q_dot_dphi_dot=(qd[1] - qd[2]) / 2.0,
-                         condition=np.linalg.cond(motion.jacobian[:n]))
+                         q_dot_dphi_dot=(qd[1] - qd[2]) / 2.0)
 
 
 def energy(robot, motion):

@@ -19,6 +19,18 @@ def skew(v):
     return out
 
 
+def condition_number(J):
+    """2-norm condition numbers of square matrices ``J`` (..., k, k); ``inf`` where singular.
+
+    From the eigenvalues of ``J^T J`` (faster than an SVD on a batch; relative error ~1e-8
+    at the condition numbers the singularity limit uses).
+    """
+    with np.errstate(all='ignore'):
+        eig = np.linalg.eigvalsh(np.einsum('...ji,...jk->...ik', J, J))
+        cond = np.sqrt(eig[..., -1] / eig[..., 0])
+    return np.where(np.isfinite(cond) & (eig[..., 0] > 0), cond, np.inf)
+
+
 def dot(a, b):
     """Row-wise dot product over the last axis."""
     return np.sum(a * b, axis=-1)

@@ -68,19 +68,49 @@ def dense_times(duration, rate):
     return np.linspace(0.0, duration, n)
 
 
-def verify(robot, contour, t_dense, phi, phi_dot, phi_ddot, f, grid_t, grid_tau, grid_q_dot,
-           rate, max_fraction=0.005):
-    """Verify a trajectory given on a dense grid (already interpolated) and on its own grid."""
-    samples = contour.sample(t_dense, robot.config.tool_length)
+@dataclass
+class DenseEvaluation:
+    """A trajectory evaluated exactly on a dense time grid (all arrays over ``t``)."""
+
+    t: np.ndarray
+    samples: object          # contour MotionSamples at t
+    phi: np.ndarray
+    phi_dot: np.ndarray
+    phi_ddot: np.ndarray
+    f: np.ndarray
+    motion: object           # robot Motion at t
+    tau: np.ndarray          # (N, 6), Eq. 16
+    lower: np.ndarray        # (N, 6) speed-dependent force bounds, Eq. 26
+    upper: np.ndarray
+
+    def excess_fraction(self):
+        """(N,) worst force-bound excess over the actuator's range, per instant."""
+        return (bound_excess(self.tau, self.lower, self.upper)
+                / (self.upper - self.lower)).max(axis=1)
+
+
+def evaluate_dense(robot, contour, t, phi, phi_dot, phi_ddot, f):
+    """Evaluate ``phi(t)`` (already interpolated to ``t``) and ``f(t)`` with Eq. 16."""
+    samples = contour.sample(t, robot.config.tool_length)
     motion = robot.motion(samples, phi, phi_dot, phi_ddot)
     tau = actuator_forces(robot, samples, phi, phi_dot, phi_ddot, f, motion=motion)
-    ok, why = kinematically_feasible(robot, samples, phi)
+    lower, upper = force_bounds(robot.config, motion.q_dot)
+    return DenseEvaluation(t=t, samples=samples, phi=phi, phi_dot=phi_dot, phi_ddot=phi_ddot,
+                           f=f, motion=motion, tau=tau, lower=lower, upper=upper)
+
+
+def verify(robot, dense, grid_t, grid_tau, grid_q_dot, max_fraction=0.005):
+    """Verify a trajectory on its dense evaluation (:func:`evaluate_dense`) and on its own
+    grid: the force bounds on both, every kinematic limit on the dense grid."""
+    ok, why = kinematically_feasible(robot, dense.samples, dense.phi)
     message = ''
     if not np.all(ok):
         i = int(np.argmin(ok))
-        message = (f'the {why[i]} limit fails at t = {t_dense[i]:.4f} s (phi = {phi[i]:.4f} '
-                   f'rad) between grid points')
+        message = (f'the {why[i]} limit fails at t = {dense.t[i]:.4f} s (phi = '
+                   f'{dense.phi[i]:.4f} rad) between grid points')
+    rate = (len(dense.t) - 1) / (dense.t[-1] - dense.t[0])
     return Verification(grid=force_violation(robot.config, grid_t, grid_tau, grid_q_dot),
-                        dense=force_violation(robot.config, t_dense, tau, motion.q_dot),
-                        dense_rate=rate, kinematics_ok=bool(np.all(ok)),
-                        kinematics_error=message, max_fraction=max_fraction), tau, motion
+                        dense=force_violation(robot.config, dense.t, dense.tau,
+                                              dense.motion.q_dot),
+                        dense_rate=float(rate), kinematics_ok=bool(np.all(ok)),
+                        kinematics_error=message, max_fraction=max_fraction)

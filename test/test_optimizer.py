@@ -137,3 +137,14 @@ def test_violations_between_collocation_points_are_refined_away(robots, circle):
     result = plan(robots['stewart'], circle, PlanOptions(problem='p1', segments=50))
     assert result.refined_points > 0
     assert result.success and result.verification.dense.fraction < 0.0025
+
+
+def test_the_same_request_gives_the_same_plan_whatever_was_planned_before(robots, circle):
+    """Compiled problems are reused across plans (formulations.POOL); their solver state is
+    not, so a plan does not depend on the plans before it."""
+    opts = PlanOptions(problem='p2', segments=40)
+    first = plan(robots['stewart'], circle, opts)
+    plan(robots['stewart'], circle, PlanOptions(problem='margin', segments=40, force=100.0))
+    again = plan(robots['stewart'], circle, opts)
+    assert first.success and again.success
+    assert np.array_equal(first.phi, again.phi) and first.f_const == again.f_const

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry import segment_distances
+from ..geometry import condition_number, segment_distances
 from ..robots.base import platform_orientation
 
 LIMITS = ('reach', 'stroke', 'base_joint', 'platform_joint', 'link_distance', 'singularity')
@@ -33,9 +33,7 @@ def kinematic_margins(robot, P, R):
     dist = segment_distances(geo.lower[..., _PAIRS[:, 0], :], geo.joints[..., _PAIRS[:, 0], :],
                              geo.lower[..., _PAIRS[:, 1], :], geo.joints[..., _PAIRS[:, 1], :])
     jac = np.where(reach[..., None, None], geo.jacobian, np.eye(6))
-    with np.errstate(all='ignore'):
-        cond = np.linalg.cond(jac)
-    cond = np.where(np.isfinite(cond), cond, np.inf)
+    cond = condition_number(jac)
     margins = {
         'reach': np.where(reach, 1.0, -1.0),
         'stroke': np.minimum(q - lo, hi - q).min(axis=-1),
@@ -82,7 +80,33 @@ class InfeasibleReference(Exception):
         super().__init__(f'{limit} limit violated at grid point {index}')
 
 
-def phi_bounds(robot, samples, reference, span=np.pi, step=0.05, refine=10):
+def _first_infeasible(robot, samples, reference, offsets, chunk):
+    """Index of the first infeasible ``reference + offsets[i]`` per point (``len(offsets)``
+    where none is) and the limit that fails there. Scans ``chunk`` offsets at a time and only
+    the points still feasible so far: bands narrower than the span cost less."""
+    n, k = len(samples), len(offsets)
+    first = np.full(n, k)
+    why_first = np.full(n, '', dtype=object)
+    todo = np.arange(n)
+    for start in range(0, k, chunk):
+        if not len(todo):
+            break
+        offs = offsets[start:start + chunk]
+        c = len(offs)
+        rows = np.repeat(todo, c)
+        ok, why = kinematically_feasible(robot, samples.take(rows),
+                                         (reference[todo, None] + offs[None, :]).ravel())
+        hit = ~ok.reshape(len(todo), c)
+        found = hit.any(axis=1)
+        j = np.argmax(hit, axis=1)
+        done = todo[found]
+        first[done] = start + j[found]
+        why_first[done] = why.reshape(len(todo), c)[found, j[found]]
+        todo = todo[~found]
+    return first, why_first.astype(str)
+
+
+def phi_bounds(robot, samples, reference, span=np.pi, step=0.05, refine=10, chunk=8):
     """The connected feasible interval of ``phi`` around ``reference`` (N,) at every point.
 
     Parameters
@@ -96,28 +120,24 @@ def phi_bounds(robot, samples, reference, span=np.pi, step=0.05, refine=10):
         Half-width of the scan around the reference, rad.
     step : float
         Scan resolution, rad; the edges are then bisected ``refine`` times.
+    chunk : int
+        Offsets scanned per vectorised pass (points that have hit a limit drop out).
     """
     reference = np.asarray(reference, dtype=float)
-    n = len(samples)
     ok0, why0 = kinematically_feasible(robot, samples, reference)
     if not np.all(ok0):
         bad = int(np.argmin(ok0))
         raise InfeasibleReference(bad, str(why0[bad]))
     offsets = np.arange(step, span + 0.5 * step, step)
     k = len(offsets)
-    rows = np.repeat(np.arange(n), k)
     result = {}
     for sign, name in ((-1.0, 'lower'), (1.0, 'upper')):
-        phis = reference[:, None] + sign * offsets[None, :]
-        tiled = samples.take(rows)
-        ok, why = kinematically_feasible(robot, tiled, phis.ravel())
-        ok, why = ok.reshape(n, k), why.reshape(n, k)
-        hit = ~ok
-        any_hit = hit.any(axis=1)
-        first = np.where(any_hit, np.argmax(hit, axis=1), k - 1)
+        first, why_first = _first_infeasible(robot, samples, reference, sign * offsets, chunk)
+        any_hit = first < k
+        first = np.minimum(first, k - 1)
         inside = np.where(first > 0, offsets[np.maximum(first - 1, 0)], 0.0)
         outside = np.where(any_hit, offsets[first], offsets[-1])
-        limit = np.where(any_hit, why[np.arange(n), first], 'span')
+        limit = np.where(any_hit, why_first, 'span')
         for _ in range(refine):
             mid = 0.5 * (inside + outside)
             good, _ = kinematically_feasible(robot, samples, reference + sign * mid)

@@ -23,6 +23,8 @@ Kinds:
 ``margin``          maximise ``s`` with ``|g| <= 1 - 2 s`` at a fixed ``f(t)``   (given force)
 ``phase1``          minimise the mean excess ``max(|g| - 1, 0)`` at a fixed ``f`` (diagnosis)
 """
+import threading
+
 import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
@@ -91,7 +93,6 @@ class LinearisedProblem:
         Step, s.
     scheme : {'cubic', 'euler'}
     kind : str, one of ``KINDS``
-    force_limit, speed_coefficient : ndarray, shape (6,)
     condensed : bool
         Eliminate ``phi``, ``phi_dot`` through Eq. 30-31 (the paper's dense Eq. 33) instead
         of keeping them as variables linked by the sparse difference equations.
@@ -125,16 +126,13 @@ class LinearisedProblem:
         :func:`collocation_maps`, to evaluate iterates at the rows.
     """
 
-    def __init__(self, n, h, scheme, kind, force_limit, speed_coefficient, condensed=False,
-                 trust_region=True, force_rate=None, midpoints=False, closed=False, extra=None,
-                 step_penalty=False):
+    def __init__(self, n, h, scheme, kind, condensed=False, trust_region=True, force_rate=None,
+                 midpoints=False, closed=False, extra=None, step_penalty=False):
         if kind not in KINDS:
             raise ValueError(f'unknown problem kind {kind!r}')
         if midpoints and scheme != 'cubic':
             raise ValueError('midpoints need the cubic scheme')
         self.kind, self.n = kind, n
-        self.force_limit = np.asarray(force_limit, dtype=float)
-        self.speed_coefficient = np.asarray(speed_coefficient, dtype=float)
         self.maps = collocation_maps(n, h, midpoints, kind == 'p1', extra)
         R = self.rows = self.maps[0].shape[0]
         self.points = points = n + len(subpoints(n, extra)[0]) if midpoints else n
@@ -175,8 +173,8 @@ class LinearisedProblem:
                      p['phi_ddot_ref'] - phidd <= self.move, self.move <= p['rho']]
         if midpoints:
             z = cp.hstack([phi, phid, phidd])
-            rp, rv, ra = (cp.Variable(R, name=nm) for nm in ('phi_r', 'phi_dot_r', 'phi_ddot_r'))
-            cons += [rp == self.maps[0] @ z, rv == self.maps[1] @ z, ra == self.maps[2] @ z]
+            # the rows as expressions, not variables: a smaller LP/QP (about 20 % faster)
+            rp, rv, ra = self.maps[0] @ z, self.maps[1] @ z, self.maps[2] @ z
         else:
             rp, rv, ra = phi, phid, phidd
         cons += [rp[:points] >= p['phi_lower'], rp[:points] <= p['phi_upper']]
@@ -185,8 +183,7 @@ class LinearisedProblem:
         if kind == 'p1':
             self.f = cp.Variable(n, nonneg=True, name='f')
             if midpoints:
-                f_r = cp.Variable(R, name='f_r')
-                cons.append(f_r == self.maps[3] @ self.f)
+                f_r = self.maps[3] @ self.f
             else:
                 f_r = self.f
         elif kind == 'p2_force':
@@ -233,14 +230,16 @@ class LinearisedProblem:
                          else cp.Minimize(objective.args[0] + penalty))
         self.problem = cp.Problem(objective, cons)
 
-    def set(self, lin, lower, upper, phi0, phi_r, phi_dot_r, f_fixed=None, phi_ddot_ref=None,
-            rho=None, frozen_speed=False, phi_end=None):
+    def set(self, lin, force_limit, speed_coefficient, lower, upper, phi0, phi_r, phi_dot_r,
+            f_fixed=None, phi_ddot_ref=None, rho=None, frozen_speed=False, phi_end=None):
         """Load one iteration's data.
 
         Parameters
         ----------
         lin : Linearisation
             At the collocation rows (``R`` points).
+        force_limit, speed_coefficient : ndarray, shape (6,)
+            ``F`` (N) and ``c`` (N s/m) of Eq. 26.
         lower, upper : ndarray, shape (points,)
             The phi band at the distinct collocation points (grid, then midpoints).
         phi0 : float
@@ -251,7 +250,7 @@ class LinearisedProblem:
         frozen_speed : bool
             Freeze ``q_dot`` at the iterate (the paper's Eq. 37).
         """
-        c, F = self.speed_coefficient, self.force_limit
+        c, F = np.asarray(speed_coefficient, float), np.asarray(force_limit, float)
         if frozen_speed:
             qd_v = qd_p = np.zeros_like(lin.q_dot)
         else:
@@ -295,3 +294,48 @@ class LinearisedProblem:
         f = None if self.f is None else np.broadcast_to(self.f.value, (self.n,)).copy()
         return (np.asarray(self.phi.value), np.asarray(self.phi_dot.value),
                 np.asarray(self.phi_ddot.value), f)
+
+
+class ProblemPool:
+    """Built problems kept for reuse across plans, keyed by their structure.
+
+    Building and compiling a :class:`LinearisedProblem` costs more than several of its
+    solves (cvxpy canonicalisation, 0.1-0.3 s at m = 200); a node that plans the same grid
+    size again takes the compiled problem from here. A problem is handed to one plan at a time
+    (taken out while in use, returned by :meth:`release`), so concurrent plans never share
+    one. At most ``size`` idle problems are kept, the least recently returned dropped first.
+    """
+
+    def __init__(self, size=24):
+        self.size = size
+        self._idle = []            # [(key, problem)], oldest first
+        self._lock = threading.Lock()
+
+    def acquire(self, n, h, scheme, kind, **options):
+        key = (n, float(h), scheme, kind, _hashable(options))
+        with self._lock:
+            for i, (k, problem) in enumerate(self._idle):
+                if k == key:
+                    del self._idle[i]
+                    # no warm start from another plan: the same request gives the same plan
+                    problem.problem._solver_cache.clear()
+                    return problem
+        problem = LinearisedProblem(n, h, scheme, kind, **options)
+        problem.pool_key = key
+        return problem
+
+    def release(self, problem):
+        with self._lock:
+            self._idle.append((problem.pool_key, problem))
+            del self._idle[:-self.size]
+
+
+def _hashable(options):
+    def freeze(v):
+        if isinstance(v, (tuple, list, np.ndarray)):
+            return tuple(freeze(x) for x in v)
+        return v.item() if isinstance(v, np.generic) else v
+    return tuple(sorted((k, freeze(v)) for k, v in options.items()))
+
+
+POOL = ProblemPool()

@@ -26,10 +26,10 @@ from ..constraints.phi_bounds import check_workspace, phi_bounds
 from ..dynamics import (actuator_forces, cutting_force_coefficient, cutting_wrench, linearise,
                         spindle_motor_power)
 from ..errors import LapPlannerError, PlanningError
-from ..verification import dense_times, verify
+from ..verification import dense_times, evaluate_dense, verify
 from ..contours import MotionSamples
 from .discretisation import initial_trajectory, interpolate
-from .formulations import SMOOTHING, LinearisedProblem, collocation_maps, subpoints
+from .formulations import POOL, SMOOTHING, collocation_maps, subpoints
 from .options import PlanOptions
 from .solverwrapper import solve
 
@@ -41,7 +41,13 @@ BAND_MARGIN = 0.005   # rad kept from the edges of the phi band
 # Converged when the LP/QP predicts less relative gain than FLAT: the objectives are flat in
 # phi_ddot (A4 is small), so max |delta phi_ddot| alone may never fall below the tolerance.
 FLAT = 1e-5
-FLAT_QP = 1e-4     # the same for P2's force distribution, a secondary objective
+# the same for P2's force distribution, a secondary objective: going on to 1e-4 cost 7 more
+# QPs (Stewart, m = 200) for 0.1 % lower RMS actuator load (measured)
+FLAT_QP = 3e-4
+# rad/s^2, the first trust radius of the distribution QP after the direct P2-force LP: it
+# starts where the critical bound is pinned, and an unlimited first step there was always
+# rejected (measured, both robots)
+QP_TRUST_START = 0.5
 LINE_SEARCH = 0.25  # the fraction of a rejected step tried before the radius shrinks
 
 
@@ -190,6 +196,7 @@ class PlanResult:
 
 class _Context:
     def __init__(self, robot, contour, options, progress, cancel):
+        self.problems = {}
         self.robot, self.contour, self.options = robot, contour, options
         self.progress, self.cancel = progress or (lambda it: None), cancel or (lambda: False)
         cfg = robot.config
@@ -200,12 +207,13 @@ class _Context:
         self.set_subpoints(None)
         self.phi_end = None
         self.log = []
+        self._dense = None
         self.start = time.perf_counter()
 
     def set_subpoints(self, extra):
         """Collocate at the midpoints and at ``extra = (segment, fraction)`` points too."""
         self.extra = extra
-        self.problems = {}
+        self.release()
         self.points = self.samples
         if self.midpoints:
             self.sub_seg, self.sub_frac = subpoints(self.n, extra)
@@ -217,15 +225,19 @@ class _Context:
     def problem(self, kind):
         if kind not in self.problems:
             paper = self.options.method == 'paper'
-            cfg = self.robot.config
             rate = self.options.force_rate if kind in ('margin', 'p2_distribution') else None
-            self.problems[kind] = LinearisedProblem(
-                self.n, self.h, self.options.scheme, kind, cfg.force_limit,
-                cfg.speed_coefficient, condensed=paper, trust_region=True,
+            self.problems[kind] = POOL.acquire(
+                self.n, self.h, self.options.scheme, kind, condensed=paper, trust_region=True,
                 step_penalty=not paper and kind != 'p2_distribution',
                 force_rate=rate, midpoints=self.midpoints, closed=self.phi_end is not None,
                 extra=self.extra)
         return self.problems[kind]
+
+    def release(self):
+        """Return the problems to the pool (end of the plan, or new collocation points)."""
+        for problem in self.problems.values():
+            POOL.release(problem)
+        self.problems = {}
 
     def collocation(self, s):
         """``phi, phi_dot, phi_ddot, f`` at the collocation points (grid, then midpoints)."""
@@ -281,6 +293,21 @@ class _Context:
         value = float(np.mean(np.sum(g**2, axis=1)) + SMOOTHING * self.h * np.sum(jerk**2))
         return s, -value - _penalty(ex), value, ex
 
+    def dense(self, s):
+        """The exact evaluation of ``s`` at the verification rate (the last one is kept: the
+        refinement check and the final verification see the same plan)."""
+        if self._dense is not None and self._dense[0] is s:
+            return self._dense[1]
+        opts = self.options
+        td = dense_times(self.contour.duration, opts.verify_rate)
+        interp = interpolate(self.samples.t, s.phi, s.phi_dot, opts.scheme)
+        f = (_dense_given_force(self, td) if opts.problem == 'margin'
+             else np.interp(td, self.samples.t, s.f))
+        value = evaluate_dense(self.robot, self.contour, td, interp(td, 0), interp(td, 1),
+                               interp(td, 2), f)
+        self._dense = (s, value)
+        return value
+
     def record(self, **kw):
         it = Iteration(index=len(self.log) + 1, seconds=time.perf_counter() - self.start, **kw)
         self.log.append(it)
@@ -297,7 +324,7 @@ def _predicted(kind, lp_value):
     return -lp_value if kind in ('p2_distribution', 'phase1') else lp_value
 
 
-def iterate(ctx, kind, state, f_fixed=None):
+def iterate(ctx, kind, state, f_fixed=None, trust_start=None):
     """One MAP loop of ``kind`` from ``state``; returns ``(state, converged, status)``.
 
     Per iteration: linearise at the iterate, solve the LP/QP inside the trust region, score
@@ -310,7 +337,7 @@ def iterate(ctx, kind, state, f_fixed=None):
     lp = ctx.problem(kind)
     backend = opts.qp_solver if kind == 'p2_distribution' else opts.lp_solver
     lower, upper = ctx.band
-    rho = opts.trust_region
+    rho = opts.trust_region if trust_start is None else min(opts.trust_region, trust_start)
     if f_fixed is not None:
         state = State(state.phi, state.phi_dot, state.phi_ddot, np.asarray(f_fixed, float))
     state, merit, value, ex = ctx.merit(kind, state, project=not paper)
@@ -321,8 +348,9 @@ def iterate(ctx, kind, state, f_fixed=None):
         coll = ctx.collocation(state)
         rows = lp.row_points
         lin = linearise(ctx.robot, ctx.points, *coll).take(rows)
-        lp.set(lin, lower, upper, ctx.phi0, coll[0][rows], coll[1][rows],
-               f_fixed=None if f_fixed is None else coll[3][rows],
+        cfg = ctx.robot.config
+        lp.set(lin, cfg.force_limit, cfg.speed_coefficient, lower, upper, ctx.phi0,
+               coll[0][rows], coll[1][rows], f_fixed=None if f_fixed is None else coll[3][rows],
                phi_ddot_ref=state.phi_ddot, rho=min(rho, 1e6), frozen_speed=paper,
                phi_end=ctx.phi_end)
         if 'step_weight' in lp.params:
@@ -354,7 +382,8 @@ def iterate(ctx, kind, state, f_fixed=None):
             if alpha < 1.0:
                 rho = taken
             elif ratio > 0.75 and np.isfinite(rho):
-                rho = max(rho, 2.0 * step)
+                # the model held over the whole step: grow fast while it keeps holding
+                rho = max(rho, (4.0 if ratio > 0.9 and step >= 0.9 * rho else 2.0) * step)
         else:
             rho = 0.25 * taken
         ctx.record(stage=kind, objective=value, step=taken, accepted=accepted,
@@ -388,6 +417,14 @@ def plan(robot, contour, options=None, progress=None, cancel=None):
     """
     options = options or PlanOptions()
     ctx = _Context(robot, contour, options, progress, cancel)
+    try:
+        return _plan(ctx)
+    finally:
+        ctx.release()
+
+
+def _plan(ctx):
+    robot, contour, options = ctx.robot, ctx.contour, ctx.options
     result = PlanResult(options=options, robot=robot.config.name, iterations=ctx.log)
     samples = ctx.samples
     reference = check_workspace(robot, samples, contour.reference_phi(samples.t)[0])
@@ -495,7 +532,8 @@ def _solve_problem(ctx, result, state):
         _check_lp(ctx, result, state, status, zero)
         f_const = float(state.f[0]) * (1.0 - 1e-4)
         state, conv2, status = iterate(ctx, 'p2_distribution', state,
-                                       f_fixed=np.full(ctx.n, f_const))
+                                       f_fixed=np.full(ctx.n, f_const),
+                                       trust_start=QP_TRUST_START)
         conv = conv1 and conv2
     else:
         state, f_const, conv, status = _bisection(ctx, state)
@@ -506,18 +544,10 @@ def _solve_problem(ctx, result, state):
 def _dense_violations(ctx, state):
     """Sub-points ``(segment, fraction)`` where the plan, interpolated and evaluated exactly
     at the verification rate, exceeds a force bound by more than REFINE_AT of its range."""
-    opts, robot = ctx.options, ctx.robot
-    td = dense_times(ctx.contour.duration, opts.verify_rate)
-    interp = interpolate(ctx.samples.t, state.phi, state.phi_dot, opts.scheme)
-    phi, pd, pdd = interp(td, 0), interp(td, 1), interp(td, 2)
-    f = (_dense_given_force(ctx, td) if opts.problem == 'margin'
-         else np.interp(td, ctx.samples.t, state.f))
-    s = ctx.contour.sample(td, robot.config.tool_length)
-    motion = robot.motion(s, phi, pd, pdd)
-    tau = actuator_forces(robot, s, phi, pd, pdd, f, motion=motion)
-    lower, upper = force_bounds(robot.config, motion.q_dot)
-    frac = (bound_excess(tau, lower, upper) / (upper - lower)).max(axis=1)
-    idx = np.flatnonzero(frac > REFINE_AT * opts.max_violation_fraction)
+    dense = ctx.dense(state)
+    td = dense.t
+    idx = np.flatnonzero(dense.excess_fraction()
+                         > REFINE_AT * ctx.options.max_violation_fraction)
     seg = np.minimum((td[idx] / ctx.h).astype(int), ctx.n - 2)
     where = np.round((td[idx] / ctx.h - seg) * 8) / 8
     keep = (where > 0) & (where < 1) & (where != 0.5)
@@ -547,7 +577,8 @@ def _refine(ctx, result, state):
             if status in ('optimal', 'optimal_inaccurate', 'max_iterations'):
                 f_const = float(trial.f[0]) * (1.0 - 1e-4)
                 trial, conv2, status = iterate(ctx, 'p2_distribution', trial,
-                                               f_fixed=np.full(ctx.n, f_const))
+                                               f_fixed=np.full(ctx.n, f_const),
+                                               trust_start=QP_TRUST_START)
                 conv = conv and conv2
                 result.f_const = f_const
         if status not in ('optimal', 'optimal_inaccurate'):
@@ -615,15 +646,13 @@ def _finish(ctx, result, state):
     result.interpolant = interpolate(samples.t, state.phi, state.phi_dot, opts.scheme)
     if opts.problem == 'margin':
         result.force_profile = lambda t: _dense_given_force(ctx, t)
-    td = dense_times(ctx.contour.duration, opts.verify_rate)
-    phi_d, pd_d, pdd_d, f_d = result.sample(td)
-    result.verification, tau_d, motion_d = verify(
-        robot, ctx.contour, td, phi_d, pd_d, pdd_d, f_d, samples.t, result.tau, result.q_dot,
-        opts.verify_rate, opts.max_violation_fraction)
+    dense = ctx.dense(state)
+    result.verification = verify(robot, dense, samples.t, result.tau, result.q_dot,
+                                 opts.max_violation_fraction)
     result.work = work_done(robot, samples, state, result.tau, result.q_dot)
-    dense = ctx.contour.sample(td, robot.config.tool_length)
-    dense_work = work_done(robot, dense, State(phi_d, pd_d, pdd_d, f_d), tau_d,
-                           motion_d.q_dot, motion_d)
+    dense_work = work_done(robot, dense.samples, State(dense.phi, dense.phi_dot,
+                                                       dense.phi_ddot, dense.f),
+                           dense.tau, dense.motion.q_dot, dense.motion)
     result.work['dense_total_J'] = dense_work['total_J']
     if not result.error and not result.verification.passed:
         result.error = 'verification failed: ' + result.verification.failure()

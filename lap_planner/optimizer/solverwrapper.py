@@ -88,6 +88,7 @@ class WarmStartHighs(HIGHS):
             results['dual_ray'] = solver.getDualRay()
         return results
 
+
 # COO canonicalisation: compiling the parametrised problems is many times faster than with
 # the default backend for elementwise parameter-variable products (bench/README numbers).
 _CANON = dict(canon_backend='COO')
