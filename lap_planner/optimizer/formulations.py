@@ -22,6 +22,10 @@ Kinds:
                     jerk term ``SMOOTHING h sum (delta phi_ddot / h)^2``
 ``margin``          maximise ``s`` with ``|g| <= 1 - 2 s`` at a fixed ``f(t)``   (given force)
 ``phase1``          minimise the mean excess ``max(|g| - 1, 0)`` at a fixed ``f`` (diagnosis)
+
+The constant ``f`` of ``p2_force`` and ``s`` of ``margin`` are vectors over the grid chained
+by ``x_{j+1} = x_j``: a scalar would be a dense column in every force row, which made the
+LP's factorisations (simplex and interior point alike) grow faster than linearly in ``m``.
 """
 import threading
 
@@ -187,7 +191,9 @@ class LinearisedProblem:
             else:
                 f_r = self.f
         elif kind == 'p2_force':
-            self.f = f_r = cp.Variable(nonneg=True, name='f')
+            self.f = cp.Variable(n, nonneg=True, name='f')
+            cons.append(self.f[1:] == self.f[:-1])
+            f_r = self.maps[3] @ self.f
         col = self.columns
         gs, taus = [], []
         for k in range(6):
@@ -201,9 +207,11 @@ class LinearisedProblem:
                              + cp.multiply(col['Dt'][k], rp) + col['Kt'][k])[:n])
         self.s = None
         if kind == 'margin':
-            self.s = cp.Variable(name='margin')
-            cons += [g <= 1 - 2 * self.s for g in gs] + [g >= -1 + 2 * self.s for g in gs]
-            objective = cp.Maximize(self.s)
+            self.s = cp.Variable(n, name='margin')
+            cons.append(self.s[1:] == self.s[:-1])
+            s_r = self.maps[3] @ self.s
+            cons += [g <= 1 - 2 * s_r for g in gs] + [g >= -1 + 2 * s_r for g in gs]
+            objective = cp.Maximize(self.s[0])
         elif kind == 'phase1':
             self.slack = [cp.Variable(R, nonneg=True, name=f'excess{k + 1}') for k in range(6)]
             cons += [g <= 1 + e for g, e in zip(gs, self.slack)]
@@ -214,7 +222,7 @@ class LinearisedProblem:
             if kind == 'p1':
                 objective = cp.Maximize(cp.sum(self.f) / n)
             elif kind == 'p2_force':
-                objective = cp.Maximize(self.f)
+                objective = cp.Maximize(self.f[0])
             else:
                 jerk = cp.diff(phidd) / h
                 objective = cp.Minimize(sum(cp.sum_squares(g) for g in gs) / R

@@ -40,7 +40,7 @@ REFINE_ROUNDS = 3
 BAND_MARGIN = 0.005   # rad kept from the edges of the phi band
 # Converged when the LP/QP predicts less relative gain than FLAT: the objectives are flat in
 # phi_ddot (A4 is small), so max |delta phi_ddot| alone may never fall below the tolerance.
-FLAT = 1e-5
+FLAT = 1e-4
 # the same for P2's force distribution, a secondary objective: going on to 1e-4 cost 7 more
 # QPs (Stewart, m = 200) for 0.1 % lower RMS actuator load (measured)
 FLAT_QP = 3e-4
@@ -335,7 +335,7 @@ def iterate(ctx, kind, state, f_fixed=None, trust_start=None):
     opts = ctx.options
     paper = opts.method == 'paper'
     lp = ctx.problem(kind)
-    backend = opts.qp_solver if kind == 'p2_distribution' else opts.lp_solver
+    backend = opts.qp_solver if kind == 'p2_distribution' else opts.lp_backend
     lower, upper = ctx.band
     rho = opts.trust_region if trust_start is None else min(opts.trust_region, trust_start)
     if f_fixed is not None:

@@ -34,7 +34,7 @@ class PlanOptions:
     force_tolerance: float = 0.01    # N, the bisection's bracket
     verify_rate: float = 1000.0      # Hz, the dense verification grid
     max_violation_fraction: float = 0.005
-    lp_solver: str = 'highs'
+    lp_solver: str = None            # default: 'clarabel' (default method), 'highs' (paper)
     qp_solver: str = 'clarabel'
     trust_region: float = math.inf   # rad/s^2, the initial trust radius (default method)
     step_penalty: float = 1e-3       # price of mean |delta phi_ddot| in the LPs, relative
@@ -71,12 +71,22 @@ class PlanOptions:
         need(self.force_rate is None or self.force_rate > 0, 'force_rate', 'must be positive')
         need(self.p2_search in (None, 'direct', 'bisection'), 'p2_search',
              f'must be direct or bisection, got {self.p2_search!r}')
-        need(self.lp_solver in BACKENDS, 'lp_solver', f'must be one of {sorted(BACKENDS)}')
+        need(self.lp_solver is None or self.lp_solver in BACKENDS, 'lp_solver',
+             f'must be one of {sorted(BACKENDS)}')
         need(self.qp_solver in BACKENDS, 'qp_solver', f'must be one of {sorted(BACKENDS)}')
 
     @property
     def scheme(self):
         return 'euler' if self.method == 'paper' else 'cubic'
+
+    @property
+    def lp_backend(self):
+        """The LP solver: interior point (Clarabel) for the default method, where its cost
+        grows linearly in m (HiGHS's simplex grew about m^1.7 on these LPs: 0.07 -> 0.7 s per
+        solve from m = 200 to 800, measured); HiGHS for the paper's method."""
+        if self.lp_solver is not None:
+            return self.lp_solver
+        return 'highs' if self.method == 'paper' else 'clarabel'
 
     @property
     def search(self):
