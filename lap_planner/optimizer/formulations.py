@@ -24,8 +24,8 @@ Kinds:
 ``phase1``          minimise the mean excess ``max(|g| - 1, 0)`` at a fixed ``f`` (diagnosis)
 
 The constant ``f`` of ``p2_force`` and ``s`` of ``margin`` are vectors over the grid chained
-by ``x_{j+1} = x_j``: a scalar would be a dense column in every force row, which made the
-LP's factorisations (simplex and interior point alike) grow faster than linearly in ``m``.
+by ``x_{j+1} = x_j``, so every force row stays local (a scalar is a dense column, a known
+burden for sparse factorisations; for HiGHS's simplex no difference was measured).
 """
 import threading
 
