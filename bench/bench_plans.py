@@ -2,7 +2,8 @@
 both methods, over the grid size; and a peer comparison with a general NLP solver.
 
     .venv/bin/python bench/bench_plans.py [--segments 50,100,200,400,800,1600]
-        [--paper-max 400] [--peer-segments 50] [--problems p1,p2,margin]
+        [--paper-max 400] [--peer-segments 50,200] [--problems p1,p2,margin]
+        [--methods default,paper] [--robots stewart,hexaglide] [--peer-only]
 
 The paper's condensed method is O(m^2) per iteration; it is skipped above ``--paper-max``.
 Run on one core (OMP/OPENBLAS threads 1) for comparable numbers.
@@ -29,21 +30,24 @@ FORCE = {'stewart': 150.0, 'hexaglide': 100.0}
 
 
 def row(robot_name, problem, method, m, robot, contour):
+    """Plan twice: the first plan of a grid size pays cvxpy's compilation of its LP/QPs, the
+    second reuses them (``formulations.POOL``), as a node planning again does."""
     opts = PlanOptions(problem=problem, method=method, segments=m,
                        force=FORCE[robot_name] if problem == 'margin' else None)
-    start = time.perf_counter()
-    res = plan(robot, contour, opts)
-    total = time.perf_counter() - start
+    totals = []
+    for _ in range(2):
+        start = time.perf_counter()
+        res = plan(robot, contour, opts)
+        totals.append(time.perf_counter() - start)
     its = len(res.iterations)
     obj = res.objective
-    # steady-state cost of one iteration: from the end of the first (which includes the
-    # one-off cvxpy compilation) to the end of the last; setup = bounds, initial guess, first
-    # iteration; the rest of the total is the dense verification
-    first = res.iterations[0].seconds if its else total
+    # steady cost of one iteration (repeat plan): from the end of the first iteration to the
+    # end of the last; setup = bounds, initial guess and the first iteration
+    first = res.iterations[0].seconds if its else totals[1]
     steady = ((res.iterations[-1].seconds - first) / (its - 1)) if its > 1 else float('nan')
     return (f'| {robot_name} | {problem} | {method} | {m} | {its} | {1e3 * steady:.0f} | '
-            f'{first:.2f} | {total:.2f} | {"" if obj is None else f"{obj:.4g}"} | '
-            f'{"ok" if res.success else "FAILED"} |'), res
+            f'{first:.2f} | {totals[0]:.2f} | {totals[1]:.2f} | '
+            f'{"" if obj is None else f"{obj:.4g}"} | {"ok" if res.success else "FAILED"} |'), res
 
 
 def peer_p2(robot, contour, m):
@@ -130,19 +134,20 @@ def main():
     ap.add_argument('--segments', default='50,100,200,400,800,1600')
     ap.add_argument('--paper-max', type=int, default=400)
     ap.add_argument('--problems', default='p1,p2,margin')
+    ap.add_argument('--methods', default='default,paper')
     ap.add_argument('--robots', default='stewart,hexaglide')
     ap.add_argument('--peer-segments', default='50,200')
     ap.add_argument('--peer-only', action='store_true')
     args = ap.parse_args()
     contour = load_contour(config_dir() / 'contours' / 'paper_circle.yaml')
     print('| robot | problem | method | m | iterations | ms per iteration (steady) | '
-          'setup + first iteration, s | total s | objective | verified |')
-    print('|---|---|---|---|---|---|---|---|---|---|')
+          'setup + first iteration, s | first plan s | repeat plan s | objective | verified |')
+    print('|---|---|---|---|---|---|---|---|---|---|---|')
     for name in ([] if args.peer_only else args.robots.split(',')):
         robot = load_robot(config_dir() / f'{name}.yaml')
         for problem in args.problems.split(','):
             for m in map(int, args.segments.split(',')):
-                for method in ('default', 'paper'):
+                for method in args.methods.split(','):
                     if method == 'paper' and m > args.paper_max:
                         continue
                     print(row(name, problem, method, m, robot, contour)[0], flush=True)

@@ -2,6 +2,7 @@
 import os
 import sys
 import time
+import warnings
 from dataclasses import dataclass
 
 import cvxpy as cp
@@ -117,6 +118,14 @@ class SolveResult:
         return self.status in OK
 
 
+def _options(problem, backend):
+    """The backend's solve options; a QP on 'highs' goes to cvxpy's own HiGHS interface (the
+    basis warm start is for LPs)."""
+    if backend == 'highs' and not problem.objective.args[0].is_affine():
+        return dict(solver=cp.HIGHS, **_CANON)
+    return BACKENDS[backend]
+
+
 def solve(problem, backend):
     """Solve a (parametrised, already built) cvxpy problem; never raises on solver failure."""
     if backend not in BACKENDS:
@@ -125,7 +134,10 @@ def solve(problem, backend):
     status = ''
     for attempt in (backend, FALLBACK[backend]):
         try:
-            problem.solve(**BACKENDS[attempt])
+            with warnings.catch_warnings():
+                # 'optimal_inaccurate' is a status we handle (every plan is verified exactly)
+                warnings.filterwarnings('ignore', message='Solution may be inaccurate')
+                problem.solve(**_options(problem, attempt))
             status = problem.status
             break
         except (cp.error.SolverError, ValueError) as exc:
