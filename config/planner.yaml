@@ -14,3 +14,4 @@ lap_planner:
     output_rate: 100.0
     bag_dir: bags
     record: true
+    warm_up: true

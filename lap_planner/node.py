@@ -73,6 +73,8 @@ PARAMETERS = {
     'output_rate': (100.0, _float('Rate of the published trajectory points, Hz.', 1.0, 1e4)),
     'bag_dir': ('bags', _text('Directory of the session recordings (created if missing).')),
     'record': (True, _text('Record every planning session to MCAP.')),
+    'warm_up': (True, _text('At start-up, plan once with the initial configuration and '
+                            'publish nothing, so the first ~/plan finds its LP/QPs compiled.')),
 }
 
 
@@ -113,6 +115,26 @@ class PlannerNode(Node):
                         'status', 'contour', 'request')}
         self._status('ready', OK, f'robot {self.robot.config.name} loaded',
                      {'robot': self.robot.config.name})
+        self._stop_warm_up = threading.Event()
+        if p['warm_up']:
+            threading.Thread(target=self._warm_up, args=(p,), daemon=True,
+                             name='lap_planner_warm_up').start()
+
+    def _warm_up(self, p):
+        """Plan once with the start-up robot, contour and options, publishing and recording
+        nothing: cvxpy compiles that grid size's LP/QPs (0.3-0.5 s at m = 200) and keeps
+        them (``formulations.POOL``) for the first ~/plan. A ~/plan arriving meanwhile runs
+        at once (it builds its own problems)."""
+        try:
+            result = plan(self.robot, self.contour, self._options(p),
+                          cancel=self._stop_warm_up.is_set)
+            self.get_logger().info(f'warm-up plan done in {result.solve_time_s:.2f} s')
+        except Exception as exc:    # noqa: BLE001 - a failed warm-up costs only speed
+            self.get_logger().info(f'warm-up plan skipped: {exc}')
+
+    def destroy_node(self):
+        self._stop_warm_up.set()
+        return super().destroy_node()
 
     # -- parameters ----------------------------------------------------------------------
     def _params(self, overrides=None):

@@ -148,3 +148,15 @@ def test_the_same_request_gives_the_same_plan_whatever_was_planned_before(robots
     again = plan(robots['stewart'], circle, opts)
     assert first.success and again.success
     assert np.array_equal(first.phi, again.phi) and first.f_const == again.f_const
+
+
+def test_a_plan_leaves_its_compiled_problems_for_the_next_plan_of_that_size(robots, circle):
+    from lap_planner.optimizer.formulations import POOL
+    plan(robots['hexaglide'], circle, PlanOptions(problem='p2', segments=30))
+    kinds = {key[3] for key, _ in POOL._idle if key[0] == 31}
+    assert {'p2_force', 'p2_distribution'} <= kinds
+    problem = POOL.acquire(31, circle.duration / 30, 'cubic', 'p2_force', condensed=False,
+                           trust_region=True, step_penalty=True, force_rate=None,
+                           midpoints=True, closed=True, extra=None)
+    assert problem.problem._cache.param_prog is not None    # compiled, not rebuilt
+    POOL.release(problem)
