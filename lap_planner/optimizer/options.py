@@ -81,9 +81,9 @@ class PlanOptions:
 
     @property
     def lp_backend(self):
-        """The LP solver: interior point (Clarabel) for the default method, where its cost
-        grows linearly in m (HiGHS's simplex grew about m^1.7 on these LPs: 0.07 -> 0.7 s per
-        solve from m = 200 to 800, measured); HiGHS for the paper's method."""
+        """The LP solver: interior point (Clarabel) for the default method, whose cost per
+        solve grew like m^1.1-1.3 on these LPs (HiGHS's simplex like m^1.5: 0.09 -> 0.67 s
+        from m = 200 to 800, measured); HiGHS for the paper's method."""
         if self.lp_solver is not None:
             return self.lp_solver
         return 'highs' if self.method == 'paper' else 'clarabel'
