@@ -201,7 +201,11 @@ class LinearisedProblem:
                  + cp.multiply(col['D'][k], rp) + col['K'][k])
             if f_r is not None:
                 g = g + cp.multiply(col['E'][k], f_r)
-            gs.append(g)
+            # g as a variable: the parametrised expression is compiled once, not once per
+            # bound, and the bounds and the QP's squares act on a plain variable
+            gv = cp.Variable(R, name=f'g{k + 1}')
+            cons.append(gv == g)
+            gs.append(gv)
             if force_rate:
                 taus.append((cp.multiply(col['Bt'][k], ra) + cp.multiply(col['Ct'][k], rv)
                              + cp.multiply(col['Dt'][k], rp) + col['Kt'][k])[:n])
