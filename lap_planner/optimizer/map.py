@@ -16,7 +16,7 @@ P1/P2 force onto the largest one its trajectory allows exactly, so accepted iter
 feasible.
 """
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -94,6 +94,14 @@ class Exact:
     f_max: np.ndarray       # pointwise maximum cutting force, N (-inf: infeasible at f = 0)
     violation: np.ndarray   # (N, 6) normalised excess over the bounds
     R: np.ndarray
+    tau0: np.ndarray        # tau at f = 0; tau = tau0 + a1 f (Eq. 25: affine in f)
+    a1: np.ndarray
+
+    def with_force(self, f):
+        """The same trajectory evaluated with another cutting force ``f`` (N,)."""
+        tau = self.tau0 + self.a1 * np.asarray(f)[:, None]
+        viol = bound_excess(tau, self.lower, self.upper) / (self.upper - self.lower)
+        return replace(self, tau=tau, violation=viol)
 
 
 @dataclass
@@ -259,7 +267,7 @@ class _Context:
         viol = bound_excess(tau, lower, upper) / (upper - lower)
         return Exact(tau=tau, q=motion.q, q_dot=motion.q_dot, lower=lower, upper=upper,
                      f_max=pointwise_max_force(tau0, a1, lower, upper), violation=viol,
-                     R=motion.R)
+                     R=motion.R, tau0=tau0, a1=a1)
 
     def merit(self, kind, s, project=True):
         """Score ``s`` exactly; with ``project``, P1/P2's force is first replaced by the
@@ -277,7 +285,7 @@ class _Context:
                 np.minimum.at(fmax, self.sub_seg + 1, sub_max)
             f = fmax if kind == 'p1' else np.full(self.n, fmax.min())
             s = State(s.phi, s.phi_dot, s.phi_ddot, f)
-            ex = self.exact(s)
+            ex = ex.with_force(self.collocation(s)[3])
             value = float(np.mean(f)) if kind == 'p1' else float(f[0])
             return s, value - _penalty(ex), value, ex
         cfg = self.robot.config
@@ -672,7 +680,6 @@ def energy_closure(robot, contour, options, segments=(25, 50, 100, 200)):
     (the paper's Fig. 15). Returns ``[(m, grid_total_J, dense_total_J), ...]``: the first
     from the grid values (the paper's measure), the second from the interpolated trajectory
     at the verification rate (what the controllers execute)."""
-    from dataclasses import replace
     out = []
     for m in segments:
         res = plan(robot, contour, replace(options, segments=int(m)))
