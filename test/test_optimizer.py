@@ -160,3 +160,13 @@ def test_a_plan_leaves_its_compiled_problems_for_the_next_plan_of_that_size(robo
                            midpoints=True, closed=True, extra=None)
     assert problem.problem._cache.param_prog is not None    # compiled, not rebuilt
     POOL.release(problem)
+
+
+@pytest.mark.parametrize('field,value', [
+    ('step_penalty', -1e-3), ('step_penalty', float('nan')), ('lp_solver', 'gurobi'),
+    ('qp_solver', None), ('segments', 3), ('trust_region', 0.0)])
+def test_bad_options_are_refused_naming_the_field(field, value):
+    from lap_planner.errors import ConfigError
+    with pytest.raises(ConfigError) as err:
+        PlanOptions(**{field: value})
+    assert field in str(err.value)
