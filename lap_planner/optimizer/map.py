@@ -13,7 +13,9 @@ LP/QP's prediction; poor steps are rejected and the move limit (trust region) on
 Algorithms 1-2; the paper's method is kept otherwise as published (Euler, condensed, frozen
 speed bounds, the LP's own force), while the default method also projects a candidate's
 P1/P2 force onto the largest one its trajectory allows exactly, so accepted iterates are
-feasible.
+feasible, prices the LP step (``PlanOptions.step_penalty``: an L1 proximal term, so a
+one-number objective does not move every point to the trust-region edge) and backtracks once
+along a rejected step before it shrinks the radius.
 """
 import time
 from dataclasses import dataclass, field, replace
