@@ -291,8 +291,7 @@ class LinearisedProblem:
         prediction of the stage objective."""
         value = self.problem.value
         if 'step_weight' in self.params:
-            pen = float(self.params['step_weight'].value * np.mean(np.abs(
-                self.phi_ddot.value - self.params['phi_ddot_ref'].value)))
+            pen = float(self.params['step_weight'].value * np.mean(self.move.value))
             value = value + pen if isinstance(self.problem.objective, cp.Maximize) else value - pen
         return value
 
