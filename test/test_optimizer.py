@@ -170,3 +170,26 @@ def test_bad_options_are_refused_naming_the_field(field, value):
     with pytest.raises(ConfigError) as err:
         PlanOptions(**{field: value})
     assert field in str(err.value)
+
+
+def test_p2_force_distribution_stage_improves_the_distribution(plans):
+    """The QP stage moves the plan (its merit is the QP's own objective, jerk term included;
+    without it every step had looked worse than predicted and the stage did nothing)."""
+    for name in ('stewart', 'hexaglide'):
+        stage = [it for it in plans(name, 'p2').iterations if it.stage == 'p2_distribution']
+        accepted = [it.objective for it in stage if it.accepted]
+        assert accepted, name
+        assert accepted[-1] < accepted[0] or len(accepted) == 1
+        assert all(b <= a + 1e-12 for a, b in zip(accepted, accepted[1:]))
+
+
+def test_step_penalty_leaves_p2_force_where_the_unpenalised_iteration_ends(plans):
+    """The L1 step penalty speeds the LPs up without moving the optimum: P2's force with and
+    without it agree within 0.1 N (both backed off 1e-4 before the QP stage)."""
+    penalised = plans('stewart', 'p2', segments=50)
+    plain = plans('stewart', 'p2', segments=50, step_penalty=0.0)
+    assert penalised.success and plain.success
+    assert penalised.f_const == pytest.approx(plain.f_const, abs=0.1)
+    lp_its = [len([it for it in r.iterations if it.stage == 'p2_force'])
+              for r in (penalised, plain)]
+    assert lp_its[0] <= lp_its[1]
