@@ -6,7 +6,9 @@ both methods, over the grid size; and a peer comparison with a general NLP solve
         [--methods default,paper] [--robots stewart,hexaglide] [--peer-only]
 
 The paper's condensed method is O(m^2) per iteration; it is skipped above ``--paper-max``.
-Run on one core (OMP/OPENBLAS threads 1) for comparable numbers.
+Run on one core for comparable numbers (``taskset -c 1``; OMP/OPENBLAS threads are set to
+1 here) and on an otherwise idle machine: two CPU-bound jobs on this project's 2-core VM
+slowed each other by 10-30 %.
 """
 import argparse
 import os
