@@ -138,26 +138,27 @@ class Linearisation:
 def linearise(robot, samples, phi, phi_dot, phi_ddot, f):
     """Linearise Eq. 25 about ``(phi, phi_dot, phi_ddot, f)`` on the grid (Eq. 32).
 
-    ``B = A4``, ``C = 2 A3 phi_dot + A2``, ``E = A1`` come exactly from five evaluations of
-    Eq. 16 (``tau`` is affine in ``phi_ddot`` and ``f``, quadratic in ``phi_dot``); ``D`` by
-    complex step; ``K`` makes the model exact at the iterate.
+    ``B = A4``, ``C = 2 A3 phi_dot + A2`` come exactly from four evaluations of Eq. 16
+    (``tau`` is affine in ``phi_ddot``, quadratic in ``phi_dot``), ``E = A1`` from the pose
+    alone (:func:`cutting_force_coefficient`); ``D`` by complex step; ``K`` makes the model
+    exact at the iterate.
     """
     n = len(samples)
     phi, phi_dot, phi_ddot, f = (np.broadcast_to(np.asarray(x, dtype=float), (n,))
                                  for x in (phi, phi_dot, phi_ddot, f))
-    batch_pd = np.concatenate([phi_dot, phi_dot + 1, phi_dot - 1, phi_dot, phi_dot])
-    batch_pdd = np.concatenate([phi_ddot, phi_ddot, phi_ddot, phi_ddot + 1, phi_ddot])
-    batch_f = np.concatenate([f, f, f, f, f + 1])
-    tiled = _tile(samples, 5)
-    motion = robot.motion(tiled, np.tile(phi, 5), batch_pd, batch_pdd)
-    tau, tp, tm, ta, tf = actuator_forces(robot, tiled, None, None, None, batch_f,
-                                          motion=motion).reshape(5, n, 6)
-    B, C, E = ta - tau, (tp - tm) / 2.0, tf - tau
+    batch_pd = np.concatenate([phi_dot, phi_dot + 1, phi_dot - 1, phi_dot])
+    batch_pdd = np.concatenate([phi_ddot, phi_ddot, phi_ddot, phi_ddot + 1])
+    tiled = _tile(samples, 4)
+    motion = robot.motion(tiled, np.tile(phi, 4), batch_pd, batch_pdd)
+    tau, tp, tm, ta = actuator_forces(robot, tiled, None, None, None, np.tile(f, 4),
+                                      motion=motion).reshape(4, n, 6)
+    B, C = ta - tau, (tp - tm) / 2.0
+    E = cutting_force_coefficient(robot, samples, motion.R[:n])
     cs = robot.motion(samples, phi + 1j * COMPLEX_STEP, phi_dot.astype(complex),
                       phi_ddot.astype(complex))
     D = actuator_forces(robot, samples, None, None, None, f, motion=cs).imag / COMPLEX_STEP
     K = tau - B * phi_ddot[:, None] - C * phi_dot[:, None] - D * phi[:, None] - E * f[:, None]
-    qd = motion.q_dot.reshape(5, n, 6)
+    qd = motion.q_dot.reshape(4, n, 6)
     return Linearisation(tau=tau, B=B, C=C, D=D, E=E, K=K, q=motion.q[:n], q_dot=qd[0],
                          q_dot_dphi=cs.q_dot.imag / COMPLEX_STEP,
                          q_dot_dphi_dot=(qd[1] - qd[2]) / 2.0)
