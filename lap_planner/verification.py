@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .constraints.actuator_forces import bound_excess, force_bounds
+from .constraints.actuator_forces import bound_excess, force_bounds, normalised_excess
 from .constraints.phi_bounds import kinematically_feasible
 from .dynamics import actuator_forces
 
@@ -54,8 +54,8 @@ class Verification:
         return ''
 
 
-def force_violation(config, t, tau, q_dot):
-    lower, upper = force_bounds(config, q_dot)
+def force_violation(t, tau, lower, upper):
+    """The worst excess of ``tau`` over its bounds (all ``(N, 6)``) at times ``t``."""
     excess = bound_excess(tau, lower, upper)
     frac = excess / (upper - lower)
     j, k = np.unravel_index(int(np.argmax(frac)), frac.shape)
@@ -85,8 +85,7 @@ class DenseEvaluation:
 
     def excess_fraction(self):
         """(N,) worst force-bound excess over the actuator's range, per instant."""
-        return (bound_excess(self.tau, self.lower, self.upper)
-                / (self.upper - self.lower)).max(axis=1)
+        return normalised_excess(self.tau, self.lower, self.upper).max(axis=1)
 
 
 def evaluate_dense(robot, contour, t, phi, phi_dot, phi_ddot, f):
@@ -109,8 +108,8 @@ def verify(robot, dense, grid_t, grid_tau, grid_q_dot, max_fraction=0.005):
         message = (f'the {why[i]} limit fails at t = {dense.t[i]:.4f} s (phi = '
                    f'{dense.phi[i]:.4f} rad) between grid points')
     rate = (len(dense.t) - 1) / (dense.t[-1] - dense.t[0])
-    return Verification(grid=force_violation(robot.config, grid_t, grid_tau, grid_q_dot),
-                        dense=force_violation(robot.config, dense.t, dense.tau,
-                                              dense.motion.q_dot),
+    return Verification(grid=force_violation(grid_t, grid_tau,
+                                             *force_bounds(robot.config, grid_q_dot)),
+                        dense=force_violation(dense.t, dense.tau, dense.lower, dense.upper),
                         dense_rate=float(rate), kinematics_ok=bool(np.all(ok)),
                         kinematics_error=message, max_fraction=max_fraction)

@@ -32,6 +32,11 @@ def bound_excess(tau, lower, upper):
     return np.maximum(np.maximum(tau - upper, lower - tau), 0.0)
 
 
+def normalised_excess(tau, lower, upper):
+    """:func:`bound_excess` over the bound range, ``(N, 6)``: 0 inside, 0.01 = 1 % outside."""
+    return bound_excess(tau, lower, upper) / (upper - lower)
+
+
 def normalised_margin(tau, lower, upper):
     """Distance to the nearer bound over the bound range, ``(N, 6)``: 0.5 at mid, < 0 outside."""
     return np.minimum(tau - lower, upper - tau) / (upper - lower)

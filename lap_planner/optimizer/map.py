@@ -22,7 +22,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ..constraints.actuator_forces import (bound_excess, force_bounds, normalised_margin,
+from ..constraints.actuator_forces import (force_bounds, normalised_excess, normalised_margin,
                                            pointwise_max_force)
 from ..constraints.phi_bounds import check_workspace, phi_bounds
 from ..dynamics import (actuator_forces, cutting_force_coefficient, cutting_wrench, linearise,
@@ -102,7 +102,7 @@ class Exact:
     def with_force(self, f):
         """The same trajectory evaluated with another cutting force ``f`` (N,)."""
         tau = self.tau0 + self.a1 * np.asarray(f)[:, None]
-        viol = bound_excess(tau, self.lower, self.upper) / (self.upper - self.lower)
+        viol = normalised_excess(tau, self.lower, self.upper)
         return replace(self, tau=tau, violation=viol)
 
 
@@ -266,7 +266,7 @@ class _Context:
         a1 = cutting_force_coefficient(robot, samples, motion.R)
         lower, upper = force_bounds(robot.config, motion.q_dot)
         tau = tau0 + a1 * f[:, None]
-        viol = bound_excess(tau, lower, upper) / (upper - lower)
+        viol = normalised_excess(tau, lower, upper)
         return Exact(tau=tau, q=motion.q, q_dot=motion.q_dot, lower=lower, upper=upper,
                      f_max=pointwise_max_force(tau0, a1, lower, upper), violation=viol,
                      R=motion.R, tau0=tau0, a1=a1)
