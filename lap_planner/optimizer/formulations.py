@@ -33,8 +33,12 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
+from . import canonicalisation
 from .discretisation import difference_matrices, recursion_constraints
 
+canonicalisation.install()
+
+ACTUATORS = 6
 KINDS = ('p1', 'p2_force', 'p2_distribution', 'margin', 'phase1')
 # weight of the squared jerk (rad/s^3)^2 s in P2's force-distribution QP: the QP objective is
 # flat in phi_ddot (A4 is small); this tie-breaker picks the smooth trajectory among the
@@ -75,6 +79,17 @@ def collocation_maps(n, h, midpoints, p1, extra=None):
     mf = [left, right] if p1 else [left + sp.diags(frac) @ (right - left)]
     return (stack(grid[0], sub_p), stack(grid[1], sub_v), stack(grid[2], sub_a),
             sp.vstack([eye] + mf, format='csr'))
+
+
+def _tile(M):
+    """``M`` once per actuator, stacked: rows actuator-major like the coefficient Parameters."""
+    return sp.vstack([M] * ACTUATORS, format='csr')
+
+
+def _grid_differences(n, R):
+    """``(6 (n - 1), 6 R)``: differences between consecutive grid rows of every actuator."""
+    diff = sp.diags([-np.ones(n - 1), np.ones(n - 1)], [0, 1], shape=(n - 1, R))
+    return sp.block_diag([diff] * ACTUATORS, format='csr')
 
 
 def subpoints(n, extra=None):
@@ -141,11 +156,11 @@ class LinearisedProblem:
         R = self.rows = self.maps[0].shape[0]
         self.points = points = n + len(subpoints(n, extra)[0]) if midpoints else n
         self.row_points = np.concatenate([np.arange(points), np.arange(n, points)])[:R]
-        # one vector Parameter per actuator and coefficient: cvxpy compiles
-        # multiply(vector parameter, variable) quickly; sliced matrix parameters it does not
+        # one stacked Parameter per coefficient, actuator-major (row k R + r is actuator k at
+        # row r): four parametrised products for all six actuators, so cvxpy compiles the
+        # force rows once (one Parameter per actuator took 24 products, twice the compile)
         names = ('B', 'C', 'D', 'E', 'K') + (('Bt', 'Ct', 'Dt', 'Kt') if force_rate else ())
-        self.columns = {name: [cp.Parameter(R, name=f'{name}{k + 1}') for k in range(6)]
-                        for name in names}
+        self.columns = {name: cp.Parameter(ACTUATORS * R, name=name) for name in names}
         p = self.params = {'phi_lower': cp.Parameter(points, name='phi_lower'),
                            'phi_upper': cp.Parameter(points, name='phi_upper'),
                            'phi0': cp.Parameter(name='phi0')}
@@ -175,64 +190,47 @@ class LinearisedProblem:
             self.move = cp.Variable(n, nonneg=True, name='move')
             cons += [phidd - p['phi_ddot_ref'] <= self.move,
                      p['phi_ddot_ref'] - phidd <= self.move, self.move <= p['rho']]
-        if midpoints:
-            z = cp.hstack([phi, phid, phidd])
-            # the rows as expressions, not variables: a smaller LP/QP (about 20 % faster)
-            rp, rv, ra = self.maps[0] @ z, self.maps[1] @ z, self.maps[2] @ z
-        else:
-            rp, rv, ra = phi, phid, phidd
-        cons += [rp[:points] >= p['phi_lower'], rp[:points] <= p['phi_upper']]
+        z = cp.hstack([phi, phid, phidd])
+        # the rows as expressions of the grid values, not variables: a smaller LP/QP
+        Mp, Mv, Ma, Mf = self.maps
+        cons += [Mp[:points] @ z >= p['phi_lower'], Mp[:points] @ z <= p['phi_upper']]
         self.f = None
-        f_r = None
-        if kind == 'p1':
+        if kind in ('p1', 'p2_force'):
             self.f = cp.Variable(n, nonneg=True, name='f')
-            if midpoints:
-                f_r = self.maps[3] @ self.f
-            else:
-                f_r = self.f
-        elif kind == 'p2_force':
-            self.f = cp.Variable(n, nonneg=True, name='f')
+        if kind == 'p2_force':
             cons.append(self.f[1:] == self.f[:-1])
-            f_r = self.maps[3] @ self.f
         col = self.columns
-        gs, taus = [], []
-        for k in range(6):
-            g = (cp.multiply(col['B'][k], ra) + cp.multiply(col['C'][k], rv)
-                 + cp.multiply(col['D'][k], rp) + col['K'][k])
-            if f_r is not None:
-                g = g + cp.multiply(col['E'][k], f_r)
-            # g as a variable: the parametrised expression is compiled once, not once per
-            # bound, and the bounds and the QP's squares act on a plain variable
-            gv = cp.Variable(R, name=f'g{k + 1}')
-            cons.append(gv == g)
-            gs.append(gv)
-            if force_rate:
-                taus.append((cp.multiply(col['Bt'][k], ra) + cp.multiply(col['Ct'][k], rv)
-                             + cp.multiply(col['Dt'][k], rp) + col['Kt'][k])[:n])
+        # g for all actuators, (6 R,): the normalised forces of Eq. 38 at every row
+        g = (cp.multiply(col['B'], _tile(Ma) @ z) + cp.multiply(col['C'], _tile(Mv) @ z)
+             + cp.multiply(col['D'], _tile(Mp) @ z) + col['K'])
+        if self.f is not None:
+            g = g + cp.multiply(col['E'], _tile(Mf) @ self.f)
         self.s = None
         if kind == 'margin':
             self.s = cp.Variable(n, name='margin')
             cons.append(self.s[1:] == self.s[:-1])
-            s_r = self.maps[3] @ self.s
-            cons += [g <= 1 - 2 * s_r for g in gs] + [g >= -1 + 2 * s_r for g in gs]
+            s_r = _tile(Mf) @ self.s
+            cons += [g <= 1 - 2 * s_r, g >= -1 + 2 * s_r]
             objective = cp.Maximize(self.s[0])
         elif kind == 'phase1':
-            self.slack = [cp.Variable(R, nonneg=True, name=f'excess{k + 1}') for k in range(6)]
-            cons += [g <= 1 + e for g, e in zip(gs, self.slack)]
-            cons += [g >= -1 - e for g, e in zip(gs, self.slack)]
-            objective = cp.Minimize(sum(cp.sum(e) for e in self.slack) / R)
+            self.slack = cp.Variable(ACTUATORS * R, nonneg=True, name='excess')
+            cons += [g <= 1 + self.slack, g >= -1 - self.slack]
+            objective = cp.Minimize(cp.sum(self.slack) / R)
+        elif kind == 'p2_distribution':
+            # g as a variable: the QP's squares act on a plain variable (a diagonal P)
+            gv = cp.Variable(ACTUATORS * R, name='g')
+            cons += [gv == g, gv <= 1, gv >= -1]
+            jerk = cp.diff(phidd) / h
+            objective = cp.Minimize(cp.sum_squares(gv) / R
+                                    + SMOOTHING * h * cp.sum_squares(jerk))
         else:
-            cons += [g <= 1 for g in gs] + [g >= -1 for g in gs]
-            if kind == 'p1':
-                objective = cp.Maximize(cp.sum(self.f) / n)
-            elif kind == 'p2_force':
-                objective = cp.Maximize(self.f[0])
-            else:
-                jerk = cp.diff(phidd) / h
-                objective = cp.Minimize(sum(cp.sum_squares(g) for g in gs) / R
-                                        + SMOOTHING * h * cp.sum_squares(jerk))
+            cons += [g <= 1, g >= -1]
+            objective = cp.Maximize(cp.sum(self.f) / n if kind == 'p1' else self.f[0])
         if force_rate:
-            cons += [cp.abs(tau[1:] - tau[:-1]) <= force_rate * h for tau in taus]
+            tau = (cp.multiply(col['Bt'], _tile(Ma) @ z) + cp.multiply(col['Ct'], _tile(Mv) @ z)
+                   + cp.multiply(col['Dt'], _tile(Mp) @ z) + col['Kt'])
+            rate = _grid_differences(n, R) @ tau
+            cons += [rate <= force_rate * h, rate >= -force_rate * h]
         if trust_region and step_penalty:
             # mean |delta phi_ddot| at the price step_weight (objective units per rad/s^2)
             p['step_weight'] = cp.Parameter(nonneg=True, name='step_weight', value=0.0)
@@ -274,8 +272,7 @@ class LinearisedProblem:
         if 'Bt' in self.columns:
             data.update(Bt=lin.B, Ct=lin.C, Dt=lin.D, Kt=K)
         for name, value in data.items():
-            for k, param in enumerate(self.columns[name]):
-                param.value = value[:, k]
+            self.columns[name].value = value.T.ravel()
         p = self.params
         p['phi_lower'].value = lower
         p['phi_upper'].value = upper
