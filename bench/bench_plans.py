@@ -159,7 +159,7 @@ def main():
     print('|---|---|---|---|---|---|---|---|---|')
     for name in args.robots.split(','):
         robot = load_robot(config_dir() / f'{name}.yaml')
-        for m in map(int, args.peer_segments.split(',')):
+        for m in (int(x) for x in args.peer_segments.split(",") if x):
             peer_row(name, robot, contour, m)
 
 
