@@ -299,6 +299,9 @@ class PlannerNode(Node):
             'step': it.step, 'max_violation_N': it.max_violation_N, 'accepted': it.accepted})
 
 
+SPIN_SLICE = 0.25    # s
+
+
 def main(args=None):
     rclpy.init(args=args)
     node = None
@@ -310,7 +313,11 @@ def main(args=None):
             return 2
         executor = MultiThreadedExecutor(num_threads=4)
         executor.add_node(node)
-        executor.spin()
+        # spin in slices: a SIGTERM that shuts the context down while the warm-up plan runs
+        # was seen to leave spin() waiting for ever (the wake-up was lost; 1 start in ~7 in
+        # a sweep of signal times); each slice re-checks the context
+        while rclpy.ok(context=node.context):
+            executor.spin_once(timeout_sec=SPIN_SLICE)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
