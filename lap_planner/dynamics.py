@@ -24,9 +24,8 @@ def effective_wrench(body):
     m = np.asarray(body.mass)
     m = m[..., None] if m.ndim else m
     force = -m * (body.acceleration - GRAVITY)
-    I_omega = np.einsum('...ij,...j->...i', body.inertia, body.omega)
-    moment = -(np.einsum('...ij,...j->...i', body.inertia, body.alpha)
-               + np.cross(body.omega, I_omega))
+    moment = -(body.inertia_times(body.alpha)
+               + np.cross(body.omega, body.inertia_times(body.omega)))
     return np.concatenate([force, moment], axis=-1)
 
 
@@ -47,7 +46,7 @@ def generalised_force(motion, wrench):
     """``F_p + J_s^T F_s + sum_k J_k^T F_k + F_f``: all effective forces on ``dX``, ``(N, 6)``."""
     total = wrench.astype(np.result_type(wrench, motion.R))
     for body in motion.bodies:
-        contrib = np.einsum('...ji,...j->...i', body.jacobian, effective_wrench(body))
+        contrib = body.generalised(effective_wrench(body))
         total = total + (contrib.sum(axis=1) if contrib.ndim == 3 else contrib)
     return total
 
@@ -172,7 +171,7 @@ def energy(robot, motion):
     total = 0.0
     for body in motion.bodies:
         m = np.asarray(body.mass)
-        I_omega = np.einsum('...ij,...j->...i', body.inertia, body.omega)
+        I_omega = body.inertia_times(body.omega)
         e = 0.5 * m * dot(body.velocity, body.velocity) + 0.5 * dot(body.omega, I_omega)
         e = e - m * dot(GRAVITY, body.position)
         total = total + (e.sum(axis=1) if e.ndim == 2 else e)

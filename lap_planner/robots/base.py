@@ -15,7 +15,15 @@ from ..geometry import axis_angle, dot, rot_z, skew, vee_log
 
 @dataclass
 class BodyMotion:
-    """One rigid body (or one per leg) along the grid: leading axes ``(N,)`` or ``(N, 6)``."""
+    """One rigid body (or one per leg) along the grid: leading axes ``(N,)`` or ``(N, 6)``.
+
+    The body's Jacobian ``J_b`` (``d[c; theta] = J_b dX``) is kept either whole
+    (``jacobian_matrix``, platform and spindle) or, for the links, as its factors
+    ``link_maps = (T, W, s)`` with ``J_b = [T; W] G(s)``, ``G(s) = [I, -[s]x]`` (the joint's
+    displacement): :meth:`generalised` then needs no 6x6 product per link and point. Likewise
+    an axisymmetric link's inertia is kept as ``axial = (I_t, I_a, l)``
+    (:meth:`inertia_times`).
+    """
 
     name: str
     mass: np.ndarray          # broadcastable to the leading axes
@@ -24,8 +32,46 @@ class BodyMotion:
     acceleration: np.ndarray  # (..., 3)
     omega: np.ndarray         # (..., 3) angular velocity
     alpha: np.ndarray         # (..., 3) angular acceleration
-    inertia: np.ndarray       # (..., 3, 3) about the mass centre, fixed frame
-    jacobian: np.ndarray      # (..., 6, 6) d[c; theta] = J dX
+    inertia_matrix: np.ndarray = None    # (..., 3, 3) about the mass centre, fixed frame
+    jacobian_matrix: np.ndarray = None   # (..., 6, 6)
+    link_maps: tuple = None              # (T (..., 3, 3), W (..., 3, 3), s (..., 3))
+    axial: tuple = None                  # (I_t (6, 1), I_a (6, 1), axis l (..., 6, 3))
+
+    @property
+    def inertia(self):
+        """Inertia about the mass centre in the fixed frame (..., 3, 3)."""
+        if self.axial is None:
+            return self.inertia_matrix
+        transverse, axial, axis = self.axial
+        ll = axis[..., :, None] * axis[..., None, :]
+        return transverse[..., None] * (np.eye(3) - ll) + axial[..., None] * ll
+
+    def inertia_times(self, v):
+        """``I v`` (..., 3); for an axisymmetric link ``I_t v + (I_a - I_t)(l . v) l``."""
+        if self.axial is None:
+            return np.einsum('...ij,...j->...i', self.inertia_matrix, v)
+        transverse, axial, axis = self.axial
+        return transverse * v + (axial - transverse) * dot(axis, v)[..., None] * axis
+
+    @property
+    def jacobian(self):
+        """``J_b`` (..., 6, 6)."""
+        if self.link_maps is None:
+            return self.jacobian_matrix
+        T, W, s = self.link_maps
+        return np.concatenate([T, W], axis=-2) @ lift(s)
+
+    def generalised(self, wrench):
+        """``J_b^T F_b`` (..., 6): a wrench on the body as a generalised force on ``dX``.
+
+        For a link ``J_b^T F = [y; s x y]`` with ``y = T^T f + W^T n``.
+        """
+        if self.link_maps is None:
+            return np.einsum('...ji,...j->...i', self.jacobian_matrix, wrench)
+        T, W, s = self.link_maps
+        y = (np.einsum('...ji,...j->...i', T, wrench[..., :3])
+             + np.einsum('...ji,...j->...i', W, wrench[..., 3:]))
+        return np.concatenate([y, np.cross(s, y)], axis=-1)
 
 
 @dataclass
@@ -72,18 +118,18 @@ def lift(arms):
     return np.concatenate([eye, -skew(arms)], axis=-1)
 
 
-def leg_body(name, mass, pos, vel, acc, omega, alpha, inertia, translation, rotation, arms):
-    """A per-leg body whose Jacobian is ``[T; W] G_i`` with ``T, W`` acting on ``dp_i``."""
-    jac = np.concatenate([translation, rotation], axis=-2) @ lift(arms)
-    return BodyMotion(name, mass, pos, vel, acc, omega, alpha, inertia, jac)
-
-
-def axial_inertia(moments, direction):
-    """World inertia of axisymmetric links: ``I_t (E - l l^T) + I_a l l^T``, (..., 6, 3, 3)."""
-    transverse = moments[:, 0, 0][:, None, None]
-    axial = moments[:, 2, 2][:, None, None]
-    ll = direction[..., :, None] * direction[..., None, :]
-    return transverse * (np.eye(3) - ll) + axial * ll
+def leg_body(name, mass, pos, vel, acc, omega, alpha, translation, rotation, arms,
+             moments=None, direction=None):
+    """A per-leg body whose Jacobian is ``[T; W] G_i`` with ``T, W`` acting on ``dp_i``;
+    axisymmetric about ``direction`` with principal ``moments`` (6, 3, 3), or, without them,
+    a point mass (the Hexaglide's slider translates)."""
+    T, W = (np.broadcast_to(x, np.shape(arms) + (3,)) for x in (translation, rotation))
+    if moments is None:
+        return BodyMotion(name, mass, pos, vel, acc, omega, alpha,
+                          inertia_matrix=np.zeros(np.shape(arms) + (3,)), link_maps=(T, W, arms))
+    axial = (moments[:, 0, 0][:, None], moments[:, 2, 2][:, None], direction)
+    return BodyMotion(name, mass, pos, vel, acc, omega, alpha, link_maps=(T, W, arms),
+                      axial=axial)
 
 
 class Robot:
@@ -160,7 +206,8 @@ class Robot:
         eye6 = np.broadcast_to(np.eye(6), (n, 6, 6))
         platform = BodyMotion('platform', np.asarray(cfg.platform.mass), samples.P,
                               samples.P_dot, samples.P_ddot, omega, alpha,
-                              R @ cfg.platform.inertia @ np.swapaxes(R, -1, -2), eye6)
+                              inertia_matrix=R @ cfg.platform.inertia @ np.swapaxes(R, -1, -2),
+                              jacobian_matrix=eye6)
         rho_w = float(cfg.spindle.offset) * w
         spin = cfg.spindle_speed
         js = np.zeros((n, 6, 6), dtype=rho_w.dtype)
@@ -172,7 +219,7 @@ class Robot:
             samples.P_dot + np.cross(omega, rho_w),
             samples.P_ddot + np.cross(alpha, rho_w) + np.cross(omega, np.cross(omega, rho_w)),
             omega + spin * w, alpha + spin * np.cross(omega, w),     # Eq. 20-23
-            R @ cfg.spindle.inertia @ np.swapaxes(R, -1, -2), js)
+            inertia_matrix=R @ cfg.spindle.inertia @ np.swapaxes(R, -1, -2), jacobian_matrix=js)
         return RobotMotion(R=R, omega=omega, alpha=alpha, geometry=geo, q_dot=q_dot,
                            q_ddot=q_ddot, bodies=[platform, spindle] + links)
 

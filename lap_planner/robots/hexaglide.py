@@ -2,7 +2,7 @@
 import numpy as np
 
 from ..geometry import dot, skew
-from .base import LegGeometry, Robot, axial_inertia, leg_body
+from .base import LegGeometry, Robot, leg_body
 
 
 class Hexaglide(Robot):
@@ -57,9 +57,9 @@ class Hexaglide(Robot):
         dl = (np.eye(3) - slide) / rod[..., None]
         slider = leg_body('slider', cfg.link1.mass, geo.lower, q_dot[..., None] * e,
                           q_ddot[..., None] * e, np.zeros_like(omega), np.zeros_like(alpha),
-                          np.zeros_like(zero3), slide, zero3, geo.arms)
+                          slide, zero3, geo.arms)
         rod_body = leg_body('rod', cfg.link2.mass, geo.joints - rho2 * lhat,
                             p_dot - rho2 * v / rod, p_ddot - rho2 * a / rod, omega, alpha,
-                            axial_inertia(cfg.link2.inertia, lhat),
-                            np.eye(3) - rho2[..., None] * dl, skew(lhat) @ dl, geo.arms)
+                            np.eye(3) - rho2[..., None] * dl, skew(lhat) @ dl, geo.arms,
+                            cfg.link2.inertia, lhat)
         return q_dot, q_ddot, [slider, rod_body]

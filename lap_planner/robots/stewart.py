@@ -2,7 +2,7 @@
 import numpy as np
 
 from ..geometry import dot, norm, skew
-from .base import LegGeometry, Robot, axial_inertia, leg_body
+from .base import LegGeometry, Robot, leg_body
 
 
 class StewartPlatform(Robot):
@@ -40,10 +40,9 @@ class StewartPlatform(Robot):
         rot = skew(lhat) / q[..., None]
         eye = np.broadcast_to(np.eye(3), proj.shape)
         cyl = leg_body('cylinder', cfg.link1.mass, geo.lower + rho1 * lhat, rho1 * l_dot,
-                       rho1 * l_ddot, omega, alpha, axial_inertia(cfg.link1.inertia, lhat),
-                       rho1[..., None] * proj, rot, geo.arms)
+                       rho1 * l_ddot, omega, alpha, rho1[..., None] * proj, rot, geo.arms,
+                       cfg.link1.inertia, lhat)
         piston = leg_body('piston', cfg.link2.mass, geo.joints - rho2 * lhat,
                           p_dot - rho2 * l_dot, p_ddot - rho2 * l_ddot, omega, alpha,
-                          axial_inertia(cfg.link2.inertia, lhat),
-                          eye - rho2[..., None] * proj, rot, geo.arms)
+                          eye - rho2[..., None] * proj, rot, geo.arms, cfg.link2.inertia, lhat)
         return q_dot, q_ddot, [cyl, piston]
