@@ -3,7 +3,7 @@ both methods, over the grid size; and a peer comparison with a general NLP solve
 
     .venv/bin/python bench/bench_plans.py [--segments 50,100,200,400,800,1600]
         [--paper-max 400] [--peer-segments 50,200] [--problems p1,p2,margin]
-        [--methods default,paper] [--robots stewart,hexaglide] [--peer-only]
+        [--methods default,paper] [--robots stewart,hexaglide] [--peer-only] [--repeats N]
 
 The paper's condensed method is O(m^2) per iteration; it is skipped above ``--paper-max``.
 Run on one core for comparable numbers (``taskset -c 1``; OMP/OPENBLAS threads are set to
@@ -31,24 +31,27 @@ from lap_planner.robots import load_robot  # noqa: E402
 FORCE = {'stewart': 150.0, 'hexaglide': 100.0}
 
 
-def row(robot_name, problem, method, m, robot, contour):
-    """Plan twice: the first plan of a grid size pays cvxpy's compilation of its LP/QPs, the
-    second reuses them (``formulations.POOL``), as a node planning again does."""
+def row(robot_name, problem, method, m, robot, contour, repeats=1):
+    """Plan ``1 + repeats`` times: the first plan of a grid size pays cvxpy's compilation of
+    its LP/QPs, the repeats reuse them (``formulations.POOL``), as a node planning again does;
+    the repeat columns are from the fastest repeat (the machine's noise is one-sided)."""
     opts = PlanOptions(problem=problem, method=method, segments=m,
                        force=FORCE[robot_name] if problem == 'margin' else None)
-    totals = []
-    for _ in range(2):
+    runs = []
+    for _ in range(1 + repeats):
         start = time.perf_counter()
         res = plan(robot, contour, opts)
-        totals.append(time.perf_counter() - start)
+        runs.append((time.perf_counter() - start, res))
+    first_total = runs[0][0]
+    total, res = min(runs[1:], key=lambda r: r[0])
     its = len(res.iterations)
     obj = res.objective
-    # steady cost of one iteration (repeat plan): from the end of the first iteration to the
-    # end of the last; setup = bounds, initial guess and the first iteration
-    first = res.iterations[0].seconds if its else totals[1]
+    # steady cost of one iteration: from the end of the first iteration to the end of the
+    # last; setup = bounds, initial guess and the first iteration
+    first = res.iterations[0].seconds if its else total
     steady = ((res.iterations[-1].seconds - first) / (its - 1)) if its > 1 else float('nan')
     return (f'| {robot_name} | {problem} | {method} | {m} | {its} | {1e3 * steady:.0f} | '
-            f'{first:.2f} | {totals[0]:.2f} | {totals[1]:.2f} | '
+            f'{first:.2f} | {first_total:.2f} | {total:.2f} | '
             f'{"" if obj is None else f"{obj:.4g}"} | {"ok" if res.success else "FAILED"} |'), res
 
 
@@ -140,6 +143,8 @@ def main():
     ap.add_argument('--robots', default='stewart,hexaglide')
     ap.add_argument('--peer-segments', default='50,200')
     ap.add_argument('--peer-only', action='store_true')
+    ap.add_argument('--repeats', type=int, default=1,
+                    help='repeat plans per row; the fastest is reported')
     args = ap.parse_args()
     contour = load_contour(config_dir() / 'contours' / 'paper_circle.yaml')
     print('| robot | problem | method | m | iterations | ms per iteration (steady) | '
@@ -152,7 +157,8 @@ def main():
                 for method in args.methods.split(','):
                     if method == 'paper' and m > args.paper_max:
                         continue
-                    print(row(name, problem, method, m, robot, contour)[0], flush=True)
+                    line, _ = row(name, problem, method, m, robot, contour, args.repeats)
+                    print(line, flush=True)
     print()
     print('| robot | m | ours P2 f [N] | ours s | SLSQP f [N] | SLSQP s | SLSQP converged '
           '| gap [N] | time ratio |')

@@ -205,6 +205,14 @@ class LinearisedProblem:
              + cp.multiply(col['D'], _tile(Mp) @ z) + col['K'])
         if self.f is not None:
             g = g + cp.multiply(col['E'], _tile(Mf) @ self.f)
+        if condensed or kind == 'p2_distribution':
+            # g as a variable: the QP's squares act on a plain variable (a diagonal P), and a
+            # condensed row (dense in phi_ddot) appears once, not once per bound. In the
+            # sparse LPs bounds on the expression solve faster (no 6 R equalities: 30 % less
+            # time per Clarabel iteration at m = 800)
+            gv = cp.Variable(ACTUATORS * R, name='g')
+            cons.append(gv == g)
+            g = gv
         self.s = None
         if kind == 'margin':
             self.s = cp.Variable(n, name='margin')
@@ -216,16 +224,14 @@ class LinearisedProblem:
             self.slack = cp.Variable(ACTUATORS * R, nonneg=True, name='excess')
             cons += [g <= 1 + self.slack, g >= -1 - self.slack]
             objective = cp.Minimize(cp.sum(self.slack) / R)
-        elif kind == 'p2_distribution':
-            # g as a variable: the QP's squares act on a plain variable (a diagonal P)
-            gv = cp.Variable(ACTUATORS * R, name='g')
-            cons += [gv == g, gv <= 1, gv >= -1]
-            jerk = cp.diff(phidd) / h
-            objective = cp.Minimize(cp.sum_squares(gv) / R
-                                    + SMOOTHING * h * cp.sum_squares(jerk))
         else:
             cons += [g <= 1, g >= -1]
-            objective = cp.Maximize(cp.sum(self.f) / n if kind == 'p1' else self.f[0])
+            if kind == 'p2_distribution':
+                jerk = cp.diff(phidd) / h
+                objective = cp.Minimize(cp.sum_squares(g) / R
+                                        + SMOOTHING * h * cp.sum_squares(jerk))
+            else:
+                objective = cp.Maximize(cp.sum(self.f) / n if kind == 'p1' else self.f[0])
         if force_rate:
             tau = (cp.multiply(col['Bt'], _tile(Ma) @ z) + cp.multiply(col['Ct'], _tile(Mv) @ z)
                    + cp.multiply(col['Dt'], _tile(Mp) @ z) + col['Kt'])
@@ -307,9 +313,10 @@ class LinearisedProblem:
 class ProblemPool:
     """Built problems kept for reuse across plans, keyed by their structure.
 
-    Building and compiling a :class:`LinearisedProblem` costs more than several of its
-    solves (cvxpy canonicalisation, 0.1-0.3 s at m = 200); a node that plans the same grid
-    size again takes the compiled problem from here. A problem is handed to one plan at a time
+    Building and compiling a :class:`LinearisedProblem` costs about one of its solves (cvxpy
+    canonicalisation: 0.03-0.06 s at m = 200, 0.1-0.3 s at m = 1600, linear in m with
+    :mod:`.canonicalisation`); a node that plans the same grid size again takes the compiled
+    problem from here. A problem is handed to one plan at a time
     (taken out while in use, returned by :meth:`release`), so concurrent plans never share
     one. At most ``size`` idle problems are kept, the least recently returned dropped first.
     """
