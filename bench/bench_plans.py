@@ -67,7 +67,7 @@ def peer_p2(robot, contour, m):
     pts = type(s).concatenate([s, contour.sample(0.5 * (t[:-1] + t[1:]), cfg.tool_length)])
     h = contour.duration / m
     n = m + 1
-    ref = contour.reference_phi(t)[0]
+    ref = contour.reference_phi(t, robot.home_rotation())[0]
     band = phi_bounds(robot, s, ref)
     Ap, Av = difference_matrices(m, h, 'cubic')
     phi0, phi_end = ref[0], ref[-1]

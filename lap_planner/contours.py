@@ -14,7 +14,7 @@ from scipy.interpolate import make_interp_spline
 
 from .config import _array, read_yaml
 from .errors import ConfigError
-from .geometry import dot
+from .geometry import dot, skew
 
 REFERENCES = ('tool_tip', 'platform')
 
@@ -77,23 +77,59 @@ class Contour:
     def sample(self, t, tool_length):
         raise NotImplementedError
 
-    def reference_phi(self, t):
-        """A natural trajectory of ``phi`` for this contour: ``(phi, phi_dot, phi_ddot)``.
+    def reference_phi(self, t, home=None):
+        r"""A natural trajectory of ``phi``: ``(phi, phi_dot, phi_ddot)``, each (N,).
 
-        Zero by default (the reference frame already follows the axis without winding up).
+        The rotation about the spindle axis that keeps the platform closest to its home
+        orientation ``home`` (3x3, default the fixed frame): with ``M = H^T R0``,
+        ``trace(M Rot(e_z, phi)) = a cos(phi) + b sin(phi) + M_33`` is largest, so the
+        rotation angle to ``H`` smallest, at
+
+        .. math::  \varphi = \operatorname{atan2}(b, a), \quad a = M_{11} + M_{22},
+                   \quad b = M_{12} - M_{21}
+
+        with exact derivatives from ``omega0, alpha0``; the branch follows the contour
+        continuously from ``(-pi, pi]`` at ``t = 0``. It depends on the axis alone, so where
+        the axis returns, the platform's pose returns (see :meth:`is_closed`).
         """
-        z = np.zeros(np.shape(t))
-        return z, z, z
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        H = np.eye(3) if home is None else np.asarray(home, dtype=float)
+        raw, pd, pdd = self._home_angle(t, H)
+        fine_t = np.linspace(0.0, self.duration, 2001)
+        key = H.tobytes()
+        cache = self.__dict__.setdefault('_reference_branch', {})
+        if key not in cache:
+            cache[key] = np.unwrap(self._home_angle(fine_t, H)[0])
+        branch = np.interp(t, fine_t, cache[key])
+        return raw + 2.0 * np.pi * np.round((branch - raw) / (2.0 * np.pi)), pd, pdd
+
+    def _home_angle(self, t, H):
+        """``atan2(b, a)`` of :meth:`reference_phi` and its first two time derivatives."""
+        s = self.sample(t, 0.0)
+        W, A = skew(s.omega0), skew(s.alpha0)
+        M = H.T @ s.R0
+        Md = H.T @ (W @ s.R0)                         # R0_dot = [omega0]x R0
+        Mdd = H.T @ ((A + W @ W) @ s.R0)
+        a, ad, add = (X[:, 0, 0] + X[:, 1, 1] for X in (M, Md, Mdd))
+        b, bd, bdd = (X[:, 0, 1] - X[:, 1, 0] for X in (M, Md, Mdd))
+        r2 = a * a + b * b
+        num = a * bd - b * ad
+        phi_dot = num / r2
+        phi_ddot = ((a * bdd - b * add) * r2 - num * 2.0 * (a * ad + b * bd)) / r2**2
+        return np.arctan2(b, a), phi_dot, phi_ddot
 
     def grid(self, segments, tool_length):
         """Samples on ``segments`` equal steps of ``[0, duration]`` (``segments + 1`` points)."""
         return self.sample(np.linspace(0.0, self.duration, segments + 1), tool_length)
 
     def is_closed(self, tool_length, tol=1e-6):
-        """Whether the platform returns to its start pose at rest (energy closure applies)."""
+        """Whether the platform can return to its start pose at rest (energy closure
+        applies): the same position and spindle axis at both ends, at rest. The rotation
+        about the axis is the planner's: it ends where the reference ``phi`` returns the
+        platform to its start orientation."""
         ends = self.sample(np.array([0.0, self.duration]), tool_length)
         return bool(np.allclose(ends.P[0], ends.P[1], atol=tol)
-                    and np.allclose(ends.R0[0], ends.R0[1], atol=tol)
+                    and np.allclose(ends.R0[0, :, 2], ends.R0[1, :, 2], atol=tol)
                     and np.allclose(ends.P_dot, 0.0, atol=tol)
                     and np.allclose(ends.omega0, 0.0, atol=tol))
 
@@ -136,8 +172,9 @@ class PaperCircle(Contour):
         thdd = np.where(tau < 1.0, head[2], np.where(mid, 0.0, -tail[2]))
         return th, thd * scale, thdd * scale**2
 
-    def reference_phi(self, t):
-        """``phi = -theta(t)``: the platform wobbles instead of winding up its legs (§7)."""
+    def reference_phi(self, t, home=None):
+        """``phi = -theta(t)``: the platform wobbles instead of winding up its legs (§7; the
+        paper's choice, kept whatever ``home``)."""
         th, thd, thdd = self.theta(t)
         return -th, -thd, -thdd
 

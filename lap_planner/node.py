@@ -185,7 +185,8 @@ class PlannerNode(Node):
             with self._lock:
                 robot = self.robot
             samples = contour.grid(100, robot.config.tool_length)
-            check_workspace(robot, samples, contour.reference_phi(samples.t)[0])
+            check_workspace(robot, samples,
+                            contour.reference_phi(samples.t, robot.home_rotation())[0])
         except LapPlannerError as exc:
             self._status('contour', ERROR, f'contour rejected: {exc}', {'poses': len(msg.poses)})
             return

@@ -11,7 +11,7 @@ def model_summary(robot, contour, segments=200):
     the contour's reference trajectory of ``phi`` (``-theta`` for the paper's circle)."""
     cfg = robot.config
     samples = contour.grid(segments, cfg.tool_length)
-    phi, phi_dot, phi_ddot = contour.reference_phi(samples.t)
+    phi, phi_dot, phi_ddot = contour.reference_phi(samples.t, robot.home_rotation())
     motion = robot.motion(samples, phi, phi_dot, phi_ddot)
     bounds = phi_bounds(robot, samples, phi)
     tau0 = actuator_forces(robot, samples, phi, phi_dot, phi_ddot, 0.0, motion=motion)

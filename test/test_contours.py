@@ -79,3 +79,38 @@ def test_csv_and_yaml_contours_load(tmp_path):
     assert contour.reference == 'platform'
     assert load_contour(yml, reference='tool_tip').reference == 'tool_tip'
     assert contour.force_profile(np.array([1.0, 3.0])).tolist() == [80.0, 80.0]
+
+
+def _angle_to(H, R):
+    return np.arccos(np.clip((np.einsum('ij,nij->n', H, R) - 1.0) / 2.0, -1.0, 1.0))
+
+
+@pytest.mark.parametrize('home_tilt', [0.0, 0.4])
+def test_reference_phi_keeps_the_platform_nearest_its_home_orientation(home_tilt):
+    from lap_planner.geometry import axis_angle, rot_z
+    contour, *_ = _wavy_cl()
+    H = axis_angle(np.array([1.0, 0.0, 0.0]), home_tilt)
+    t = np.linspace(0.05, 3.95, 17)
+    phi, phi_dot, phi_ddot = contour.reference_phi(t, H)
+    R0 = contour.sample(t, 0.1).R0
+    best = _angle_to(H, R0 @ rot_z(phi))
+    for delta in (-0.1, -0.01, 0.01, 0.1):
+        assert np.all(best < _angle_to(H, R0 @ rot_z(phi + delta)))
+    h = 1e-5
+    (pp, ppd, _), (pm, pmd, _) = (contour.reference_phi(t + d, H) for d in (h, -h))
+    np.testing.assert_allclose(phi_dot, (pp - pm) / (2 * h), atol=1e-7)
+    np.testing.assert_allclose(phi_ddot, (ppd - pmd) / (2 * h), atol=1e-6)
+    # continuous along the contour, however sparsely it is asked for
+    dense = contour.reference_phi(np.linspace(0.0, 4.0, 801), H)[0]
+    assert np.max(np.abs(np.diff(dense))) < 0.05
+    np.testing.assert_allclose(contour.reference_phi(t[::4], H)[0], phi[::4], atol=1e-12)
+
+
+def test_the_paper_circles_minus_theta_is_its_home_aligned_rotation(circle):
+    from lap_planner.contours import Contour
+    t = np.linspace(0.0, 10.0, 41)
+    (phi, phi_dot, phi_ddot), (g, g_dot, g_ddot) = (circle.reference_phi(t),
+                                                    Contour.reference_phi(circle, t))
+    np.testing.assert_allclose(np.angle(np.exp(1j * (phi - g))), 0.0, atol=1e-9)
+    np.testing.assert_allclose(phi_dot, g_dot, atol=1e-9)
+    np.testing.assert_allclose(phi_ddot, g_ddot, atol=1e-8)

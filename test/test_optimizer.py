@@ -194,3 +194,24 @@ def test_step_penalty_leaves_p2_force_where_the_unpenalised_iteration_ends(plans
     lp_its = [len([it for it in r.iterations if it.stage == 'p2_force'])
               for r in (penalised, plain)]
     assert lp_its[0] <= lp_its[1]
+
+
+def test_a_cutter_location_copy_of_the_paper_circle_plans_like_the_circle(plans, robots,
+                                                                          circle):
+    """CL data (what a CAM system or a ROS Path gives) carry no preferred rotation about the
+    axis; the reference keeps the platform nearest its home orientation, which for the circle
+    is the paper's -theta, so the same machining task gives the same plan."""
+    from lap_planner.contours import parse_contour
+    robot = robots['stewart']
+    t = np.linspace(0.0, circle.duration, 201)
+    s = circle.sample(t, robot.config.tool_length)
+    copy = parse_contour({'type': 'cutter_location', 'reference': 'platform',
+                          't': t.tolist(), 'positions': s.P.tolist(), 'axes': s.w.tolist()})
+    assert copy.is_closed(robot.config.tool_length)
+    result = plan(robot, copy, PlanOptions(problem='p2', segments=M))
+    assert result.success
+    assert result.f_const == pytest.approx(plans('stewart', 'p2').f_const, abs=0.05)
+    ends = result.sample(np.array([0.0, copy.duration]))[0]
+    R = copy.sample(np.array([0.0, copy.duration]), robot.config.tool_length).R0
+    from lap_planner.geometry import rot_z
+    np.testing.assert_allclose(R[0] @ rot_z(ends[0]), R[1] @ rot_z(ends[1]), atol=1e-6)

@@ -437,7 +437,8 @@ def _plan(ctx):
     robot, contour, options = ctx.robot, ctx.contour, ctx.options
     result = PlanResult(options=options, robot=robot.config.name, iterations=ctx.log)
     samples = ctx.samples
-    reference = check_workspace(robot, samples, contour.reference_phi(samples.t)[0])
+    reference = check_workspace(robot, samples,
+                                contour.reference_phi(samples.t, robot.home_rotation())[0])
     ctx.bounds = phi_bounds(robot, samples, reference)
     ctx.band = _band(ctx)
     ctx.phi0 = reference[0] if options.phi0 is None else float(options.phi0)

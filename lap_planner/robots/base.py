@@ -238,18 +238,22 @@ class Robot:
         plat = np.arccos(np.clip(dot(lhat, plat_axes), -1.0, 1.0))
         return base, plat
 
-    def check_home(self):
-        """Raise :class:`ConfigError` unless the home pose is reachable and not singular."""
-        from ..errors import ConfigError
-        cfg = self.config
-        w = cfg.home_axis
+    def home_rotation(self):
+        """The platform's home orientation (3, 3): the smallest rotation taking the fixed
+        ``+Z`` to ``home.axis``; contours' reference ``phi`` keeps the platform near it."""
+        w = self.config.home_axis
         z = np.array([0.0, 0.0, 1.0])
         k = np.cross(z, w)
         sin = np.linalg.norm(k)
         if sin < 1e-12:
-            R = np.eye(3) if w[2] > 0 else np.diag([1.0, -1.0, -1.0])
-        else:
-            R = axis_angle(k / sin, np.arctan2(sin, w[2]))
+            return np.eye(3) if w[2] > 0 else np.diag([1.0, -1.0, -1.0])
+        return axis_angle(k / sin, np.arctan2(sin, w[2]))
+
+    def check_home(self):
+        """Raise :class:`ConfigError` unless the home pose is reachable and not singular."""
+        from ..errors import ConfigError
+        cfg = self.config
+        R = self.home_rotation()
         if not self.reachable(cfg.home_position, R):
             raise ConfigError('home', 'home pose is not reachable: a link cannot span the '
                               'distance to its platform joint')
