@@ -50,4 +50,5 @@ def test_the_short_cut_compiles_to_the_same_problem_data(kind, options):
 
 
 def test_the_short_cut_is_in_place_once_the_formulations_are_imported():
+    # if this fails after a cvxpy upgrade, compilation is quadratic in m again
     assert canonicalisation.installed()

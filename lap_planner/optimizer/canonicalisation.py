@@ -11,8 +11,11 @@ The round trip is the identity for a Parameter's own tensor (one entry per slice
 duplicates), so :func:`install` short-cuts it: a tensor that already is in the backend's
 compact form with the Parameter's slice count is passed on as it is. Everything else goes
 through cvxpy's own code. ``test_canonicalisation`` checks that every problem this package
-builds compiles to the same data with and without the short cut.
+builds compiles to the same data with and without the short cut, and that it is in place
+(``setup.py`` pins cvxpy to 1.9.x for that reason).
 """
+import inspect
+
 import numpy as np
 
 try:
@@ -33,9 +36,19 @@ def _to_coo_tensor(self, matrix, param_id=None):
     return _original(self, matrix, param_id)
 
 
+def _compatible():
+    """The short cut replaces a private method: only where it has the signature it was
+    written for (cvxpy 1.9's ``(self, matrix, param_id=None)``)."""
+    if _original is None:
+        return False
+    params = list(inspect.signature(_original).parameters)
+    return params == ['self', 'matrix', 'param_id']
+
+
 def install():
-    """Route ``CooCanonBackend._to_coo_tensor`` through the short cut (idempotent)."""
-    if _original is not None:
+    """Route ``CooCanonBackend._to_coo_tensor`` through the short cut (idempotent); with
+    another cvxpy layout, leave cvxpy as it is."""
+    if _compatible():
         CooCanonBackend._to_coo_tensor = _to_coo_tensor
 
 
