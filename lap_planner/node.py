@@ -124,8 +124,7 @@ class PlannerNode(Node):
         """Plan once with the start-up robot, contour and options, publishing and recording
         nothing: cvxpy compiles that grid size's LP/QPs (about 0.15 s at m = 200), first
         code paths run, and the compiled problems are kept (``formulations.POOL``) for the
-        first ~/plan. A ~/plan arriving meanwhile runs
-        at once (it builds its own problems)."""
+        first ~/plan. A ~/plan arriving meanwhile runs at once (it builds its own problems)."""
         try:
             result = plan(self.robot, self.contour, self._options(p),
                           cancel=self._stop_warm_up.is_set)

@@ -157,8 +157,7 @@ class LinearisedProblem:
         self.points = points = n + len(subpoints(n, extra)[0]) if midpoints else n
         self.row_points = np.concatenate([np.arange(points), np.arange(n, points)])[:R]
         # one stacked Parameter per coefficient, actuator-major (row k R + r is actuator k at
-        # row r): four parametrised products for all six actuators, so cvxpy compiles the
-        # force rows once (one Parameter per actuator took 24 products, twice the compile)
+        # row r): four parametrised products for all six actuators instead of 24
         names = ('B', 'C', 'D', 'E', 'K') + (('Bt', 'Ct', 'Dt', 'Kt') if force_rate else ())
         self.columns = {name: cp.Parameter(ACTUATORS * R, name=name) for name in names}
         p = self.params = {'phi_lower': cp.Parameter(points, name='phi_lower'),
