@@ -21,8 +21,8 @@ class BodyMotion:
     (``jacobian_matrix``, platform and spindle) or, for the links, as its factors
     ``link_maps = (T, W, s)`` with ``J_b = [T; W] G(s)``, ``G(s) = [I, -[s]x]`` (the joint's
     displacement): :meth:`generalised` then needs no 6x6 product per link and point. Likewise
-    an axisymmetric link's inertia is kept as ``axial = (I_t, I_a, l)``
-    (:meth:`inertia_times`).
+    an axisymmetric link's inertia is kept as ``axial = (I_t, I_a, l)``, not as a matrix
+    (:meth:`inertia_times`: ``I_t (E - l l^T) + I_a l l^T`` applied to a vector).
     """
 
     name: str
@@ -36,15 +36,6 @@ class BodyMotion:
     jacobian_matrix: np.ndarray = None   # (..., 6, 6)
     link_maps: tuple = None              # (T (..., 3, 3), W (..., 3, 3), s (..., 3))
     axial: tuple = None                  # (I_t (6, 1), I_a (6, 1), axis l (..., 6, 3))
-
-    @property
-    def inertia(self):
-        """Inertia about the mass centre in the fixed frame (..., 3, 3)."""
-        if self.axial is None:
-            return self.inertia_matrix
-        transverse, axial, axis = self.axial
-        ll = axis[..., :, None] * axis[..., None, :]
-        return transverse[..., None] * (np.eye(3) - ll) + axial[..., None] * ll
 
     def inertia_times(self, v):
         """``I v`` (..., 3); for an axisymmetric link ``I_t v + (I_a - I_t)(l . v) l``."""
