@@ -116,8 +116,8 @@ def leg_body(name, mass, pos, vel, acc, omega, alpha, translation, rotation, arm
     a point mass (the Hexaglide's slider translates)."""
     T, W = (np.broadcast_to(x, np.shape(arms) + (3,)) for x in (translation, rotation))
     if moments is None:
-        return BodyMotion(name, mass, pos, vel, acc, omega, alpha,
-                          inertia_matrix=np.zeros(np.shape(arms) + (3,)), link_maps=(T, W, arms))
+        # zero moments about any axis: I v = 0 without a (N, 6, 3, 3) matrix of zeros
+        moments, direction = np.zeros((6, 3, 3)), arms
     axial = (moments[:, 0, 0][:, None], moments[:, 2, 2][:, None], direction)
     return BodyMotion(name, mass, pos, vel, acc, omega, alpha, link_maps=(T, W, arms),
                       axial=axial)
