@@ -47,7 +47,7 @@ setup(
     entry_points={
         'console_scripts': [
             'lap-planner = lap_planner.cli:main',
-            'planner = lap_planner.node:main',
+            'planner = lap_planner.ros.node:main',
         ],
     },
 )

@@ -88,7 +88,7 @@ def cmd_plan(args):
         data['energy_closure'] = [{'segments': m, 'total_J': w, 'dense_total_J': d}
                                   for m, w, d in closure]
     if args.bag:
-        from .recording import record_offline_plan
+        from .ros.recording import record_offline_plan
         data['bag'] = str(record_offline_plan(args.bag, robot, contour, options, result))
     if args.out:
         from .plots import plot_plan
@@ -188,10 +188,10 @@ def build_parser():
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ['node']:
-        from .node import main as node_main
+        from .ros.node import main as node_main
         return node_main(['lap-planner-node'] + argv[1:])
     if argv[:1] in (['replay'], ['report']):
-        from . import replay
+        from .ros import replay
         try:
             return replay.main(argv)
         except LapPlannerError as exc:

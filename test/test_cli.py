@@ -74,5 +74,5 @@ def test_plan_json_plots_and_bag_then_report_from_the_bag(tmp_path):
     report = run('report', data['bag'], '--out', tmp_path / 'report')
     assert report.returncode == 0, report.stderr
     assert 'OK' in report.stdout and (tmp_path / 'report' / 'phi.png').is_file()
-    from lap_planner.replay import bag_result
+    from lap_planner.ros.replay import bag_result
     assert bag_result(data['bag'])['f_min'] == pytest.approx(data['f_min'])

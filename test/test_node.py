@@ -1,6 +1,6 @@
 """The ROS 2 node, driven over DDS by a supervisor client, as a cell would use it.
 
-The node runs as a separate process (``python -m lap_planner.node``); this module is the CNC
+The node runs as a separate process (``python -m lap_planner.ros.node``); this module is the CNC
 supervisor. Each run uses its own ROS_DOMAIN_ID and stays on localhost.
 """
 import json
@@ -30,7 +30,7 @@ from nav_msgs.msg import Path as PathMsg  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory  # noqa: E402
 
-from lap_planner import ros_messages as rm  # noqa: E402
+from lap_planner.ros import messages as rm  # noqa: E402
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -123,7 +123,7 @@ def node_process(bag_dir):
     params_file.write_text(yaml.safe_dump(params))
     env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN))
     proc = subprocess.Popen(
-        [sys.executable, '-m', 'lap_planner.node', '--ros-args', '--params-file',
+        [sys.executable, '-m', 'lap_planner.ros.node', '--ros-args', '--params-file',
          str(params_file)], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
         text=True)
     yield proc
@@ -244,7 +244,7 @@ def test_zero_axis_is_rejected(supervisor):
 
 
 def test_infeasible_force_is_explained_and_the_node_keeps_serving(supervisor, bag_dir):
-    from lap_planner.replay import read_bag
+    from lap_planner.ros.replay import read_bag
     sup = supervisor
     assert sup.set(problem='margin', force=5000.0)[0].successful
     ok, report = sup.plan()

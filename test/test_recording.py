@@ -2,7 +2,7 @@
 import pytest
 
 from lap_planner.errors import ConfigError
-from lap_planner.recording import BagRecorder, bag_path, qos_yaml
+from lap_planner.ros.recording import BagRecorder, bag_path, qos_yaml
 
 
 @pytest.mark.parametrize('plan_id', ['../escape', 'a/b', '', '.hidden', 'x' * 200])

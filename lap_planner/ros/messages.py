@@ -17,8 +17,8 @@ from trajectory_msgs.msg import (JointTrajectory, JointTrajectoryPoint,
                                  MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint)
 from scipy.spatial.transform import Rotation
 
-from .contours import CutterLocationContour
-from .errors import ConfigError
+from ..contours import CutterLocationContour
+from ..errors import ConfigError
 
 ACTUATOR_JOINTS = [f'actuator_{i}' for i in range(1, 7)]
 
@@ -89,7 +89,7 @@ def contour_to_path(t, positions, axes, frame_id='base', start=0.0):
 def trajectory_samples(robot, contour, result, rate):
     """The plan at ``rate`` Hz: times, phi derivatives, f, and the exact q, q_dot, q_ddot,
     tau, platform pose and twist (full nonlinear model), as arrays."""
-    from .dynamics import actuator_forces
+    from ..dynamics import actuator_forces
     n = max(2, int(np.floor(contour.duration * rate + 1e-9)) + 1)
     t = np.arange(n) / rate
     if t[-1] < contour.duration - 1e-12:

@@ -22,15 +22,15 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
-from . import paths
-from . import ros_messages as rm
-from .constraints.phi_bounds import check_workspace
-from .contours import load_contour
-from .errors import ConfigError, LapPlannerError
-from .optimizer import PlanOptions, plan
+from .. import paths
+from . import messages as rm
+from ..constraints.phi_bounds import check_workspace
+from ..contours import load_contour
+from ..errors import ConfigError, LapPlannerError
+from ..optimizer import PlanOptions, plan
 from .recording import BagRecorder, new_plan_id, qos_yaml, record_plan, request_text
-from .robots import load_robot
-from .summary import json_safe
+from ..robots import load_robot
+from ..summary import json_safe
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)

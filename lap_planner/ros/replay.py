@@ -13,7 +13,7 @@ from pathlib import Path
 import yaml
 from mcap.reader import make_reader
 
-from .errors import ConfigError
+from ..errors import ConfigError
 
 OUTPUTS = ('joint_trajectory', 'phi_trajectory', 'platform_trajectory', 'result', 'status')
 
@@ -127,7 +127,7 @@ def main(argv):
         n = replay(args.bag, args.rate, args.loop, args.linger, ['replay'] + ros_args)
         print(f'replayed {n} messages from {args.bag}')
         return 0
-    from .plots import plot_plan
+    from ..plots import plot_plan
     data = bag_result(args.bag)
     files = plot_plan(data, args.out)
     print(f"{data['robot']} {data['problem'].upper()} ({data['method']}): "

@@ -15,8 +15,8 @@ from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 from rclpy.serialization import serialize_message
 
-from .errors import ConfigError
-from .ros_messages import message_definition
+from ..errors import ConfigError
+from .messages import message_definition
 
 _INF_SEC, _INF_NSEC = 2147483647, 4294967295
 PLAN_ID = re.compile(r'^[A-Za-z0-9][A-Za-z0-9_.-]{0,127}$')
@@ -120,12 +120,12 @@ def record_plan(recorder, names, robot, contour, result, rate, stamp_ns=None):
 
     from std_msgs.msg import String
 
-    from . import ros_messages as rm
+    from . import messages as rm
     latched = qos_yaml(reliable=True, transient_local=True, depth=1)
     msgs = rm.plan_messages(robot, contour, result, rate)
     for key, msg in msgs.items():
         recorder.write(names[key], msg, latched, stamp_ns)
-    from .summary import json_safe
+    from ..summary import json_safe
     recorder.write(names['result'], String(data=json.dumps(json_safe(result.to_json()))),
                    latched, stamp_ns)
     return msgs
@@ -140,7 +140,7 @@ def record_offline_plan(bag_dir, robot, contour, options, result, rate=100.0):
     """What ``lap-planner plan --bag`` writes: the node's recording of the same plan."""
     from std_msgs.msg import String
 
-    from . import ros_messages as rm
+    from . import messages as rm
     plan_id = new_plan_id()
     with BagRecorder(bag_dir, plan_id) as bag:
         bag.write(OFFLINE_TOPICS['request'], String(data=request_text(
