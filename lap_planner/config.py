@@ -8,8 +8,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 
+from . import inputs
 from .errors import ConfigError
 
 ROBOT_TYPES = ('stewart', 'hexaglide')
@@ -222,22 +222,12 @@ def parse_robot(data, name=''):
         name=name or str(data.get('name', kind)), source=data, **extra)
 
 
-def read_yaml(path, field_name):
-    """Read a YAML file, turning every I/O or syntax problem into a ConfigError."""
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise ConfigError(field_name, f'file not found: {path}') from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(field_name, f'cannot read {path}: {exc}') from None
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        first = str(exc).splitlines()[0] if str(exc) else 'syntax error'
-        raise ConfigError(field_name, f'{path} is not valid YAML ({first})') from None
+def read_yaml(path, field_name, max_bytes=None, roots=None):
+    """Read a bounded YAML file (:mod:`lap_planner.inputs`); every problem a ConfigError."""
+    return inputs.read_yaml(path, field_name, max_bytes or inputs.MAX_CONFIG_BYTES, roots)
 
 
-def load_robot_config(path):
-    """Load and validate a robot configuration file (geometry checked by ``make_robot``)."""
-    return parse_robot(read_yaml(path, 'robot_config'), name=Path(path).stem)
+def load_robot_config(path, roots=None):
+    """Load and validate a robot configuration file (geometry checked by ``make_robot``);
+    with ``roots``, only from inside those directories."""
+    return parse_robot(read_yaml(path, 'robot_config', roots=roots), name=Path(path).stem)

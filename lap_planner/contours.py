@@ -5,6 +5,7 @@ orientation ``R0 = [u|v|w]`` (``w`` the spindle axis) with angular velocity ``om
 acceleration ``alpha0``, and the cutting direction ``u_t`` (method.md §2, §4). The redundant
 rotation ``phi`` about ``w`` is measured from ``R0``.
 """
+import io
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -12,6 +13,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.interpolate import make_interp_spline
 
+from . import inputs
 from .config import _array, read_yaml
 from .errors import ConfigError
 from .geometry import dot, skew
@@ -353,15 +355,17 @@ def parse_contour(data):
     return contour
 
 
-def load_contour(path, reference=None):
+def load_contour(path, reference=None, roots=None):
     """Load a contour file: YAML (see README) or CSV with columns ``t,x,y,z,wx,wy,wz[,force]``.
 
-    ``reference`` (``tool_tip`` | ``platform``) overrides the file's own statement.
+    ``reference`` (``tool_tip`` | ``platform``) overrides the file's own statement; with
+    ``roots``, only files inside those directories are read (:mod:`lap_planner.inputs`).
     """
     path = Path(path)
     if path.suffix.lower() == '.csv':
+        text = inputs.read_text(path, 'contour', inputs.MAX_CONTOUR_BYTES, roots)
         try:
-            table = np.genfromtxt(path, delimiter=',', names=True)
+            table = np.genfromtxt(io.StringIO(text), delimiter=',', names=True)
         except (OSError, ValueError) as exc:
             raise ConfigError('contour', f'cannot read CSV {path}: {exc}') from None
         names = table.dtype.names or ()
@@ -376,7 +380,7 @@ def load_contour(path, reference=None):
         if 'force' in names:
             data['force'] = table['force']
     else:
-        data = read_yaml(path, 'contour')
+        data = read_yaml(path, 'contour', inputs.MAX_CONTOUR_BYTES, roots)
         if reference is not None and isinstance(data, dict):
             data = dict(data, reference=reference)
     return parse_contour(data)

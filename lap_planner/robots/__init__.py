@@ -13,7 +13,8 @@ def make_robot(config):
     return robot
 
 
-def load_robot(path):
-    """Load, validate and build a robot from a configuration file."""
+def load_robot(path, roots=None):
+    """Load, validate and build a robot from a configuration file (with ``roots``: only
+    from inside those directories, see :mod:`lap_planner.inputs`)."""
     from ..config import load_robot_config
-    return make_robot(load_robot_config(path))
+    return make_robot(load_robot_config(path, roots))

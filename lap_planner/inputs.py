@@ -1,0 +1,154 @@
+"""Bounded, confined reading of user files (robot configurations, contours, programs).
+
+Every file the planner reads comes through :func:`read_text`: it must be a regular file
+(no FIFO, device or directory), of bounded size, and, where ``roots`` are given (the node
+fixes them at start-up), resolve to a path inside one of them after following symlinks.
+Errors name the field and the path, never the file's contents. YAML goes through
+:func:`parse_yaml`: safe types only, duplicate keys refused, aliases and nesting bounded
+(a 1 KB alias bomb must not take seconds and gigabytes).
+"""
+import os
+import stat
+from pathlib import Path
+
+import yaml
+
+from .errors import ConfigError
+
+MAX_CONFIG_BYTES = 1 << 20        # robot configuration / job file: 1 MiB
+MAX_CONTOUR_BYTES = 64 << 20      # contour tables and part programs: 64 MiB
+MAX_YAML_DEPTH = 32
+MAX_YAML_ALIASES = 100
+MAX_YAML_NODES = 2_000_000
+
+
+def resolve_inside(path, roots, field):
+    """``path`` resolved (symlinks followed); with ``roots``, it must lie inside one of them.
+
+    Relative paths are taken relative to the first root when roots are given."""
+    if not isinstance(path, (str, os.PathLike)) or str(path) == '':
+        raise ConfigError(field, 'must be a non-empty path')
+    if '\x00' in str(path):
+        raise ConfigError(field, 'path contains a NUL character')
+    p = Path(path).expanduser()
+    if roots:
+        roots = [Path(r).resolve() for r in roots]
+        if not p.is_absolute():
+            p = roots[0] / p
+    try:
+        p = p.resolve()
+    except (OSError, RuntimeError) as exc:
+        raise ConfigError(field, f'cannot resolve {path}: {exc}') from None
+    if roots and not any(p == r or r in p.parents for r in roots):
+        raise ConfigError(field, f'{path} lies outside the allowed directories '
+                          f'({", ".join(str(r) for r in roots)})')
+    return p
+
+
+def read_text(path, field, max_bytes=MAX_CONFIG_BYTES, roots=None):
+    """The text of a regular file of at most ``max_bytes`` bytes, as UTF-8."""
+    p = resolve_inside(path, roots, field)
+    try:
+        # resolved already; O_NONBLOCK: opening a FIFO must not wait for a writer
+        fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK)
+    except FileNotFoundError:
+        raise ConfigError(field, f'file not found: {path}') from None
+    except OSError as exc:
+        raise ConfigError(field, f'cannot open {path}: {exc.strerror or exc}') from None
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            raise ConfigError(field, f'{path} is not a regular file')
+        if info.st_size > max_bytes:
+            raise ConfigError(field, f'{path} is {info.st_size} bytes, more than the limit '
+                              f'of {max_bytes} bytes')
+        with os.fdopen(fd, 'rb', closefd=False) as fh:
+            data = fh.read(max_bytes + 1)
+    except OSError as exc:
+        raise ConfigError(field, f'cannot read {path}: {exc.strerror or exc}') from None
+    finally:
+        os.close(fd)
+    if len(data) > max_bytes:
+        raise ConfigError(field, f'{path} grew beyond the limit of {max_bytes} bytes')
+    try:
+        return data.decode('utf-8')
+    except UnicodeDecodeError as exc:
+        raise ConfigError(field, f'{path} is not UTF-8 text (byte {exc.start})') from None
+
+
+class _BoundedLoader(yaml.SafeLoader):
+    """SafeLoader that refuses duplicate keys and bounds aliases, depth and node count."""
+
+    def __init__(self, stream):
+        super().__init__(stream)
+        self._aliases = 0
+        self._nodes = 0
+
+    def compose_node(self, parent, index):
+        if self.check_event(yaml.AliasEvent):
+            self._aliases += 1
+            if self._aliases > MAX_YAML_ALIASES:
+                raise yaml.YAMLError(f'more than {MAX_YAML_ALIASES} aliases')
+        self._nodes += 1
+        if self._nodes > MAX_YAML_NODES:
+            raise yaml.YAMLError(f'more than {MAX_YAML_NODES} nodes')
+        depth = getattr(self, '_depth', 0) + 1
+        if depth > MAX_YAML_DEPTH:
+            raise yaml.YAMLError(f'nested deeper than {MAX_YAML_DEPTH} levels')
+        self._depth = depth
+        try:
+            return super().compose_node(parent, index)
+        finally:
+            self._depth = depth - 1
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=True)
+            try:
+                duplicate = key in seen
+            except TypeError:
+                raise yaml.YAMLError(f'line {key_node.start_mark.line + 1}: '
+                                     'a mapping key must be a plain value') from None
+            if duplicate:
+                raise yaml.YAMLError(f'line {key_node.start_mark.line + 1}: duplicate key '
+                                     f'{key!r}')
+            seen.add(key)
+        return super().construct_mapping(node, deep)
+
+
+def _check_expanded_size(data):
+    """Aliases share objects, so a few of them can stand for billions of values once a
+    consumer walks the data (the "billion laughs"): count the values as walked."""
+    budget = MAX_YAML_NODES
+    stack = [data]
+    while stack:
+        item = stack.pop()
+        budget -= 1
+        if budget < 0:
+            raise yaml.YAMLError(f'more than {MAX_YAML_NODES} values once aliases are expanded')
+        if isinstance(item, dict):
+            stack.extend(item.keys())
+            stack.extend(item.values())
+        elif isinstance(item, list):
+            stack.extend(item)
+
+
+def parse_yaml(text, field, name='input'):
+    """Parse YAML text with :class:`_BoundedLoader`; every problem a ConfigError."""
+    try:
+        loader = _BoundedLoader(text)
+        try:
+            data = loader.get_single_data()
+        finally:
+            loader.dispose()
+        _check_expanded_size(data)
+        return data
+    except (yaml.YAMLError, RecursionError) as exc:
+        first = str(exc).splitlines()[0] if str(exc) else 'syntax error'
+        raise ConfigError(field, f'{name} is not valid YAML ({first})') from None
+
+
+def read_yaml(path, field, max_bytes=MAX_CONFIG_BYTES, roots=None):
+    """Read and parse a bounded YAML file (see :func:`read_text`, :func:`parse_yaml`)."""
+    return parse_yaml(read_text(path, field, max_bytes, roots), field, str(path))
