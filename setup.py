@@ -24,7 +24,7 @@ setup(
         'highspy>=1.7',
         'osqp>=0.6.5',
         'clarabel>=0.9',
-        'mcap>=1.2,<2',
+        'mcap>=1.6,<2',             # Writer.flush (crash-safe bags)
         'mcap-ros2-support>=0.5,<1',
         'matplotlib>=3.7',
     ],

@@ -3,6 +3,7 @@
 Every error the user can cause ends in one line on stderr and exit status 2.
 """
 import argparse
+import contextlib
 import json
 import sys
 
@@ -75,21 +76,33 @@ def _progress(it):
           file=sys.stderr, flush=True)
 
 
+def _progress_to(quiet, session):
+    """The progress callback: stderr unless quiet, and the session's bag if recording."""
+    sinks = ([] if quiet else [_progress]) + ([session.progress] if session else [])
+    return (lambda it: [sink(it) for sink in sinks]) if sinks else None
+
+
 def cmd_plan(args):
     from .optimizer import plan
     from .optimizer.map import energy_closure
     robot, contour = _load(args)
     options = _options(args)
-    result = plan(robot, contour, options, progress=None if args.quiet else _progress)
+    session = None
+    if args.bag:       # recorded as it runs: a killed plan leaves its request and progress
+        from .ros.recording import OfflineSession
+        session = OfflineSession(args.bag, robot, contour, options)
+    with session or contextlib.nullcontext():
+        result = plan(robot, contour, options, progress=_progress_to(args.quiet, session))
+        if session is not None:
+            bag = str(session.finish(result))
     data = result.to_json()
     closure = None
     if args.closure:
         closure = energy_closure(robot, contour, options, args.closure)
         data['energy_closure'] = [{'segments': m, 'total_J': w, 'dense_total_J': d}
                                   for m, w, d in closure]
-    if args.bag:
-        from .ros.recording import record_offline_plan
-        data['bag'] = str(record_offline_plan(args.bag, robot, contour, options, result))
+    if session is not None:
+        data['bag'] = bag
     if args.out:
         from .plots import plot_plan
         files = plot_plan(data, args.out, closure)
