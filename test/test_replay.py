@@ -71,6 +71,15 @@ def cli(*args, timeout=30):
     return out
 
 
+def in_process(capsys, *args):
+    """``lap-planner ARGS`` in this process: (exit status, stdout, stderr, seconds)."""
+    from lap_planner.cli import main
+    start = time.monotonic()
+    code = main([str(a) for a in args])
+    out = capsys.readouterr()
+    return code, out.out, out.err, time.monotonic() - start
+
+
 def assert_one_clear_line(out):
     assert out.returncode == 2, (out.stdout, out.stderr)
     assert 'Traceback' not in out.stderr + out.stdout
@@ -80,7 +89,7 @@ def assert_one_clear_line(out):
 
 
 # -- replay never imports by a name from the file ----------------------------------------
-def test_replay_refuses_a_schema_that_names_a_module_and_imports_nothing(tmp_path):
+def test_replay_refuses_a_schema_that_names_a_module_and_imports_nothing(tmp_path, capsys):
     bag = crafted_bag(tmp_path / 'this.mcap', [
         ('/lap_planner/joint_trajectory', 'this/msg/String', STRING_DEF, [cdr_string('x')])])
     probe = ('import sys; from lap_planner.ros.replay import scan_bag, replay_messages\n'
@@ -92,9 +101,10 @@ def test_replay_refuses_a_schema_that_names_a_module_and_imports_nothing(tmp_pat
     assert 'Zen of Python' not in out.stdout and 'not imported' in out.stdout, out.stdout
     assert "ConfigError bag: channel '/lap_planner/joint_trajectory'" in out.stdout
     assert "'this/msg/String' is not one replay publishes" in out.stdout
-    out = cli('replay', bag, '--linger', 0)
-    line = assert_one_clear_line(out)
-    assert 'Zen of Python' not in out.stdout and '/lap_planner/joint_trajectory' in line
+
+    code, stdout, stderr, _ = in_process(capsys, 'replay', bag, '--linger', 0)
+    assert code == 2 and stderr.count('\n') == 1 and 'Zen of Python' not in stdout
+    assert stderr.startswith("lap-planner: error: bag: channel '/lap_planner/joint_trajectory'")
 
 
 @pytest.mark.parametrize('name, text, data, expect', [
@@ -124,13 +134,13 @@ def test_replay_builds_the_recorded_messages(tmp_path):
 
 
 # -- report: one clear line or a partial report, never a traceback -----------------------
-def test_report_prints_rounded_numbers(tmp_path):
+def test_report_prints_rounded_numbers(tmp_path, capsys):
     bag = result_bag(tmp_path / 'r.mcap', json.dumps(small_result()))
-    out = cli('report', bag, '--out', tmp_path / 'plots')
-    assert out.returncode == 0, out.stderr
+    code, stdout, stderr, _ = in_process(capsys, 'report', bag, '--out', tmp_path / 'plots')
+    assert code == 0, stderr
     assert 'stewart P2 (default): OK; f_min 241.16 N, f_const 241.16 N, max violation ' \
-           '0.0381 N, 7 iterations; error: none' in out.stdout
-    assert '241.1628' not in out.stdout and '0.03812' not in out.stdout
+           '0.0381 N, 7 iterations; error: none' in stdout
+    assert '241.1628' not in stdout and '0.03812' not in stdout
     assert (tmp_path / 'plots' / 'phi.png').stat().st_size > 5000
 
 
@@ -184,15 +194,6 @@ BAD_BAGS = {
     'missing': (lambda p: p / 'nothing.mcap', 'file not found'),
     'zstd bomb': (_zstd_bomb, 'holds no plan result (the file is truncated'),
 }
-
-
-def in_process(capsys, *args):
-    """``lap-planner ARGS`` in this process: (exit status, stdout, stderr, seconds)."""
-    from lap_planner.cli import main
-    start = time.monotonic()
-    code = main([str(a) for a in args])
-    out = capsys.readouterr()
-    return code, out.out, out.err, time.monotonic() - start
 
 
 @pytest.mark.parametrize('case', list(BAD_BAGS))
