@@ -173,6 +173,8 @@ class BagRecorder:
             return False
         name = _type_name(msg)
         data = serialize_message(msg)
+        if stamp_ns is not None and not 0 <= int(stamp_ns) < 2**63:
+            raise ConfigError('stamp_ns', f'must be a time in ns since the epoch, got {stamp_ns}')
         with self._cond:
             if self._closed or self._stopped:
                 self._raise_unreported()
@@ -216,7 +218,8 @@ class BagRecorder:
         return True
 
     def flush(self):
-        """Put everything written so far on disk as complete chunks (and fsync if asked)."""
+        """Put everything written so far on disk as complete chunks (in the kernel: safe from
+        kill -9; with ``fsync=True`` also on the device: safe from a power cut)."""
         with self._cond:
             self._raise_unreported()
             if not (self._closed or self._stopped):
@@ -243,8 +246,7 @@ class BagRecorder:
                         'closed_at_ns': str(time.time_ns())})
                     self._writer.finish()
                     self._good = self._sink.offset
-                    if self._fsync:
-                        os.fsync(self._sink.fd)
+                    os.fsync(self._sink.fd)      # once per bag: the closed file is durable
             except OSError as exc:
                 self._fail(exc)
                 log.warning('%s', self._error)

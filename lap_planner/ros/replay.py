@@ -223,6 +223,7 @@ def scan_bag(path):
                 bag.good_bytes = offset
             if f.read(len(MAGIC)) != MAGIC:
                 raise _Damaged('the footer is not followed by the closing magic')
+            bag.good_bytes = offset + len(MAGIC)
         except _Damaged as exc:
             bag.problem = str(exc)
         except (ValueError, struct.error, UnicodeDecodeError, KeyError) as exc:
