@@ -249,6 +249,13 @@ def test_a_bag_cut_anywhere_reads_up_to_its_last_chunk(tmp_path, capsys):
     assert stderr.count('\n') == 1 and 'holds no plan result (the file is truncated' in stderr
 
 
-def test_check_result_accepts_what_a_plan_writes():
-    assert check_result(small_result())['f_min'] == 241.162849
-    assert check_result(small_result(t=None, phi=None))['t'] is None    # failed, no series
+def test_a_failed_plan_without_a_trajectory_is_reported_without_plots(tmp_path, capsys):
+    failed = small_result(success=False, error='the LP is infeasible', f_min=None, f_const=None,
+                          max_violation_N=None, phi=None, f=None, tau=None, tau_lower=None,
+                          tau_upper=None)         # what to_json gives: grid and band only
+    assert check_result(failed) is failed
+    code, stdout, stderr, _ = in_process(capsys, 'report', result_bag(
+        tmp_path / 'f.mcap', json.dumps(failed)), '--out', tmp_path / 'plots')
+    assert code == 0 and stderr == ''
+    assert 'FAILED; f_min n/a, f_const n/a, max violation n/a, 7 iterations; error: the LP ' \
+           'is infeasible' in stdout and 'plots: none' in stdout

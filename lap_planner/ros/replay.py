@@ -439,7 +439,7 @@ def check_result(data):
             raise ConfigError(f'bag.result.{key}', 'must be a number or null')
     if data.get('error') is not None and not isinstance(data['error'], str):
         raise ConfigError('bag.result.error', 'must be a string or null')
-    if data.get('t') is None:
+    if not has_series(data):
         return data
     arrays = {}
     for key in _SERIES + ('initial_phi', 'initial_f_max'):
@@ -460,6 +460,12 @@ def check_result(data):
         if a.shape != shape:
             raise ConfigError(f'bag.result.{key}', f'has shape {a.shape}, expected {shape}')
     return data
+
+
+def has_series(data):
+    """Whether a result holds a trajectory to plot (a plan that failed before one has only
+    its time grid and phi band)."""
+    return data.get('t') is not None and data.get('phi') is not None
 
 
 def _num(value, unit='', fmt='.2f'):
@@ -508,8 +514,8 @@ def report(path, out):
                 print(f'last status: unreadable ({exc})')
         raise
     print(result_line(data))
-    if data.get('t') is None:
-        print('plots: none (the result has no time series)')
+    if not has_series(data):
+        print('plots: none (the plan produced no trajectory)')
         return 0
     try:
         files = plot_plan(data, out)
