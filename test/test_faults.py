@@ -145,6 +145,39 @@ def test_a_full_disk_is_a_clear_error_and_the_bag_stays_readable(tmp_path):
     assert scan_bag(tmp_path / 'after.mcap').complete
 
 
+FLUSHER_WRITER = r'''
+import secrets, sys, time
+from std_msgs.msg import String
+from lap_planner.errors import LapPlannerError
+from lap_planner.ros.recording import BagRecorder, qos_yaml
+bag = BagRecorder(sys.argv[1], 'timed', flush_interval=0.02)
+qos = qos_yaml()
+for i in range(100):              # 30 kB messages, below the chunk size: only the flusher writes
+    try:
+        print('write', i, 'recorded:', bag.write('/data', String(data=secrets.token_hex(15000)),
+                                                 qos))
+    except LapPlannerError as exc:
+        print('write', i, 'raised:', exc)
+        print('next write recorded:', bag.write('/data', String(data='x'), qos))
+        break
+    time.sleep(0.1)
+print('error kept:', bag.error is not None, 'closed completely:', bag.close('failed'))
+'''
+
+
+def test_a_write_error_met_by_the_background_flusher_reaches_the_next_writer(tmp_path):
+    out = subprocess.run([sys.executable, '-c', FLUSHER_WRITER, str(tmp_path)], cwd=ROOT,
+                         capture_output=True, text=True, timeout=60,
+                         preexec_fn=_limit_file_size(100_000))
+    assert out.returncode == 0 and 'Traceback' not in out.stderr, out.stderr
+    raised = [line for line in out.stdout.splitlines() if ' raised: ' in line]
+    assert len(raised) == 1 and 'File too large' in raised[0], out.stdout
+    assert 'next write recorded: False' in out.stdout                           # raised once
+    assert 'error kept: True closed completely: False' in out.stdout
+    contents = scan_bag(tmp_path / 'timed.mcap')
+    assert contents.good_bytes == contents.size <= 100_000 and len(contents.messages) >= 2
+
+
 def test_plan_bag_on_a_full_disk_answers_with_one_line(tmp_path, capsys):
     out = subprocess.run(CLI + ['plan', '--problem', 'p1', '--segments', '60', '--quiet',
                                 '--bag', str(tmp_path)], cwd=ROOT, capture_output=True,
