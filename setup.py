@@ -13,6 +13,8 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/config/contours', glob('config/contours/*')),
+        ('share/' + package_name + '/config/programs', glob('config/programs/*')),
+        ('share/' + package_name + '/config/jobs', glob('config/jobs/*.yaml')),
     ],
     python_requires='>=3.10',
     install_requires=[

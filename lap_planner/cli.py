@@ -130,6 +130,13 @@ def _format_plan(result, closure):
     return '\n'.join(lines)
 
 
+def cmd_place(args):
+    from .programs.placement import format_place, place_program
+    report = place_program(args.program, args.robot, args.format, args.kinematics)
+    print(json.dumps(json_safe(report)) if args.json else format_place(report))
+    return 0 if report['reachable'] == report['points'] else 1
+
+
 def _segments_list(text):
     try:
         values = [int(v) for v in text.split(',') if v.strip()]
@@ -182,6 +189,16 @@ def build_parser():
     p.add_argument('--json', action='store_true', help='print one JSON object')
     p.add_argument('--quiet', action='store_true', help='no progress on stderr')
     p.set_defaults(func=cmd_plan)
+    p = sub.add_parser('place', help='a placement centring a part program (or job) on the '
+                       'robot, and its reachability')
+    p.add_argument('program', help='part program (.apt .cls .ngc ...) or job file (.yaml)')
+    p.add_argument('--robot', help='robot configuration YAML (default: the job\'s, else '
+                   'the Stewart example)')
+    p.add_argument('--format', choices=('apt', 'gcode'))
+    p.add_argument('--kinematics', help='G-code reference kinematics: xyz, xyzac-trt, '
+                   'xyzbc-trt, xyzbc-head')
+    p.add_argument('--json', action='store_true')
+    p.set_defaults(func=cmd_place)
     return parser
 
 

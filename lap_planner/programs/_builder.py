@@ -1,0 +1,154 @@
+"""What both readers share: accumulating moves into a :class:`Toolpath`, arc sampling,
+bounded notes, and errors that name the source and line."""
+import numpy as np
+
+from ..errors import ConfigError
+from .toolpath import ARC, LINEAR, RAPID, Toolpath
+
+CHORD_TOLERANCE = 5e-6      # m: largest distance between an arc and its chords
+MAX_POINTS = 5_000_000      # points of one toolpath (arcs sampled), bounds memory
+MAX_NOTES = 100             # distinct notes kept; repeats are counted
+ROTARY_STEP_DEG = 1.0       # largest rotary-joint change of one sampled piece of a move
+
+__all__ = ['ARC', 'LINEAR', 'RAPID', 'CHORD_TOLERANCE', 'ToolpathBuilder', 'arc_samples',
+           'program_error']
+
+
+def program_error(source, line, problem):
+    """A :class:`ConfigError` on field ``program`` naming the file and the line."""
+    where = f'{source}, line {line}' if line else str(source)
+    return ConfigError('program', f'{where}: {problem}')
+
+
+def arc_samples(start, end, centre, normal, ccw, turns=1, chord_tolerance=CHORD_TOLERANCE,
+                min_pieces=1):
+    """Points (k, 3) along an arc from ``start`` to ``end`` (``end`` last, ``start`` not
+    included), about the axis through ``centre`` along unit ``normal``, counter-clockwise
+    (right-hand rule about ``normal``) if ``ccw``.
+
+    The end may lie off the start's plane (a helix: the axial coordinate and the radius are
+    interpolated linearly in the angle); ``end == start`` in the plane is a full circle;
+    ``turns`` > 1 adds full turns. The angular step keeps the sagitta below
+    ``chord_tolerance``: ``dtheta = 2 acos(1 - tol / r)``, and at most 90 degrees.
+    Returns ``(points, sweep)``; raises ``ValueError`` on a zero radius.
+    """
+    n = np.asarray(normal, dtype=float)
+    s, e = np.asarray(start, float) - centre, np.asarray(end, float) - centre
+    s_ax, e_ax = s @ n, e @ n
+    s_p, e_p = s - s_ax * n, e - e_ax * n
+    r0, r1 = np.linalg.norm(s_p), np.linalg.norm(e_p)
+    if r0 < 1e-12 or r1 < 1e-12:
+        raise ValueError('the arc has a zero radius')
+    u = s_p / r0
+    v = np.cross(n, u)
+    theta = np.arctan2(e_p @ v, e_p @ u)          # (-pi, pi]
+    same = np.linalg.norm(e_p / r1 - u) < 1e-9
+    if ccw:
+        theta = 2 * np.pi if same else (theta if theta > 0 else theta + 2 * np.pi)
+    else:
+        theta = -2 * np.pi if same else (theta if theta < 0 else theta - 2 * np.pi)
+    theta += np.sign(theta) * 2 * np.pi * (int(turns) - 1)
+    r = max(r0, r1)
+    step = 2.0 * np.arccos(max(1.0 - chord_tolerance / r, -1.0))
+    pieces = max(int(np.ceil(abs(theta) / min(step, np.pi / 2) - 1e-9)), int(min_pieces), 1)
+    k = np.arange(1, pieces + 1) / pieces
+    ang = theta * k
+    rad = r0 + (r1 - r0) * k
+    ax = s_ax + (e_ax - s_ax) * k
+    pts = (centre + rad[:, None] * (np.cos(ang)[:, None] * u + np.sin(ang)[:, None] * v)
+           + ax[:, None] * n)
+    pts[-1] = end
+    return pts, theta
+
+
+class ToolpathBuilder:
+    """Moves appended one block at a time; :meth:`build` returns the :class:`Toolpath`."""
+
+    def __init__(self, source, max_points=MAX_POINTS):
+        self.source = source
+        self.max_points = max_points
+        self.points, self.axes = [], []
+        self.feed, self.block_time, self.kind, self.spindle, self.line = [], [], [], [], []
+        self._notes = {}
+
+    @property
+    def started(self):
+        return bool(self.points)
+
+    @property
+    def position(self):
+        return self.points[-1]
+
+    @property
+    def axis(self):
+        return self.axes[-1]
+
+    def note(self, line, key, text=None):
+        """Record something ignored on purpose; repeats of ``key`` are counted."""
+        entry = self._notes.get(key)
+        if entry is not None:
+            entry[1] += 1
+        elif len(self._notes) < MAX_NOTES:
+            self._notes[key] = [line, 1, text or key]
+
+    @property
+    def notes(self):
+        out = []
+        for line, count, text in self._notes.values():
+            more = f' ({count} times)' if count > 1 else ''
+            out.append(f'line {line}: {text}{more}' if line else f'{text}{more}')
+        return out
+
+    def start(self, point, axis):
+        self.points.append(np.asarray(point, dtype=float))
+        self.axes.append(np.asarray(axis, dtype=float))
+
+    def moves(self, ends, axes, feed, block_time, kind, spindle, line):
+        """Append the moves to ``ends`` (k, 3) with tool axes ``axes`` (k, 3); a block time
+        (G93) is shared among them by length (or equally if none has a length)."""
+        ends = np.atleast_2d(np.asarray(ends, dtype=float))
+        axes = np.atleast_2d(np.asarray(axes, dtype=float))
+        prev = np.vstack([self.points[-1], ends[:-1]])
+        prev_axes = np.vstack([self.axes[-1], axes[:-1]])
+        keep = ((np.linalg.norm(ends - prev, axis=1) > 1e-12)
+                | (np.linalg.norm(axes - prev_axes, axis=1) > 1e-12))
+        if not np.any(keep):
+            return 0
+        ends, axes = ends[keep], axes[keep]
+        if len(self.points) + len(ends) > self.max_points:
+            raise program_error(self.source, line, f'more than {self.max_points} points once '
+                                'arcs are sampled: split the program or raise the chord '
+                                'tolerance')
+        lengths = np.linalg.norm(np.diff(np.vstack([self.points[-1], ends]), axis=0), axis=1)
+        k = len(ends)
+        if np.isfinite(block_time):
+            total = lengths.sum()
+            share = lengths / total if total > 0 else np.full(k, 1.0 / k)
+            times = block_time * share
+        else:
+            times = np.full(k, np.nan)
+        self.points.extend(ends)
+        self.axes.extend(axes)
+        self.feed.extend([feed] * k)
+        self.block_time.extend(times)
+        self.kind.extend([kind] * k)
+        self.spindle.extend([spindle] * k)
+        self.line.extend([line] * k)
+        return k
+
+    def build(self, spindle_seen=True):
+        """The :class:`Toolpath` (workpiece frame). Without any spindle record in the
+        program every feed move counts as cutting (noted)."""
+        if len(self.points) < 2:
+            raise program_error(self.source, None, 'has no move')
+        kind = np.asarray(self.kind, dtype=int)
+        spindle = np.asarray(self.spindle, dtype=bool)
+        if not spindle_seen:
+            spindle = np.ones_like(spindle)
+            self.note(None, 'no spindle', 'no spindle record: every feed move counts as '
+                      'cutting')
+        return Toolpath(points=np.array(self.points), axes=np.array(self.axes),
+                        feed=np.array(self.feed, dtype=float),
+                        block_time=np.array(self.block_time, dtype=float), kind=kind,
+                        cutting=spindle & (kind != RAPID), line=np.array(self.line, dtype=int),
+                        source=str(self.source), frame='workpiece', notes=self.notes)

@@ -1,0 +1,119 @@
+"""Job file: the settings that belong to one part program, in one small YAML file.
+
+::
+
+    program: ../programs/pocket.apt   # relative to the job file (or absolute)
+    format: apt                       # apt | gcode; default: from the extension / content
+    kinematics: xyz                   # G-code: xyz | xyzac-trt | xyzbc-trt | xyzbc-head
+    chord_tolerance: 5.0e-6           # m, arcs sampled within it
+    robot: ../stewart.yaml            # optional; the CLI's --robot otherwise
+    placement: auto                   # auto | identity | {translation, rotation}
+    time_law: {path_tolerance: 5.0e-5, rapid_feed: 0.05}   # passed to the time law
+    planning: {problem: p2, segments: 400}                 # PlanOptions fields
+
+``time_law`` is a mapping handed to the time law unchanged (it validates its own keys);
+``planning`` must name :class:`~lap_planner.optimizer.PlanOptions` fields.
+"""
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .. import inputs
+from ..errors import ConfigError
+from ._builder import CHORD_TOLERANCE
+from .placement import Placement, auto_placement, parse_placement, place
+from .reader import check_format, read_program
+from .rotary import check_kinematics
+
+KEYS = ('program', 'format', 'kinematics', 'chord_tolerance', 'robot', 'placement',
+        'time_law', 'planning')
+
+
+@dataclass
+class Job:
+    """A validated job: where the program is and how to read, place and plan it."""
+
+    program: Path
+    format: str = None
+    kinematics: str = 'xyz'
+    chord_tolerance: float = CHORD_TOLERANCE
+    robot: Path = None
+    placement: object = 'auto'            # Placement or 'auto'
+    time_law: dict = field(default_factory=dict)
+    planning: dict = field(default_factory=dict)
+    source: str = '<job>'
+
+    def toolpath(self, roots=None):
+        """The program as read: a workpiece-frame Toolpath."""
+        return read_program(self.program, self.format, self.kinematics, self.chord_tolerance,
+                            roots=roots, field='job.program')
+
+    def resolve_placement(self, toolpath, robot):
+        """The job's placement (``auto``: :func:`.placement.auto_placement` on ``robot``)."""
+        if self.placement == 'auto':
+            return auto_placement(toolpath, robot)
+        return self.placement
+
+    def machine_toolpath(self, robot, roots=None):
+        """``(machine-frame Toolpath, Placement)`` for ``robot``."""
+        tp = self.toolpath(roots)
+        placement = self.resolve_placement(tp, robot)
+        return place(tp, placement), placement
+
+    def plan_options(self, **overrides):
+        """:class:`~lap_planner.optimizer.PlanOptions` from ``planning`` (and overrides)."""
+        from ..optimizer import PlanOptions
+        return PlanOptions(**{**self.planning, **overrides})
+
+
+def parse_job(data, base=None, name='<job>', roots=None):
+    """A :class:`Job` from parsed YAML; relative paths are taken from ``base``."""
+    if not isinstance(data, dict):
+        raise ConfigError('job', f'{name} must be a mapping')
+    unknown = sorted(set(data) - set(KEYS))
+    if unknown:
+        raise ConfigError('job', f'{name}: unknown keys {unknown} (known: {", ".join(KEYS)})')
+    if 'program' not in data:
+        raise ConfigError('job.program', f'{name}: missing (the part program file)')
+    base = Path(base) if base is not None else Path('.')
+
+    def path(key):
+        value = data.get(key)
+        if value is None:
+            return None
+        if not isinstance(value, str) or not value:
+            raise ConfigError(f'job.{key}', 'must be a file path')
+        p = Path(value).expanduser()
+        p = p if p.is_absolute() else base / p
+        return inputs.resolve_inside(p, roots, f'job.{key}')
+
+    tol = data.get('chord_tolerance', CHORD_TOLERANCE)
+    if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not 0 < tol <= 1e-3:
+        raise ConfigError('job.chord_tolerance', f'must be a length in (0, 1e-3] m, got '
+                          f'{tol!r}')
+    for key in ('time_law', 'planning'):
+        value = data.get(key) or {}
+        if not isinstance(value, dict) or not all(isinstance(k, str) for k in value):
+            raise ConfigError(f'job.{key}', 'must be a mapping of names to values')
+    planning = dict(data.get('planning') or {})
+    from ..optimizer import PlanOptions
+    fields = {f.name for f in dataclasses.fields(PlanOptions)}
+    bad = sorted(set(planning) - fields)
+    if bad:
+        raise ConfigError('job.planning', f'unknown options {bad}')
+    PlanOptions(**planning)             # validates the values
+    return Job(program=path('program'), format=check_format(data.get('format'), 'job.format'),
+               kinematics=check_kinematics(data.get('kinematics'), 'job.kinematics'),
+               chord_tolerance=float(tol), robot=path('robot'),
+               placement=parse_placement(data.get('placement', 'auto'), 'job.placement'),
+               time_law=dict(data.get('time_law') or {}), planning=planning, source=name)
+
+
+def load_job(path, roots=None):
+    """Read and validate a job file (bounded YAML, :mod:`lap_planner.inputs`)."""
+    p = inputs.resolve_inside(path, roots, 'job')
+    data = inputs.read_yaml(p, 'job', inputs.MAX_CONFIG_BYTES, roots)
+    return parse_job(data, p.parent, str(path), roots)
+
+
+__all__ = ['Job', 'Placement', 'load_job', 'parse_job']
