@@ -110,3 +110,14 @@ def test_full_circle_and_tilted_circle():
 ])
 def test_refusals_name_the_line(text, line, words):
     refused(text, line, *words)
+
+
+@pytest.mark.parametrize('bad', ['inf', '1_0', '0x10', '1e999', '', '1.5.2', '--1'])
+def test_bad_numbers(bad):
+    refused(f'UNITS/MM\nGOTO/0,0,0\nFEDRAT/100\nGOTO/1,{bad},0\n', 4, 'bad number')
+
+
+def test_fortran_exponents_and_signs():
+    tp = a('UNITS/MM\nGOTO/0,0,0\nFEDRAT/1.2D3\nGOTO/+1.5E1,-.5,2.\n')
+    np.testing.assert_allclose(tp.points[1], [0.015, -0.0005, 0.002])
+    assert tp.feed[0] == pytest.approx(0.02)

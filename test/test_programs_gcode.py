@@ -177,6 +177,7 @@ def test_other_codes_ignored_with_a_note_and_end_stops_reading():
     ('G21\nG0 X0 Y0 Z0\nG33 Z-1 K1\n', 3, ['G33']),
     ('G21\nG0 X0 Y0 Z0\nG5.2 X1 Y1\n', 3, ['G5.2']),
     ('G21\nG0 X0 Y0 Z0\nG1 X1 E2 F100\n', 3, ['E words']),
+    ('G21\nG0 X0 Y0 Z0\nG1 E2 F100\n', 3, ['E words']),
     ('G21\nG0 X0 Y0 Z0\nG2 X0 Y0 I1 J0 P1.5 F100\n', 3, ['P1.5', 'turns']),
 ])
 def test_refusals_name_the_line(text, line, words):
@@ -193,3 +194,20 @@ def test_bad_chord_tolerance_and_unknown_kinematics():
 def test_a_program_without_moves_is_refused():
     with pytest.raises(ConfigError, match='part.ngc: has no move'):
         g('G21\nG0 X0 Y0 Z0\nM30\n')
+
+
+def test_point_budget_is_checked_before_allocating():
+    refused('G21\nG0 X5 Y0 Z0\nG3 X5 Y0 I-5 J0 P100000000 F100\n', 3, 'more than the limit')
+    refused('G21\nG0 X0 Y0 Z0\nG1 X1e9 F100\n', 3, 'bad number', 'exponents')
+    refused('G21\nG0 X0 Y0 Z0 C0\nG1 C9000000000 F100\n', 3, 'rotary move', 'limit',
+            kinematics='xyzac-trt')
+
+
+def test_notes_are_bounded_and_counted():
+    text = 'G21\nG0 X0 Y0 Z0\n' + ''.join(f'M{100 + k}\n' for k in range(300)) + 'M8\nM8\n'
+    text += 'G1 X1 F100\n'
+    tp = g(text)
+    assert len(tp.notes) <= 100
+    assert any('M8 coolant ignored (2 times)' in n for n in tp.notes) is False  # beyond 100
+    tp = g('G21\nG0 X0 Y0 Z0\nM8\nM8\nM8\nG1 X1 F100\n')
+    assert 'line 3: M8 coolant ignored (3 times)' in tp.notes

@@ -139,3 +139,24 @@ def test_cli_place_prints_a_yaml_placement(capsys):
     assert cli.main(['place', str(prog)]) == 2            # A words need the kinematics
     err = capsys.readouterr().err
     assert 'line 8' in err and 'rotary word A' in err
+
+
+def test_open_job_plain_program_and_text_job(robots):
+    from lap_planner.programs.job import job_from_text, open_job
+    plain = open_job(CONFIG / 'programs' / 'pocket.apt')
+    assert plain.placement == 'auto' and plain.format is None
+    tp_file = plain.toolpath()
+    text = (CONFIG / 'programs' / 'pocket.apt').read_text()
+    sent = job_from_text(text, 'apt', planning={'problem': 'margin'})
+    tp_text = sent.toolpath()
+    np.testing.assert_array_equal(tp_text.points, tp_file.points)
+    assert tp_text.source == '<message>' and sent.plan_options().problem == 'margin'
+    placed, placement = sent.machine_toolpath(robots['stewart'])
+    assert placed.frame == 'machine'
+    with pytest.raises(ConfigError, match='unknown keys'):
+        job_from_text(text, 'apt', robot='/etc/passwd')
+    with pytest.raises(ConfigError, match=r'<message>, line 2'):
+        job_from_text('UNITS/MM\nGOTO/0,0,0,0,0,0\n').toolpath()
+    with pytest.raises(ConfigError, match='names its format'):
+        open_job(CONFIG / 'jobs' / 'pocket_apt.yaml', format='apt')
+    assert open_job(CONFIG / 'jobs' / 'pocket_apt.yaml').placement.translation[2] > 0.2

@@ -21,7 +21,7 @@ def program_error(source, line, problem):
 
 
 def arc_samples(start, end, centre, normal, ccw, turns=1, chord_tolerance=CHORD_TOLERANCE,
-                min_pieces=1):
+                min_pieces=1, max_pieces=MAX_POINTS):
     """Points (k, 3) along an arc from ``start`` to ``end`` (``end`` last, ``start`` not
     included), about the axis through ``centre`` along unit ``normal``, counter-clockwise
     (right-hand rule about ``normal``) if ``ccw``.
@@ -30,7 +30,8 @@ def arc_samples(start, end, centre, normal, ccw, turns=1, chord_tolerance=CHORD_
     interpolated linearly in the angle); ``end == start`` in the plane is a full circle;
     ``turns`` > 1 adds full turns. The angular step keeps the sagitta below
     ``chord_tolerance``: ``dtheta = 2 acos(1 - tol / r)``, and at most 90 degrees.
-    Returns ``(points, sweep)``; raises ``ValueError`` on a zero radius.
+    Returns ``(points, sweep)``; raises ``ValueError`` on a zero radius or when more than
+    ``max_pieces`` pieces would be needed (checked before anything is allocated).
     """
     n = np.asarray(normal, dtype=float)
     s, e = np.asarray(start, float) - centre, np.asarray(end, float) - centre
@@ -50,7 +51,12 @@ def arc_samples(start, end, centre, normal, ccw, turns=1, chord_tolerance=CHORD_
     theta += np.sign(theta) * 2 * np.pi * (int(turns) - 1)
     r = max(r0, r1)
     step = 2.0 * np.arccos(max(1.0 - chord_tolerance / r, -1.0))
-    pieces = max(int(np.ceil(abs(theta) / min(step, np.pi / 2) - 1e-9)), int(min_pieces), 1)
+    pieces = max(np.ceil(abs(theta) / min(step, np.pi / 2) - 1e-9), min_pieces, 1)
+    if pieces > max_pieces:
+        raise ValueError(f'the arc needs {pieces:.3g} points within the chord tolerance of '
+                         f'{chord_tolerance:g} m, more than the limit of {max_pieces}: split '
+                         'the program or raise the chord tolerance')
+    pieces = int(pieces)
     k = np.arange(1, pieces + 1) / pieces
     ang = theta * k
     rad = r0 + (r1 - r0) * k
@@ -70,6 +76,11 @@ class ToolpathBuilder:
         self.points, self.axes = [], []
         self.feed, self.block_time, self.kind, self.spindle, self.line = [], [], [], [], []
         self._notes = {}
+
+    @property
+    def room(self):
+        """How many more points the toolpath may take."""
+        return self.max_points - len(self.points)
 
     @property
     def started(self):
@@ -103,52 +114,67 @@ class ToolpathBuilder:
         self.points.append(np.asarray(point, dtype=float))
         self.axes.append(np.asarray(axis, dtype=float))
 
+    def move(self, end, axis, feed, block_time, kind, spindle, line):
+        """Append one move to ``end`` (3,) with tool axis ``axis`` (3,) (the fast path of a
+        straight block; moves that change nothing are dropped in :meth:`build`)."""
+        if len(self.points) >= self.max_points:
+            self._full(line)
+        self.points.append(end)
+        self.axes.append(axis)
+        self.feed.append(feed)
+        self.block_time.append(block_time)
+        self.kind.append(kind)
+        self.spindle.append(spindle)
+        self.line.append(line)
+
+    def _full(self, line):
+        raise program_error(self.source, line, f'more than {self.max_points} points once '
+                            'arcs are sampled: split the program or raise the chord tolerance')
+
     def moves(self, ends, axes, feed, block_time, kind, spindle, line):
         """Append the moves to ``ends`` (k, 3) with tool axes ``axes`` (k, 3); a block time
         (G93) is shared among them by length (or equally if none has a length)."""
         ends = np.atleast_2d(np.asarray(ends, dtype=float))
         axes = np.atleast_2d(np.asarray(axes, dtype=float))
-        prev = np.vstack([self.points[-1], ends[:-1]])
-        prev_axes = np.vstack([self.axes[-1], axes[:-1]])
-        keep = ((np.linalg.norm(ends - prev, axis=1) > 1e-12)
-                | (np.linalg.norm(axes - prev_axes, axis=1) > 1e-12))
-        if not np.any(keep):
-            return 0
-        ends, axes = ends[keep], axes[keep]
-        if len(self.points) + len(ends) > self.max_points:
-            raise program_error(self.source, line, f'more than {self.max_points} points once '
-                                'arcs are sampled: split the program or raise the chord '
-                                'tolerance')
-        lengths = np.linalg.norm(np.diff(np.vstack([self.points[-1], ends]), axis=0), axis=1)
         k = len(ends)
+        if len(self.points) + k > self.max_points:
+            self._full(line)
         if np.isfinite(block_time):
+            lengths = np.linalg.norm(np.diff(np.vstack([self.points[-1], ends]), axis=0),
+                                     axis=1)
             total = lengths.sum()
-            share = lengths / total if total > 0 else np.full(k, 1.0 / k)
-            times = block_time * share
+            times = block_time * (lengths / total if total > 0 else np.full(k, 1.0 / k))
         else:
             times = np.full(k, np.nan)
         self.points.extend(ends)
         self.axes.extend(axes)
         self.feed.extend([feed] * k)
-        self.block_time.extend(times)
+        self.block_time.extend(times.tolist())
         self.kind.extend([kind] * k)
         self.spindle.extend([spindle] * k)
         self.line.extend([line] * k)
-        return k
 
     def build(self, spindle_seen=True):
         """The :class:`Toolpath` (workpiece frame). Without any spindle record in the
         program every feed move counts as cutting (noted)."""
-        if len(self.points) < 2:
+        points, axes = np.array(self.points, dtype=float), np.array(self.axes, dtype=float)
+        # drop moves that change nothing (a block repeating the position)
+        if len(points) > 1:
+            keep = np.ones(len(points), dtype=bool)
+            keep[1:] = (np.abs(np.diff(points, axis=0)).max(axis=1) > 1e-12) | \
+                (np.abs(np.diff(axes, axis=0)).max(axis=1) > 1e-12)
+            points, axes = points[keep], axes[keep]
+            moves = keep[1:]
+        if len(points) < 2:
             raise program_error(self.source, None, 'has no move')
-        kind = np.asarray(self.kind, dtype=int)
-        spindle = np.asarray(self.spindle, dtype=bool)
+        kind = np.asarray(self.kind, dtype=int)[moves]
+        spindle = np.asarray(self.spindle, dtype=bool)[moves]
         if not spindle_seen:
             spindle = np.ones_like(spindle)
             self.note(None, 'no spindle', 'no spindle record: every feed move counts as '
                       'cutting')
-        return Toolpath(points=np.array(self.points), axes=np.array(self.axes),
-                        feed=np.array(self.feed, dtype=float),
-                        block_time=np.array(self.block_time, dtype=float), kind=kind,
-                        cutting=spindle & (kind != RAPID), line=np.array(self.line, dtype=int),
+        return Toolpath(points=points, axes=axes, feed=np.array(self.feed, dtype=float)[moves],
+                        block_time=np.array(self.block_time, dtype=float)[moves], kind=kind,
+                        cutting=spindle & (kind != RAPID),
+                        line=np.array(self.line, dtype=int)[moves],
                         source=str(self.source), frame='workpiece', notes=self.notes)

@@ -12,6 +12,7 @@ circle's plane: a helix), ``SPINDL`` (``OFF`` stops it, anything else runs it), 
 ignored with a note; unknown records and those that change the path in ways this reader does
 not model (``CYCLE CUTCOM MSYS COPY ...``) are refused with the line number.
 """
+import math
 import re
 
 import numpy as np
@@ -76,9 +77,16 @@ def _records(text, source):
 
 
 def _number(text, source, line, what):
-    if not _NUMBER.match(text):
-        raise program_error(source, line, f'{what}: bad number {text!r}')
-    return float(text.upper().replace('D', 'E'))
+    try:
+        value = float(text)
+    except ValueError:
+        value = None
+    if value is None or '_' in text or not math.isfinite(value):
+        if _NUMBER.match(text):              # also the Fortran exponent 1.5D3
+            value = float(text.upper().replace('D', 'E'))
+        if value is None or not math.isfinite(value) or '_' in text:
+            raise program_error(source, line, f'{what}: bad number {text!r}')
+    return value
 
 
 def _numbers(params, source, line, major):
@@ -147,7 +155,7 @@ def read_apt(text, source='<program>', chord_tolerance=CHORD_TOLERANCE):
             if len(values) not in (3, 6):
                 raise program_error(source, line, f'{major} needs 3 or 6 numbers, got '
                                     f'{len(values)}')
-            point = np.array(values[:3]) * unit
+            point = np.array(values[:3], dtype=float) * unit
             if major == 'GODLTA':
                 if not out.started:
                     raise program_error(source, line, 'GODLTA before the first GOTO')
@@ -208,10 +216,10 @@ def _fedrat(params, unit, source, line):
 
 
 def _axis(values, source, line, what='tool axis'):
-    a = np.asarray(values, dtype=float)
-    if len(a) != 3:
+    if len(values) != 3:
         raise program_error(source, line, f'{what} needs 3 components')
-    norm = np.linalg.norm(a)
+    a = np.array(values, dtype=float)
+    norm = math.sqrt(values[0] ** 2 + values[1] ** 2 + values[2] ** 2)
     if not norm > 1e-6:
         raise program_error(source, line, f'{what} ({", ".join(f"{x:g}" for x in a)}) is '
                             'zero')
@@ -224,12 +232,12 @@ def _axis(values, source, line, what='tool axis'):
 def _goto(out, line, point, axis, feed, rapid, circle, spindle, tol):
     src = out.source
     if rapid:
-        out.moves(point, axis, np.nan, np.nan, RAPID, spindle, line)
+        out.move(point, axis, np.nan, np.nan, RAPID, spindle, line)
         return
     if feed is None:
         raise program_error(src, line, 'a feed move before any FEDRAT')
     if circle is None:
-        out.moves(point, axis, feed, np.nan, LINEAR, spindle, line)
+        out.move(point, axis, feed, np.nan, LINEAR, spindle, line)
         return
     cline, centre, normal, radius = circle
     start = out.position
@@ -241,7 +249,7 @@ def _goto(out, line, point, axis, feed, rapid, circle, spindle, tol):
                                 f'axis of the CIRCLE on line {cline}, whose radius is '
                                 f'{1e3 * radius:.4g} mm')
     try:
-        pts, _ = arc_samples(start, point, centre, normal, True, 1, tol)
+        pts, _ = arc_samples(start, point, centre, normal, True, 1, tol, max_pieces=out.room)
     except ValueError as exc:
         raise program_error(src, line, str(exc)) from None
     # the tool axis turns linearly (normalised) from the start's to the end's over the arc

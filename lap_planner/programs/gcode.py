@@ -25,6 +25,8 @@ INCH, MM = 0.0254, 0.001
 _NUMBER = r'[+-]?(?:\d+\.?\d*|\.\d+)'
 _WORD = re.compile(r'([A-Z])(' + _NUMBER + r')')
 _LETTERS = set('GMNFSTXYZABCIJKRPQDHE')   # E: refused below with a message
+_FAST_LETTERS = _LETTERS - {'E'}
+_BLOCK = re.compile(r'(?:[A-Z]' + _NUMBER + r')*')
 # plane code -> (u, v, normal) axis indices, u x v = normal (RS274/NGC: G18 seen from +Y)
 _PLANES = {170: (0, 1, 2), 180: (2, 0, 1), 190: (1, 2, 0)}
 _IGNORED_G = {
@@ -78,6 +80,8 @@ def _code(value):
 
 def _strip_comments(raw, source, line):
     """The block without ``( )`` and ``;`` comments, uppercase, spaces removed."""
+    if '(' not in raw and ')' not in raw:
+        return raw.split(';', 1)[0].replace(' ', '').replace('\t', '').upper()
     out, depth = [], 0
     for ch in raw:
         if depth:
@@ -101,6 +105,15 @@ def _strip_comments(raw, source, line):
 
 def _words(block, source, line):
     """``[(letter, value)]`` of a block; refuses what this reader cannot interpret."""
+    if _BLOCK.fullmatch(block):
+        words = _WORD.findall(block)
+        if all(letter in _FAST_LETTERS for letter, _ in words):
+            return [(letter, float(value)) for letter, value in words]
+    return _diagnose(block, source, line)
+
+
+def _diagnose(block, source, line):
+    """:func:`_words` for a block that is not a plain sequence of supported words."""
     if '#' in block:
         raise program_error(source, line, '# parameters are not supported: post the '
                             'program with numeric values')
@@ -136,6 +149,10 @@ def _words(block, source, line):
         if end < len(block) and block[end] == '.':
             raise program_error(source, line, f'bad number after {letter}: '
                                 f'{block[pos + 1:end + 6]!r}')
+        if block[end:end + 1] == 'E' and re.match(r'E[+-]?\d', block[end:end + 3]):
+            raise program_error(source, line, f'bad number after {letter}: '
+                                f'{block[pos + 1:end + 6]!r}: neither exponents nor E words '
+                                '(extruders) are RS274/NGC')
         words.append((letter, float(m.group(2))))
         pos = end
     return words
@@ -223,16 +240,52 @@ def _one_of(codes, group, source, line, name):
 
 
 def _block(st, out, line, gcodes, mcodes, words, allowed_rotary, tol):
-    """Execute one block; returns True at a program end."""
+    """Execute one block; returns True at a program end (``'unknown-start'`` for a move
+    from a position not yet fully known)."""
+    src = out.source
+    motion = None
+    if gcodes:
+        _check_gcodes(st, out, line, gcodes)
+        _modal(st, gcodes, src, line)
+        motion = _one_of(gcodes, {0, 10, 20, 30}, src, line, 'motion')
+        if motion is not None:
+            st.motion = motion // 10
+    if 'F' in words:
+        if not words['F'] > 0:
+            raise program_error(src, line, f'feed F{words["F"]:g} must be positive')
+        st.feed = words['F']
+    for letter in ('S', 'T'):
+        if letter in words:
+            out.note(line, letter, f'{letter} words ignored (spindle speed / tool number '
+                     'do not change the path)')
+    if mcodes:
+        for m in mcodes:
+            if m in _REFUSED_M:
+                raise program_error(src, line, f'M{m}: {_REFUSED_M[m]}')
+        spindle = [m for m in mcodes if m in (3, 4, 5)]
+        if len(spindle) > 1:
+            raise program_error(src, line, 'two spindle codes (M3/M4/M5) in one block')
+        if spindle:
+            st.spindle = spindle[0] in (3, 4)
+            st.spindle_seen = True
+        for m in mcodes:
+            if m not in (3, 4, 5, 2, 30):
+                out.note(line, f'M{m}', (_IGNORED_M.get(m) or f'M{m}') + ' ignored')
+    return _motion(st, out, line, gcodes, mcodes, motion, words, allowed_rotary, tol)
+
+
+def _check_gcodes(st, out, line, gcodes):
+    """Refuse what cannot be interpreted; note what is ignored on purpose."""
     src = out.source
     for c in gcodes:
         if c in _REFUSED_G:
             raise program_error(src, line, f'G{c / 10:g}: {_REFUSED_G[c]}')
         if c in _WORK_OFFSETS:
             if st.work_offset is not None and st.work_offset != c:
-                raise program_error(src, line, f'work offset changes from G{st.work_offset / 10:g}'
-                                    f' to G{c / 10:g}: one program, one placement -- split '
-                                    'the program into one job per work offset')
+                raise program_error(src, line, f'work offset changes from '
+                                    f'G{st.work_offset / 10:g} to G{c / 10:g}: one program, '
+                                    'one placement -- split the program into one job per '
+                                    'work offset')
             st.work_offset = c
             out.note(line, 'work offset', f'G{c / 10:g}: the work offset is the placement '
                      'of the job')
@@ -240,34 +293,13 @@ def _block(st, out, line, gcodes, mcodes, words, allowed_rotary, tol):
             raise program_error(src, line, f'G{c / 10:g} is not supported')
         elif _IGNORED_G.get(c):
             out.note(line, f'G{c}', f'{_IGNORED_G[c]} ignored')
-    for m in mcodes:
-        if m in _REFUSED_M:
-            raise program_error(src, line, f'M{m}: {_REFUSED_M[m]}')
-    # feed mode, F
+
+
+def _modal(st, gcodes, src, line):
+    """Feed mode, plane, units, distance modes (RS274/NGC order: before the motion)."""
     mode = _one_of(gcodes, {930, 940}, src, line, 'feed mode')
     if mode is not None:
         st.inverse_time = mode == 930
-    if 'F' in words:
-        if not words['F'] > 0:
-            raise program_error(src, line, f'feed F{words["F"]:g} must be positive')
-        st.feed = words['F']
-    for letter in ('S', 'T', 'N', 'D', 'H'):
-        if letter in words:
-            if letter in 'ST':
-                out.note(line, letter, f'{letter} words ignored (spindle speed / tool number '
-                         'do not change the path)')
-    # spindle
-    spindle = [m for m in mcodes if m in (3, 4, 5)]
-    if len(spindle) > 1:
-        raise program_error(src, line, 'two spindle codes (M3/M4/M5) in one block')
-    if spindle:
-        st.spindle = spindle[0] in (3, 4)
-        st.spindle_seen = True
-    for m in mcodes:
-        if m in (3, 4, 5, 2, 30):
-            continue
-        out.note(line, f'M{m}', (_IGNORED_M.get(m) or f'M{m}') + ' ignored')
-    # plane, units, distance modes
     plane = _one_of(gcodes, set(_PLANES), src, line, 'plane')
     if plane is not None:
         st.plane = plane
@@ -281,9 +313,10 @@ def _block(st, out, line, gcodes, mcodes, words, allowed_rotary, tol):
     arc_dist = _one_of(gcodes, {901, 911}, src, line, 'arc distance mode')
     if arc_dist is not None:
         st.arc_absolute = arc_dist == 901
-    motion = _one_of(gcodes, {0, 10, 20, 30}, src, line, 'motion')
-    if motion is not None:
-        st.motion = motion // 10
+
+
+def _motion(st, out, line, gcodes, mcodes, motion, words, allowed_rotary, tol):
+    src = out.source
     if 'Q' in words:
         raise program_error(src, line, 'Q words (canned cycles, G64 Q) are not supported')
     axes_given = [k for k in 'XYZABC' if k in words]
@@ -390,28 +423,41 @@ def _move(st, out, line, target, rot, words, tol):
         turns = words.get('P', 1.0)
         if turns != int(turns) or turns < 1:
             raise program_error(src, line, f'P{turns:g}: arc turns must be a whole number >= 1')
+        turns = int(turns)
         centre[n] = start[n]
         drot = np.max(np.abs(rot - st.rotary))
         try:
             pts, sweep = arc_samples(start, target, centre, normal, st.motion == 3,
-                                     int(turns), tol,
-                                     min_pieces=int(np.ceil(drot / ROTARY_STEP_DEG)))
+                                     turns, tol, min_pieces=np.ceil(drot / ROTARY_STEP_DEG),
+                                     max_pieces=out.room)
         except ValueError as exc:
             raise program_error(src, line, str(exc)) from None
         frac = np.arange(1, len(pts) + 1) / len(pts)
     else:
-        drot = np.max(np.abs(rot - st.rotary))
-        pieces = max(int(np.ceil(drot / ROTARY_STEP_DEG - 1e-9)), 1)
+        drot = max(abs(rot[0] - st.rotary[0]), abs(rot[1] - st.rotary[1]),
+                   abs(rot[2] - st.rotary[2]))
+        if drot == 0.0:
+            # the common straight block: one move, the tool axis unchanged
+            out.move(target, out.axis, feed, block_time, kind, st.spindle, line)
+            return
+        pieces = max(np.ceil(drot / ROTARY_STEP_DEG - 1e-9), 1)
+        if pieces > out.room:
+            raise program_error(src, line, f'a rotary move of {drot:.6g} degrees needs more '
+                                f'points than the limit of {out.max_points}')
+        pieces = int(pieces)
+        if st.motion != 0 and not st.inverse_time and np.linalg.norm(target - start) < 1e-12:
+            # a pure rotary move: the feed is in degrees per minute of the joint motion
+            block_time = 60.0 * np.linalg.norm(rot - st.rotary) / st.feed
+            feed = np.nan
+        if pieces == 1:
+            out.move(target, rotary.tool_axis(st.kinematics, rot), feed, block_time, kind,
+                     st.spindle, line)
+            return
         frac = np.arange(1, pieces + 1) / pieces
         pts = start + frac[:, None] * (target - start)
     # rotary joints interpolate linearly with the block (as the controller does)
     angles = st.rotary + frac[:, None] * (rot - st.rotary)
     axes = rotary.tool_axis(st.kinematics, angles)
-    if (st.motion != 0 and not st.inverse_time and np.linalg.norm(target - start) < 1e-12
-            and kind != ARC):
-        # a pure rotary move: the feed is in degrees per minute of the joint motion
-        block_time = 60.0 * np.linalg.norm(rot - st.rotary) / st.feed
-        feed = np.nan
     out.moves(pts, axes, feed, block_time, kind, st.spindle, line)
 
 

@@ -22,7 +22,7 @@ from .. import inputs
 from ..errors import ConfigError
 from ._builder import CHORD_TOLERANCE
 from .placement import Placement, auto_placement, parse_placement, place
-from .reader import check_format, read_program
+from .reader import check_format, program_extension, read_program, read_program_text
 from .rotary import check_kinematics
 
 KEYS = ('program', 'format', 'kinematics', 'chord_tolerance', 'robot', 'placement',
@@ -42,9 +42,13 @@ class Job:
     time_law: dict = field(default_factory=dict)
     planning: dict = field(default_factory=dict)
     source: str = '<job>'
+    text: str = None                      # the program itself (sent as a message)
 
     def toolpath(self, roots=None):
         """The program as read: a workpiece-frame Toolpath."""
+        if self.text is not None:
+            return read_program_text(self.text, self.format, str(self.program),
+                                     self.kinematics, self.chord_tolerance)
         return read_program(self.program, self.format, self.kinematics, self.chord_tolerance,
                             roots=roots, field='job.program')
 
@@ -109,6 +113,42 @@ def parse_job(data, base=None, name='<job>', roots=None):
                time_law=dict(data.get('time_law') or {}), planning=planning, source=name)
 
 
+def is_job_file(path):
+    return str(path).lower().endswith(('.yaml', '.yml'))
+
+
+def is_program_file(path):
+    """Whether ``path`` names a part program by its extension (.apt .cls .ngc .nc ...)."""
+    return program_extension(path) is not None
+
+
+def open_job(path, roots=None, format=None, kinematics=None, placement='auto'):
+    """A :class:`Job` from a job file (``.yaml``/``.yml``) or from a bare part program
+    (the plain form: default settings, ``placement`` auto unless given)."""
+    if is_job_file(path):
+        if format is not None or kinematics is not None:
+            raise ConfigError('job', f'{path}: a job file names its format and kinematics')
+        return load_job(path, roots)
+    return Job(program=inputs.resolve_inside(path, roots, 'program'),
+               format=check_format(format), kinematics=check_kinematics(kinematics),
+               placement=parse_placement(placement), source=str(path))
+
+
+def job_from_text(text, format=None, kinematics=None, placement='auto', source='<message>',
+                  **settings):
+    """A :class:`Job` for a program sent as text (a supervisor's request); ``settings``
+    are further job keys (``chord_tolerance``, ``time_law``, ``planning``)."""
+    if not isinstance(text, str):
+        raise ConfigError('program', 'must be text')
+    unknown = sorted(set(settings) - {'chord_tolerance', 'time_law', 'planning'})
+    if unknown:
+        raise ConfigError('job', f'unknown keys {unknown}')
+    job = parse_job({'program': 'message', 'format': format, 'kinematics': kinematics,
+                     'placement': placement, **settings}, name=source)
+    job.program, job.text = source, text
+    return job
+
+
 def load_job(path, roots=None):
     """Read and validate a job file (bounded YAML, :mod:`lap_planner.inputs`)."""
     p = inputs.resolve_inside(path, roots, 'job')
@@ -116,4 +156,4 @@ def load_job(path, roots=None):
     return parse_job(data, p.parent, str(path), roots)
 
 
-__all__ = ['Job', 'Placement', 'load_job', 'parse_job']
+__all__ = ['Job', 'Placement', 'job_from_text', 'load_job', 'open_job', 'parse_job']

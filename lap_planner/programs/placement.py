@@ -241,20 +241,12 @@ def place_program(program, robot=None, format=None, kinematics=None, roots=None)
     file (``.yaml``/``.yml``: its program, kinematics and robot); ``robot`` a robot
     configuration path (default: the job's, else the Stewart example). Returns the report
     dict with ``placement`` (job-file data) and ``yaml`` (the snippet)."""
-    from pathlib import Path
-
     from .. import paths
     from ..robots import load_robot
-    from .job import load_job
-    from .reader import read_program
-    if Path(str(program)).suffix.lower() in ('.yaml', '.yml'):
-        job = load_job(program, roots)
-        if format is not None or kinematics is not None:
-            raise ConfigError('place', 'a job file names its format and kinematics itself')
-        toolpath = job.toolpath(roots)
-        robot = robot or job.robot
-    else:
-        toolpath = read_program(program, format, kinematics or 'xyz', roots=roots)
+    from .job import open_job
+    job = open_job(program, roots, format, kinematics)
+    toolpath = job.toolpath(roots)
+    robot = robot or job.robot
     model = load_robot(robot or paths.default_robot())
     placement, report = placement_report(toolpath, model)
     report = {'program': str(program), 'robot': model.config.name,

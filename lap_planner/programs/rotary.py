@@ -27,6 +27,8 @@ LinuxCNC's ``5axiskins``): the tool points from the pivot to the tip along
 
 ``xyz``: a 3-axis machine, ``a = +Z``; rotary words are refused.
 """
+import math
+
 import numpy as np
 
 from ..errors import ConfigError
@@ -84,6 +86,8 @@ def tool_axis(kinematics, angles_deg):
     ``[A, B, C]`` (..., 3) in degrees (see the module for the conventions)."""
     kinematics = check_kinematics(kinematics)
     ang = np.radians(np.asarray(angles_deg, dtype=float))
+    if ang.ndim == 1:
+        return np.array(_axis_one(kinematics, *ang.tolist()))
     a, b, c = ang[..., 0], ang[..., 1], ang[..., 2]
     if kinematics == 'xyzac-trt':
         return np.stack([np.sin(a) * np.sin(c), np.sin(a) * np.cos(c), np.cos(a)], -1)
@@ -92,3 +96,14 @@ def tool_axis(kinematics, angles_deg):
     if kinematics == 'xyzbc-head':
         return np.stack([-np.sin(b) * np.cos(c), -np.sin(b) * np.sin(c), np.cos(b)], -1)
     return np.broadcast_to([0.0, 0.0, 1.0], ang.shape[:-1] + (3,)).copy()
+
+
+def _axis_one(kinematics, a, b, c):
+    """:func:`tool_axis` of one set of angles (radians), without array overhead."""
+    if kinematics == 'xyzac-trt':
+        return math.sin(a) * math.sin(c), math.sin(a) * math.cos(c), math.cos(a)
+    if kinematics == 'xyzbc-trt':
+        return -math.sin(b) * math.cos(c), math.sin(b) * math.sin(c), math.cos(b)
+    if kinematics == 'xyzbc-head':
+        return -math.sin(b) * math.cos(c), -math.sin(b) * math.sin(c), math.cos(b)
+    return 0.0, 0.0, 1.0
