@@ -211,3 +211,18 @@ def test_notes_are_bounded_and_counted():
     assert any('M8 coolant ignored (2 times)' in n for n in tp.notes) is False  # beyond 100
     tp = g('G21\nG0 X0 Y0 Z0\nM8\nM8\nM8\nG1 X1 F100\n')
     assert 'line 3: M8 coolant ignored (3 times)' in tp.notes
+
+
+def test_inverse_time_arc_shares_its_block_time_by_length():
+    tp = g('G21\nG0 X5 Y0 Z0\nG93 G3 X5 Y0 I-5 J0 F2\nG1 X6 F60\n')
+    arc = tp.line == 3
+    assert arc.sum() > 10 and np.all(tp.kind[arc] == ARC) and np.all(np.isnan(tp.feed))
+    assert tp.block_time[arc].sum() == pytest.approx(30.0)
+    np.testing.assert_allclose(tp.block_time[arc] / tp.lengths()[arc],
+                               30.0 / tp.lengths()[arc].sum())
+    assert tp.block_time[~arc] == pytest.approx([1.0])
+
+
+def test_lowercase_and_line_numbers_and_spaces_inside_words():
+    tp = g('n10 g21 g90\nn20 g0 x 1 y 2 z 3\nn30 g1 x1.5 f 60\n')
+    np.testing.assert_allclose(tp.points, [[1e-3, 2e-3, 3e-3], [1.5e-3, 2e-3, 3e-3]])
