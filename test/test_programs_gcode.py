@@ -131,6 +131,8 @@ def test_spindle_decides_cutting_and_no_spindle_means_all_feed_moves_cut():
 def test_other_codes_ignored_with_a_note_and_end_stops_reading():
     tp = g('G21 G40 G49 G54 G64 P0.01\nT1 M6\nM8\nG0 X0 Y0 Z0\nM3\nG1 X1 F100\nM2\n'
            'G1 X5\n')
+    assert not any('after the program end' in n for n in g('G0 X0 Y0 Z0\nG1 X1 F1\nM30\n%\n'
+                                                           '\n(end)\n').notes)
     assert tp.moves == 1
     text = '\n'.join(tp.notes)
     for what in ('M6', 'M8', 'G64', 'G54', 'after the program end', 'line 8'):

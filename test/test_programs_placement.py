@@ -160,3 +160,13 @@ def test_open_job_plain_program_and_text_job(robots):
     with pytest.raises(ConfigError, match='names its format'):
         open_job(CONFIG / 'jobs' / 'pocket_apt.yaml', format='apt')
     assert open_job(CONFIG / 'jobs' / 'pocket_apt.yaml').placement.translation[2] > 0.2
+
+
+def test_cli_place_exits_1_when_a_point_is_out_of_reach(tmp_path, capsys):
+    prog = tmp_path / 'long.ngc'
+    steps = ''.join(f'X{x}\n' for x in range(100, 1001, 100))
+    prog.write_text('G21\nG0 X0 Y0 Z0\nG1 F1000\n' + steps)
+    assert cli.main(['place', str(prog), '--robot', str(CONFIG / 'hexaglide.yaml')]) == 1
+    out = capsys.readouterr().out
+    assert 'first unreachable point: line' in out and 'of 11 points reachable' in out
+    assert cli.main(['place', str(prog), '--robot', str(tmp_path / 'none.yaml')]) == 2

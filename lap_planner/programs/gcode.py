@@ -195,7 +195,7 @@ def read_gcode(text, source='<program>', kinematics='xyz', chord_tolerance=CHORD
     skipped_unknown_start = None
     for number, raw in enumerate(text.splitlines(), start=1):
         block = _strip_comments(raw, source, number)
-        if not block:
+        if not block or block.strip('%') == '':
             continue
         if ended_at is not None:
             out.note(number, 'after end', f'blocks after the program end (M2/M30 on line '

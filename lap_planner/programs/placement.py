@@ -187,31 +187,38 @@ def _frames(w):
 def reachability(toolpath, robot, phi_scan=PHI_SCAN):
     """Which points of a machine-frame toolpath the robot reaches at some rotation ``phi``
     about the tool axis (every kinematic limit held: reach, stroke, joints, link distance,
-    singularity; ``phi`` scanned at ``phi_scan`` values). Returns ``(ok (N+1,) bool,
-    limit (N+1,) str)``: the limit violated at the best ``phi`` where a point fails."""
+    singularity). ``phi`` is tried at ``phi_scan`` values, nearest the home-like frame first
+    (0, +-15 deg, ...), each only on the points not yet reached, so a program inside the
+    workspace costs about one evaluation per point. Returns ``(ok (N+1,) bool, limit (N+1,)
+    str)``: where a point fails, the limit violated at the ``phi`` that came closest."""
     from ..constraints.phi_bounds import LIMITS, kinematic_margins
     if toolpath.frame != 'machine':
         raise ConfigError('program', 'reachability needs a machine-frame toolpath (placed)')
     w = toolpath.axes
     P = toolpath.points - robot.config.tool_length * w
-    phis = np.linspace(-np.pi, np.pi, phi_scan, endpoint=False)
+    k = np.arange(phi_scan)
+    phis = 2 * np.pi / phi_scan * np.where(k % 2, (k + 1) // 2, -(k // 2))
     ok = np.zeros(len(P), dtype=bool)
+    best = np.full(len(P), -np.inf)
     limit = np.full(len(P), '', dtype=object)
+    names = np.array(LIMITS, dtype=object)
     for i in range(0, len(P), _CHUNK):
-        sl = slice(i, i + _CHUNK)
-        R0 = _frames(w[sl])
-        R = platform_orientation(R0[:, None], phis[None, :])          # (n, k, 3, 3)
-        Pk = np.broadcast_to(P[sl, None, :], R.shape[:2] + (3,))
-        margins = kinematic_margins(robot, Pk, R)
-        stack = np.stack([margins[k] for k in LIMITS])                 # (L, n, k)
-        good = np.all(stack > 0, axis=0)
-        ok[sl] = good.any(axis=1)
-        # the limit that fails at the phi where the worst limit is least violated
-        worst = stack.min(axis=0)
-        best = worst.argmax(axis=1)
-        failing = stack[:, np.arange(stack.shape[1]), best] <= 0
-        names = np.array(LIMITS, dtype=object)[np.argmax(failing, axis=0)]
-        limit[sl] = np.where(ok[sl], '', names)
+        idx = np.arange(i, min(i + _CHUNK, len(P)))
+        R0 = _frames(w[idx])
+        for phi in phis:
+            todo = ~ok[idx]
+            if not todo.any():
+                break
+            sel = idx[todo]
+            margins = kinematic_margins(robot, P[sel], platform_orientation(R0[todo], phi))
+            stack = np.stack([margins[n] for n in LIMITS])             # (L, n)
+            good = np.all(stack > 0, axis=0)
+            ok[sel] = good
+            worst = stack.min(axis=0)
+            closer = ~good & (worst > best[sel])
+            best[sel[closer]] = worst[closer]
+            limit[sel[closer]] = names[np.argmax(stack[:, closer] <= 0, axis=0)]
+    limit[ok] = ''
     return ok, limit
 
 
