@@ -94,7 +94,10 @@ def test_full_circle_and_tilted_circle():
     ('UNITS/MM\nGOTO/0,0,0\nGOTO/1,0,0\n', 3, ['before any FEDRAT']),
     ('UNITS/MM\nGOTO/0,0,0\nCYCLE/DRILL,5\n', 3, ['CYCLE', 'canned']),
     ('UNITS/MM\nCUTCOM/LEFT\n', 2, ['compensation']),
-    ('UNITS/MM\nMSYS/0,0,0,1,0,0,0,1,0\n', 2, ['MSYS']),
+    ('UNITS/MM\nMSYS/0,0,0,1,0,0,0,1,0\nMSYS/0,0,5,1,0,0,0,1,0\n', 3, ['MSYS', 'split']),
+    ('UNITS/MM\nMSYS/0,0,0,1,0,0\n', 2, ['MSYS needs 9']),
+    ('UNITS/MM\nCUTCOM/LEFT,1\n', 2, ['compensation']),
+    ('UNITS/MM\nCYCLE/DRILL,5,MMPM,100\n', 2, ['canned']),
     ('UNITS/MM\nWOBBLE/3\n', 2, ["unknown APT record 'WOBBLE'"]),
     ('UNITS/MM\nCIRCLE/0,0,0,0,0,1,5\n', 2, ['before the first GOTO']),
     ('UNITS/MM\nGOTO/5,0,0\nFEDRAT/100\nCIRCLE/0,0,0,0,0,1,5\nSPINDL/ON\n', 5,
@@ -121,3 +124,22 @@ def test_fortran_exponents_and_signs():
     tp = a('UNITS/MM\nGOTO/0,0,0\nFEDRAT/1.2D3\nGOTO/+1.5E1,-.5,2.\n')
     np.testing.assert_allclose(tp.points[1], [0.015, -0.0005, 0.002])
     assert tp.feed[0] == pytest.approx(0.02)
+
+
+def test_nx_style_cl_file():
+    """The records a Siemens NX CLSF carries around its motion."""
+    tp = a('TOOL PATH/PLANAR_PROFILE,TOOL,T1\nTLDATA/MILL,10.0000,0.0000,75.0000,0.0000\n'
+           'MSYS/0.0000,0.0000,0.0000,1.0000000,0.0000000,0.0000000,0.0000000,1.0000000,'
+           '0.0000000\n$$ centerline data\nPAINT/PATH\nPAINT/SPEED,10\nLOAD/TOOL,1\n'
+           'SELECT/TOOL,2\nCUTCOM/OFF\nCYCLE/OFF\nSPINDL/RPM,8000,CLW\nRAPID\n'
+           'GOTO/10.0000,0.0000,5.0000,0.0000000,0.0000000,1.0000000\n'
+           'FEDRAT/MMPM,250.0000\nGOTO/10.0000,0.0000,0.0000\n'
+           'CIRCLE/0.0000,0.0000,0.0000,0.0000000,0.0000000,1.0000000,10.0000,0.0600,0.5000,'
+           '10.0000,0.0000\nGOTO/-10.0000,0.0000,0.0000\n'
+           'MSYS/0.0000,0.0000,0.0000,1.0000000,0.0000000,0.0000000,0.0000000,1.0000000,'
+           '0.0000000\nPAINT/SPEED,10\nEND-OF-PATH\n')
+    assert tp.moves > 10 and tp.feed[0] == pytest.approx(250e-3 / 60)
+    np.testing.assert_allclose(tp.points[-1], [-0.01, 0, 0])
+    text = '\n'.join(tp.notes)
+    for what in ('MSYS', 'CUTCOM/OFF', 'CYCLE/OFF', 'TOOL PATH', 'END-OF-PATH', 'LOAD'):
+        assert what in text, text

@@ -35,11 +35,16 @@ _IGNORED = {
     'HEAD': 'head selection', 'PITCH': 'pitch', 'RETRCT': 'retract plane', 'AIR': 'air',
     'DELAY': 'dwell (not timed)', 'TLON': 'tool on path', 'CATMAT': 'CAM material',
     'SEQNO': 'sequence numbers', 'MODE': 'mode', 'PLABEL': 'label', 'COMMENT': 'comment',
+    'LOAD': 'tool load', 'SELECT': 'tool preselection', 'END-OF-PATH': 'end of operation',
+    'AUTOPS': 'auto part surface', 'OPSKIP': 'optional skip switch',
 }
+# records harmless with these minor words only (CUTCOM/OFF, CYCLE/OFF)
+_HARMLESS_OFF = ('CUTCOM', 'CYCLE')
 _REFUSED = {
     'CYCLE': 'canned cycles are not supported: output the cycle as GOTO moves in the CAM',
     'CUTCOM': 'cutter compensation is not supported: output the tool-centre path',
-    'MSYS': 'MSYS frames are not supported: put the transform into the placement',
+    'MSYS': 'a second, different MSYS frame: one program, one placement -- split the '
+            'CL file into one job per machine coordinate system',
     'COPY': 'COPY/INDEX repetitions are not supported: expand them in the CAM',
     'INDEX': 'COPY/INDEX repetitions are not supported: expand them in the CAM',
     'TRACUT': 'TRACUT transforms are not supported: put the transform into the placement',
@@ -109,6 +114,7 @@ def read_apt(text, source='<program>', chord_tolerance=CHORD_TOLERANCE):
     rapid_next = False
     circle = None                      # (line, centre, normal, radius)
     spindle, spindle_seen = True, False
+    msys = None
     for line, major, params in _records(text, source):
         if major == 'FINI':
             break
@@ -172,6 +178,17 @@ def read_apt(text, source='<program>', chord_tolerance=CHORD_TOLERANCE):
                 continue
             _goto(out, line, point, axis, feed, rapid_next, circle, spindle, chord_tolerance)
             rapid_next, circle = False, None
+        elif major == 'MSYS':
+            values = tuple(_numbers(params, source, line, major))
+            if len(values) != 9:
+                raise program_error(source, line, 'MSYS needs 9 numbers (origin, X and Y axes)')
+            if msys is not None and values != msys:
+                raise program_error(source, line, f'MSYS: {_REFUSED["MSYS"]}')
+            msys = values
+            out.note(line, 'MSYS', 'MSYS: GOTOs are taken in the machine coordinate system '
+                     'it names (the placement puts that frame on the robot)')
+        elif major in _HARMLESS_OFF and [p.upper() for p in params] == ['OFF']:
+            out.note(line, major, f'{major}/OFF ignored')
         elif major in _REFUSED:
             raise program_error(source, line, f'{major}: {_REFUSED[major]}')
         elif major in _IGNORED:
