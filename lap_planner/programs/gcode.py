@@ -17,6 +17,7 @@ import re
 
 import numpy as np
 
+from ..errors import ConfigError
 from . import rotary
 from ._builder import (ARC, CHORD_TOLERANCE, LINEAR, RAPID, ROTARY_STEP_DEG,
                        ToolpathBuilder, arc_samples, program_error)
@@ -50,8 +51,10 @@ _REFUSED_G = {
     921: 'G92 offsets are not supported: put the offset into the placement',
     922: 'G92 offsets are not supported: put the offset into the placement',
     923: 'G92 offsets are not supported: put the offset into the placement',
-    530: 'G53 machine coordinates are not supported: program in the workpiece frame',
-    280: 'G28 (go home) is not supported: program the move explicitly',
+    530: 'G53 machine coordinates are not supported: replace a retract such as "G53 G0 Z0" '
+         'by a G0 move in workpiece coordinates',
+    280: 'G28 (go home) is not supported: replace a retract such as "G28 G91 Z0" by a G0 '
+         'move in workpiece coordinates',
     300: 'G30 (go to a stored position) is not supported: program the move explicitly',
     100: 'G10 (set offsets or tool data) is not supported',
     40: 'G4 dwell is not supported by the time law: remove it',
@@ -185,7 +188,6 @@ def read_gcode(text, source='<program>', kinematics='xyz', chord_tolerance=CHORD
     """
     kinematics = rotary.check_kinematics(kinematics)
     if not (np.isfinite(chord_tolerance) and chord_tolerance > 0):
-        from ..errors import ConfigError
         raise ConfigError('chord_tolerance', f'must be a positive length in m, got '
                           f'{chord_tolerance!r}')
     allowed_rotary = rotary.ROTARY_WORDS[kinematics]
