@@ -47,6 +47,9 @@ def test_inches_incremental_and_inverse_time():
 
 def test_inverse_time_needs_f_on_every_block():
     refused('G21\nG0 X0 Y0 Z0\nG93 G1 X1 F1\nX2\n', 4, 'G93', 'F')
+    # back in G94 the per-minute feed must be given again
+    refused('G21\nG0 X0 Y0 Z0\nG1 X1 F100\nG93 G1 X2 F1\nG94 G1 X3\n', 5, 'before any feed')
+    refused('G21\nG0 X0 Y0 Z0\nG93 G1 X2 F1\nG94 G1 X3\n', 4, 'before any feed')
 
 
 def test_arc_ijk_quarter_within_chord_tolerance():
@@ -129,7 +132,7 @@ def test_spindle_decides_cutting_and_no_spindle_means_all_feed_moves_cut():
 
 
 def test_other_codes_ignored_with_a_note_and_end_stops_reading():
-    tp = g('G21 G40 G49 G54 G64 P0.01\nT1 M6\nM8\nG0 X0 Y0 Z0\nM3\nG1 X1 F100\nM2\n'
+    tp = g('G21 G40 G49 G54 G64 P0.01 Q0.005\nT1 M6\nM8\nG0 X0 Y0 Z0\nM3\nG1 X1 F100\nM2\n'
            'G1 X5\n')
     assert not any('after the program end' in n for n in g('G0 X0 Y0 Z0\nG1 X1 F1\nM30\n%\n'
                                                            '\n(end)\n').notes)

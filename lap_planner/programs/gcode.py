@@ -255,7 +255,8 @@ def _block(st, out, line, gcodes, mcodes, words, allowed_rotary, tol):
     if 'F' in words:
         if not words['F'] > 0:
             raise program_error(src, line, f'feed F{words["F"]:g} must be positive')
-        st.feed = words['F']
+        if not st.inverse_time:      # under G93 an F counts for its own block only
+            st.feed = words['F']
     for letter in ('S', 'T'):
         if letter in words:
             out.note(line, letter, f'{letter} words ignored (spindle speed / tool number '
@@ -301,6 +302,8 @@ def _modal(st, gcodes, src, line):
     """Feed mode, plane, units, distance modes (RS274/NGC order: before the motion)."""
     mode = _one_of(gcodes, {930, 940}, src, line, 'feed mode')
     if mode is not None:
+        if st.inverse_time != (mode == 930):
+            st.feed = None       # a per-minute feed must be given again after G93
         st.inverse_time = mode == 930
     plane = _one_of(gcodes, set(_PLANES), src, line, 'plane')
     if plane is not None:
@@ -319,8 +322,8 @@ def _modal(st, gcodes, src, line):
 
 def _motion(st, out, line, gcodes, mcodes, motion, words, allowed_rotary, tol):
     src = out.source
-    if 'Q' in words:
-        raise program_error(src, line, 'Q words (canned cycles, G64 Q) are not supported')
+    if 'Q' in words and 640 not in gcodes:
+        raise program_error(src, line, 'Q word without G64 (canned cycles are not supported)')
     axes_given = [k for k in 'XYZABC' if k in words]
     arc_words = [k for k in 'IJKR' if k in words]
     if 'P' in words and not (st.motion in (2, 3) and axes_given) and 640 not in gcodes:
