@@ -132,13 +132,13 @@ def test_spindle_decides_cutting_and_no_spindle_means_all_feed_moves_cut():
 
 
 def test_other_codes_ignored_with_a_note_and_end_stops_reading():
-    tp = g('G21 G40 G49 G54 G64 P0.01 Q0.005\nT1 M6\nM8\nG0 X0 Y0 Z0\nM3\nG1 X1 F100\nM2\n'
+    tp = g('G21 G40 G49 G54 G64 P0.01 Q0.005\nT1 M6\nM8\nM64 P1\nG0 X0 Y0 Z0\nM3\nG1 X1 F100\nM2\n'
            'G1 X5\n')
     assert not any('after the program end' in n for n in g('G0 X0 Y0 Z0\nG1 X1 F1\nM30\n%\n'
                                                            '\n(end)\n').notes)
     assert tp.moves == 1
     text = '\n'.join(tp.notes)
-    for what in ('M6', 'M8', 'G64', 'G54', 'after the program end', 'line 8'):
+    for what in ('M6', 'M8', 'M64', 'G64', 'G54', 'after the program end', 'line 9'):
         assert what in text, text
 
 
@@ -179,6 +179,7 @@ def test_other_codes_ignored_with_a_note_and_end_stops_reading():
     ('G21\nG0 X0 Y0 Z0\nM98 P100\n', 3, ['M98']),
     ('G21\nG54\nG0 X0 Y0 Z0\nG55\n', 4, ['work offset']),
     ('G21\nG0 X0 Y0 Z0\nG7\n', 3, ['G7']),
+    ('G21\nG0 X0 Y0 Z0\nG1 X1 P2 F100\n', 3, ['P word']),
     ('G21\nG0 X0 Y0 Z0\nG33 Z-1 K1\n', 3, ['G33']),
     ('G21\nG0 X0 Y0 Z0\nG5.2 X1 Y1\n', 3, ['G5.2']),
     ('G21\nG0 X0 Y0 Z0\nG1 X1 E2 F100\n', 3, ['E words']),

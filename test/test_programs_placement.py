@@ -170,3 +170,11 @@ def test_cli_place_exits_1_when_a_point_is_out_of_reach(tmp_path, capsys):
     out = capsys.readouterr().out
     assert 'first unreachable point: line' in out and 'of 11 points reachable' in out
     assert cli.main(['place', str(prog), '--robot', str(tmp_path / 'none.yaml')]) == 2
+
+
+def test_program_text_is_bounded():
+    from lap_planner import inputs
+    with pytest.raises(ConfigError, match='program: must be text'):
+        read_program_text(b'G0 X0', 'gcode')
+    with pytest.raises(ConfigError, match='more than'):
+        read_program_text('(' + 'x' * inputs.MAX_CONTOUR_BYTES + ')\n', 'gcode')

@@ -326,8 +326,9 @@ def _motion(st, out, line, gcodes, mcodes, motion, words, allowed_rotary, tol):
         raise program_error(src, line, 'Q word without G64 (canned cycles are not supported)')
     axes_given = [k for k in 'XYZABC' if k in words]
     arc_words = [k for k in 'IJKR' if k in words]
-    if 'P' in words and not (st.motion in (2, 3) and axes_given) and 640 not in gcodes:
-        raise program_error(src, line, 'P word without an arc (turns) or G64')
+    if ('P' in words and not (st.motion in (2, 3) and axes_given) and 640 not in gcodes
+            and not any(62 <= m <= 68 for m in mcodes)):
+        raise program_error(src, line, 'P word without an arc (turns), G64 or M62-M68')
     for k in axes_given:
         if k in 'ABC' and k not in allowed_rotary:
             raise program_error(src, line, f'rotary word {k} needs reference kinematics with '
