@@ -171,6 +171,16 @@ def build_parser():
                           ('--phi-ddot', 0.0), ('--f', 0.0)):
         p.add_argument(name, type=float, default=default, required=default is None)
     p.set_defaults(func=cmd_dynamics)
+    p = sub.add_parser('place', help='a placement centring a part program (or job) on the '
+                       'robot, and its reachability')
+    p.add_argument('program', help='part program (.apt .cls .ngc ...) or job file (.yaml)')
+    p.add_argument('--robot', help='robot configuration YAML (default: the job\'s, else '
+                   'the Stewart example)')
+    p.add_argument('--format', choices=('apt', 'gcode'))
+    p.add_argument('--kinematics', help='G-code reference kinematics: xyz, xyzac-trt, '
+                   'xyzbc-trt, xyzbc-head')
+    p.add_argument('--json', action='store_true')
+    p.set_defaults(func=cmd_place)
     p = sub.add_parser('plan', help='plan phi(t) and the feed-forward forces')
     _common(p)
     p.add_argument('--problem', choices=('p1', 'p2', 'margin'), default='p2')
@@ -189,16 +199,6 @@ def build_parser():
     p.add_argument('--json', action='store_true', help='print one JSON object')
     p.add_argument('--quiet', action='store_true', help='no progress on stderr')
     p.set_defaults(func=cmd_plan)
-    p = sub.add_parser('place', help='a placement centring a part program (or job) on the '
-                       'robot, and its reachability')
-    p.add_argument('program', help='part program (.apt .cls .ngc ...) or job file (.yaml)')
-    p.add_argument('--robot', help='robot configuration YAML (default: the job\'s, else '
-                   'the Stewart example)')
-    p.add_argument('--format', choices=('apt', 'gcode'))
-    p.add_argument('--kinematics', help='G-code reference kinematics: xyz, xyzac-trt, '
-                   'xyzbc-trt, xyzbc-head')
-    p.add_argument('--json', action='store_true')
-    p.set_defaults(func=cmd_place)
     return parser
 
 
