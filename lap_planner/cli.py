@@ -143,6 +143,13 @@ def _format_plan(result, closure):
     return '\n'.join(lines)
 
 
+def cmd_place(args):
+    from .programs.placement import format_place, place_program
+    report = place_program(args.program, args.robot, args.format, args.kinematics)
+    print(json.dumps(json_safe(report)) if args.json else format_place(report))
+    return 0 if report['reachable'] == report['points'] else 1
+
+
 def _segments_list(text):
     try:
         values = [int(v) for v in text.split(',') if v.strip()]
@@ -177,6 +184,16 @@ def build_parser():
                           ('--phi-ddot', 0.0), ('--f', 0.0)):
         p.add_argument(name, type=float, default=default, required=default is None)
     p.set_defaults(func=cmd_dynamics)
+    p = sub.add_parser('place', help='a placement centring a part program (or job) on the '
+                       'robot, and its reachability')
+    p.add_argument('program', help='part program (.apt .cls .ngc ...) or job file (.yaml)')
+    p.add_argument('--robot', help='robot configuration YAML (default: the job\'s, else '
+                   'the Stewart example)')
+    p.add_argument('--format', choices=('apt', 'gcode'))
+    p.add_argument('--kinematics', help='G-code reference kinematics: xyz, xyzac-trt, '
+                   'xyzbc-trt, xyzbc-head')
+    p.add_argument('--json', action='store_true')
+    p.set_defaults(func=cmd_place)
     p = sub.add_parser('plan', help='plan phi(t) and the feed-forward forces')
     _common(p)
     p.add_argument('--problem', choices=('p1', 'p2', 'margin'), default='p2')
