@@ -1,0 +1,97 @@
+"""ProgramContour: the Contour interface on an executed part program, and an end-to-end plan
+of a short program with a rapid in the middle."""
+import numpy as np
+import pytest
+
+from lap_planner import paths
+from lap_planner.contours import Contour
+from lap_planner.geometry import skew
+from lap_planner.optimizer import PlanOptions, plan
+from lap_planner.programs.contour import ProgramContour
+from lap_planner.programs.toolpath import ARC, RAPID, Toolpath
+from lap_planner.robots import load_robot
+
+Z = 0.25
+TOOL = 0.1
+
+
+def two_arcs():
+    """A half circle cut (36 arc moves), a rapid lift / traverse / plunge, another half circle
+    cut the other way; the tool tilts up to 0.15 rad about Y along the way."""
+    R = 0.02
+    a = np.linspace(0, np.pi, 37)
+    arc1 = np.stack([R * np.cos(a), R * np.sin(a), np.full_like(a, Z)], 1)
+    up = arc1[-1] + [0, 0, 0.004]
+    over = np.array([R, -0.01, Z + 0.004])
+    arc2 = np.stack([R * np.cos(-a), -0.01 + R * np.sin(-a), np.full_like(a, Z)], 1)
+    pts = np.vstack([arc1, up, over, arc2[0], arc2[1:]])
+    kind = np.array([ARC] * 36 + [RAPID] * 3 + [ARC] * 36)
+    n = len(kind)
+    tilt = 0.15 * np.sin(np.linspace(0, np.pi, n + 1))
+    axes = np.stack([np.sin(tilt), 0 * tilt, np.cos(tilt)], 1)
+    line = np.r_[[10] * 36, 11, 12, 13, [14] * 36]
+    return Toolpath(pts, axes, np.where(kind == RAPID, np.nan, 0.02), np.full(n, np.nan),
+                    kind, kind != RAPID, line, source='two_arcs', frame='machine')
+
+
+@pytest.fixture(scope='module')
+def contour():
+    return ProgramContour(two_arcs())
+
+
+def test_contour_interface(contour):
+    assert isinstance(contour, Contour)
+    t = np.linspace(0, contour.duration, 3001)
+    s = contour.sample(t, TOOL)
+    assert s.P.shape == (3001, 3) and s.R0.shape == (3001, 3, 3)
+    # P is the tool tip moved back along w by the tool length
+    tip = contour.time_law.evaluate(t)['tip']
+    assert np.allclose(s.P + TOOL * s.w, tip, atol=1e-15)
+    # R0 orthonormal, right-handed; omega0 = w x w_dot is its angular velocity
+    assert np.allclose(np.einsum('nji,njk->nik', s.R0, s.R0), np.eye(3), atol=1e-12)
+    assert np.allclose(np.linalg.det(s.R0), 1.0)
+    fine = contour.sample(np.linspace(0, contour.duration, 40001), TOOL)
+    dt = fine.t[1] - fine.t[0]
+    R_dot = (fine.R0[2:] - fine.R0[:-2]) / (2 * dt)
+    expected = skew(fine.omega0[1:-1]) @ fine.R0[1:-1]
+    assert np.abs(R_dot - expected).max() < 1e-5
+    # rotation-minimising: no twist about w
+    assert np.abs(np.einsum('ni,ni->n', s.omega0, s.w)).max() < 1e-12
+    # the cutting direction: unit, normal to w, against the feed
+    assert np.allclose(np.linalg.norm(s.u_t, axis=1), 1.0)
+    assert np.abs(np.einsum('ni,ni->n', s.u_t, s.w)).max() < 1e-12
+    moving = np.linalg.norm(s.P_dot + TOOL * np.cross(s.omega0, s.w), axis=1) > 1e-4
+    tip_dot = contour.time_law.evaluate(t)['tip_dot']
+    assert np.all(np.einsum('ni,ni->n', s.u_t, tip_dot)[moving] < 0)
+    # starts and ends at rest
+    assert np.allclose(s.P_dot[[0, -1]], 0) and np.allclose(s.P_ddot[[0, -1]], 0)
+
+
+def test_cutting_mask_and_force_profile():
+    c = ProgramContour(two_arcs(), force=120.0)
+    t = np.linspace(0, c.duration, 2001)
+    mask = c.cutting_mask(t)
+    kind = c.time_law.kind[c.move_at(t)]
+    assert np.array_equal(mask, kind != RAPID)
+    assert mask.any() and not mask.all()
+    assert np.array_equal(c.force_profile(t), np.where(mask, 120.0, 0.0))
+    with pytest.raises(Exception, match='contour.force'):
+        ProgramContour(two_arcs(), force=-1.0)
+
+
+def test_reference_phi_continuous(contour):
+    robot = load_robot(paths.default_robot())
+    t = np.linspace(0, contour.duration, 4001)
+    phi, phi_dot, _ = contour.reference_phi(t, robot.home_rotation())
+    assert np.abs(np.diff(phi)).max() < 1e-2
+    assert np.abs(np.diff(phi) - 0.5 * (phi_dot[1:] + phi_dot[:-1]) * (t[1] - t[0])).max() < 1e-6
+
+
+def test_plan_a_program_end_to_end(contour):
+    """Stewart P2 over the whole program (cutting, rapid, cutting), verified at 1 kHz."""
+    robot = load_robot(paths.default_robot())
+    result = plan(robot, contour, PlanOptions(problem='p2', segments=200))
+    assert result.success, result.error
+    assert result.t[-1] == pytest.approx(contour.duration)
+    assert result.f_const > 50.0
+    assert np.all(np.isfinite(result.phi))
