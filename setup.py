@@ -27,7 +27,7 @@ setup(
         'mcap>=1.2,<2',
         'mcap-ros2-support>=0.5,<1',
         'matplotlib>=3.7',
-        'ruckig>=0.12,<0.20',     # programs/timelaw.py: jerk-limited feed profiles
+        'ruckig>=0.19,<0.20',     # programs/timelaw.py: jerk-limited feed profiles
     ],
     extras_require={
         # ROS 2 Jazzy from PyPI wheels, for machines without a ROS install. The three must
