@@ -26,7 +26,7 @@ def _load(args):
     from .contours import load_contour
     from .robots import load_robot
     robot = load_robot(args.robot)
-    contour = load_contour(args.contour, getattr(args, 'contour_reference', None))
+    contour = load_contour(args.contour, getattr(args, 'contour_reference', None), robot=robot)
     return robot, contour
 
 

@@ -355,13 +355,19 @@ def parse_contour(data):
     return contour
 
 
-def load_contour(path, reference=None, roots=None):
-    """Load a contour file: YAML (see README) or CSV with columns ``t,x,y,z,wx,wy,wz[,force]``.
+def load_contour(path, reference=None, roots=None, robot=None):
+    """Load a contour file: YAML (see README) or CSV with columns ``t,x,y,z,wx,wy,wz[,force]``;
+    part programs (.apt/.cls/.ngc/.nc/.gcode/.tap ...) and YAML job files (a ``program:``
+    key) go to :func:`lap_planner.programs.contour.load_program` (``robot``: the model a
+    job's ``placement: auto`` is resolved on).
 
     ``reference`` (``tool_tip`` | ``platform``) overrides the file's own statement; with
     ``roots``, only files inside those directories are read (:mod:`lap_planner.inputs`).
     """
+    from .programs import contour as programs
     path = Path(path)
+    if programs.is_program_file(path):
+        return programs.load_program(path, reference, roots, robot)
     if path.suffix.lower() == '.csv':
         text = inputs.read_text(path, 'contour', inputs.MAX_CONTOUR_BYTES, roots)
         try:
@@ -381,6 +387,11 @@ def load_contour(path, reference=None, roots=None):
             data['force'] = table['force']
     else:
         data = read_yaml(path, 'contour', inputs.MAX_CONTOUR_BYTES, roots)
+        if isinstance(data, dict) and 'program' in data:          # a job file
+            from .programs.job import parse_job
+            base = inputs.resolve_inside(path, roots, 'contour').parent
+            return programs.job_contour(parse_job(data, base, str(path), roots), reference,
+                                        roots, robot)
         if reference is not None and isinstance(data, dict):
             data = dict(data, reference=reference)
     return parse_contour(data)

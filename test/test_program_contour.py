@@ -5,6 +5,7 @@ import pytest
 
 from lap_planner import paths
 from lap_planner.contours import Contour
+from lap_planner.errors import ConfigError
 from lap_planner.geometry import skew
 from lap_planner.optimizer import PlanOptions, plan
 from lap_planner.programs.contour import ProgramContour
@@ -95,3 +96,50 @@ def test_plan_a_program_end_to_end(contour):
     assert result.t[-1] == pytest.approx(contour.duration)
     assert result.f_const > 50.0
     assert np.all(np.isfinite(result.phi))
+
+
+def test_load_program_files_and_jobs(tmp_path):
+    """Bare programs (identity placement, default limits) and job files (their placement and
+    time_law settings) through load_contour, the planner's one entry for contour files."""
+    from lap_planner.contours import load_contour
+    from lap_planner.programs.reader import read_program
+    from lap_planner.programs.timelaw import TimeLawSettings
+    config = paths.default_robot().parent
+    bare = load_contour(config / 'programs' / 'slot_3axis.ngc')
+    assert isinstance(bare, ProgramContour) and bare.settings == TimeLawSettings()
+    raw = read_program(config / 'programs' / 'slot_3axis.ngc')
+    assert np.allclose(bare.toolpath.points, raw.points)            # identity placement
+    assert np.allclose(bare.toolpath.axes, -raw.axes)               # w = -a
+    assert bare.duration == pytest.approx(bare.report(False)['cycle_time_s'])
+    job = load_contour(config / 'jobs' / 'tilt_5axis.yaml')
+    assert job.settings.rapid_feed == 0.05 and job.settings.path_tolerance == 5e-5
+    # auto placement: the program sits around the robot's home tool tip
+    robot = load_robot(paths.default_robot())
+    home_tip = robot.config.home_position + robot.config.tool_length * robot.config.home_axis
+    box = job.toolpath.points
+    assert np.allclose((box.min(0) + box.max(0)) / 2, home_tip, atol=1e-9)
+    # a job's bad time-law setting is refused by its name
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text(f"program: {config / 'programs' / 'tilt_5axis.ngc'}\nformat: gcode\n"
+                   "kinematics: xyzac-trt\ntime_law: {max_jerk: -1}\n")
+    with pytest.raises(ConfigError) as exc:
+        load_contour(bad)
+    assert exc.value.field == 'job.time_law.max_jerk'
+
+
+def test_cli_plan_json_covers_the_program(capsys):
+    """``lap-planner plan --contour job.yaml --json``: the grid series span the whole
+    program, and the program's report (cycle time, per-move table) comes with them."""
+    import json
+
+    from lap_planner.cli import main
+    job = paths.default_robot().parent / 'jobs' / 'tilt_5axis.yaml'
+    code = main(['plan', '--contour', str(job), '--segments', '60', '--json', '--quiet'])
+    data = json.loads(capsys.readouterr().out)
+    assert code in (0, 1)
+    contour = ProgramContour  # noqa: F841 (the class; the contour is rebuilt below)
+    program = data['program']
+    assert data['t'][0] == 0.0
+    assert data['t'][-1] == pytest.approx(program['cycle_time_s'])
+    assert len(data['t']) == 61
+    assert len(program['per_move']['line']) == program['moves']

@@ -9,7 +9,6 @@ from ..errors import ConfigError
 from ..geometry import dot
 from .timelaw import TimeLaw, TimeLawSettings
 
-PROGRAM_SUFFIXES = ('.apt', '.cls', '.ngc', '.nc', '.gcode', '.tap')
 JOB_SUFFIXES = ('.yaml', '.yml')
 
 
@@ -84,32 +83,39 @@ class ProgramContour(Contour):
         return program_plan_report(self, result)
 
 
-def load_program(path, reference=None, roots=None):
-    """A program file (APT/CLS, G-code) or a YAML job file, as a :class:`ProgramContour`.
+def load_program(path, reference=None, roots=None, robot=None):
+    """A part program (APT/CLS, G-code) or a YAML job file, as a :class:`ProgramContour`.
 
-    A bare program gets the identity placement and :class:`TimeLawSettings` defaults; a job
-    file names the program, its format, reference kinematics, placement and ``time_law:``
-    settings (the readers and the job file are :mod:`.readers` / :mod:`.job`).
+    A bare program: the identity placement (the program's frame is the machine's: run
+    ``lap-planner place`` for one that fits the robot) and :class:`TimeLawSettings`
+    defaults. A job file: see :func:`job_contour`. ``reference`` (``tool_tip`` |
+    ``platform``) says what the program's points are (default: tool tips).
     """
-    path = Path(path)
-    try:
-        from . import job as job_module
-    except ImportError:
-        raise ConfigError('contour', f'{path}: part-program readers are not installed in '
-                          'this build') from None
-    if path.suffix.lower() in JOB_SUFFIXES:
-        job = job_module.load_job(path, roots=roots)
-    elif path.suffix.lower() in PROGRAM_SUFFIXES:
-        job = job_module.bare_job(path, roots=roots)
-    else:
-        raise ConfigError('contour', f'{path}: not a part program ({", ".join(PROGRAM_SUFFIXES)})'
-                          ' or job file')
-    return program_contour_from_job(job, reference)
+    from .job import load_job
+    from .placement import Placement, place
+    from .reader import read_program
+    if Path(path).suffix.lower() in JOB_SUFFIXES:
+        return job_contour(load_job(path, roots), reference, roots, robot)
+    toolpath = place(read_program(path, roots=roots, field='contour'), Placement())
+    return ProgramContour(toolpath, TimeLawSettings(), reference or 'tool_tip')
 
 
-def program_contour_from_job(job, reference=None):
-    """A :class:`ProgramContour` from a loaded job (machine-frame toolpath and settings)."""
-    toolpath = job.machine_toolpath()
-    settings = TimeLawSettings.from_mapping(getattr(job, 'time_law', None))
-    return ProgramContour(toolpath, settings, reference or 'tool_tip',
-                          getattr(job, 'force', None))
+def job_contour(job, reference=None, roots=None, robot=None):
+    """A job's program, read, placed and executed under its ``time_law:`` settings;
+    ``placement: auto`` is resolved on ``robot`` (a robot model), else the job's robot,
+    else the default robot."""
+    from .placement import place
+    settings = TimeLawSettings.from_mapping(job.time_law, 'job.time_law')
+    toolpath = job.toolpath(roots)
+    if job.placement == 'auto' and robot is None:
+        from .. import paths
+        from ..robots import load_robot
+        robot = load_robot(job.robot or paths.default_robot())
+    toolpath = place(toolpath, job.resolve_placement(toolpath, robot))
+    return ProgramContour(toolpath, settings, reference or 'tool_tip')
+
+
+def is_program_file(path):
+    """Whether the extension names a part program (APT/CLS or G-code)."""
+    from .reader import program_extension
+    return program_extension(path) is not None

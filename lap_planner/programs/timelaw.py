@@ -335,7 +335,8 @@ class TimeLaw:
         # programmed feed: in a blend the smaller of both moves' (the tip rate there lies in
         # the convex hull of both moves' rates)
         rate = np.linalg.norm(self.D_tip, axis=1)
-        feed = np.minimum(self.programmed_feed[first], self.programmed_feed[last])
+        tip_feed = np.where(self.inverse_time, np.inf, self.programmed_feed)   # G93: below
+        feed = np.minimum(tip_feed[first], tip_feed[last])
         hull = np.maximum(rate[first], rate[last])
         g93 = np.minimum(np.where(self.inverse_time[first], self.feed_cap_sigma[first], np.inf),
                          np.where(self.inverse_time[last], self.feed_cap_sigma[last], np.inf))
