@@ -82,6 +82,8 @@ def cmd_plan(args):
     options = _options(args)
     result = plan(robot, contour, options, progress=None if args.quiet else _progress)
     data = result.to_json()
+    if hasattr(contour, 'plan_report'):              # a part program: its time law, per move
+        data['program'] = contour.plan_report(result)
     closure = None
     if args.closure:
         closure = energy_closure(robot, contour, options, args.closure)

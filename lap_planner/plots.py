@@ -62,6 +62,9 @@ def plot_plan(data, out_dir, closure=None):
         ax.set(xlabel='segments m', ylabel='|total work| [J]',
                title=f'{title}: energy closure (closed contour)')
         files.append(_save(fig, out / 'energy_closure.png'))
+    if data.get('program'):
+        from .program_plots import plot_program
+        files += plot_program(data, out)
     return files
 
 

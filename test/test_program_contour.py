@@ -88,14 +88,42 @@ def test_reference_phi_continuous(contour):
     assert np.abs(np.diff(phi) - 0.5 * (phi_dot[1:] + phi_dot[:-1]) * (t[1] - t[0])).max() < 1e-6
 
 
-def test_plan_a_program_end_to_end(contour):
-    """Stewart P2 over the whole program (cutting, rapid, cutting), verified at 1 kHz."""
+@pytest.fixture(scope='module')
+def planned(contour):
     robot = load_robot(paths.default_robot())
-    result = plan(robot, contour, PlanOptions(problem='p2', segments=200))
+    return plan(robot, contour, PlanOptions(problem='p2', segments=200))
+
+
+def test_plan_a_program_end_to_end(contour, planned):
+    """Stewart P2 over the whole program (cutting, rapid, cutting), verified at 1 kHz."""
+    result = planned
     assert result.success, result.error
     assert result.t[-1] == pytest.approx(contour.duration)
     assert result.f_const > 50.0
     assert np.all(np.isfinite(result.phi))
+
+
+def test_program_report_and_plots(contour, planned, tmp_path):
+    """Per-move plan results (f, margin) and the four program plots from the JSON alone."""
+    from lap_planner.plots import plot_plan
+    from lap_planner.programs.report import force_margin
+    data = planned.to_json()
+    data['program'] = contour.plan_report(planned)
+    table = data['program']['per_move']
+    moves = data['program']['moves']
+    for key in ('f_min_N', 'f_max_N', 'margin_min', 'grid_points', 'line', 'reason'):
+        assert len(table[key]) == moves
+    assert sum(table['grid_points']) == len(planned.t)
+    margin = force_margin(planned.tau, planned.tau_lower, planned.tau_upper)
+    assert min(table['margin_min']) == pytest.approx(margin.min())
+    assert data['program']['weakest_move']['line'] in (10, 14)
+    series = data['program']['series']
+    assert series['t'][-1] == pytest.approx(contour.duration)
+    assert max(series['feed']) <= 0.1 * (1 + 1e-9)
+    files = plot_plan(data, tmp_path)
+    for name in ('program_feed.png', 'program_phi.png', 'program_margin.png',
+                 'program_path.png'):
+        assert str(tmp_path / name) in files and (tmp_path / name).stat().st_size > 10000
 
 
 def test_load_program_files_and_jobs(tmp_path):
@@ -137,7 +165,6 @@ def test_cli_plan_json_covers_the_program(capsys):
     code = main(['plan', '--contour', str(job), '--segments', '60', '--json', '--quiet'])
     data = json.loads(capsys.readouterr().out)
     assert code in (0, 1)
-    contour = ProgramContour  # noqa: F841 (the class; the contour is rebuilt below)
     program = data['program']
     assert data['t'][0] == 0.0
     assert data['t'][-1] == pytest.approx(program['cycle_time_s'])

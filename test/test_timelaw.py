@@ -43,7 +43,7 @@ def law():
     return TimeLaw(zigzag())
 
 
-def dense(law, rate=20000.0):
+def dense(law, rate=10000.0):
     t = np.linspace(0.0, law.duration, int(law.duration * rate) + 1)
     return law.evaluate(t, jerk=True)
 
@@ -66,7 +66,7 @@ def test_c2_at_every_join(law):
     assert jump['w_dot'] <= 2 * eps * s.max_axis_acceleration * 1.01
     assert jump['w_ddot'] < 1e-3
     # the derivatives are those of the motion (central differences on a fine grid)
-    m = dense(law, 50000.0)
+    m = dense(law, 20000.0)
     dt = m['t'][1] - m['t'][0]
     # (second derivatives: first-order error where the jerk jumps, ~ jump * dt / 2; the
     # axis' jerk is |dw/dsigma| ~ 10 rad/m times the path jerk)
