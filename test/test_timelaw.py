@@ -70,7 +70,9 @@ def test_c2_at_every_join(law):
     dt = m['t'][1] - m['t'][0]
     # (second derivatives: first-order error where the jerk jumps, ~ jump * dt / 2; the
     # axis' jerk is |dw/dsigma| ~ 10 rad/m times the path jerk)
-    for x, xd, tol in (('tip', 'tip_dot', 1e-8), ('tip_dot', 'tip_ddot', s.max_jerk * dt),
+    # (first derivatives: dt^2 / 6 times the third derivative)
+    for x, xd, tol in (('tip', 'tip_dot', s.max_jerk * dt**2), ('tip_dot', 'tip_ddot',
+                                                                s.max_jerk * dt),
                        ('w', 'w_dot', 1e-7), ('w_dot', 'w_ddot', 10 * s.max_jerk * dt)):
         fd = (m[x][2:] - m[x][:-2]) / (2 * dt)
         err = np.abs(fd - m[xd][1:-1]).max()
