@@ -64,8 +64,8 @@ def plot_program(data, out_dir):
         weak = prog.get('weakest_move')
         if weak:
             ax.annotate(f"weakest cut: line {weak['line']}",
-                        (weak['start_s'], 100 * weak['margin']), xytext=(10, 20), textcoords='offset points',
-                        arrowprops={'arrowstyle': '->'})
+                        (weak['start_s'], 100 * weak['margin']), xytext=(10, 20),
+                        textcoords='offset points', arrowprops={'arrowstyle': '->'})
         files.append(_save(fig, out / 'program_margin.png'))
         colour, label = 100 * s['margin'], 'actuator-force margin [% of range]'
     else:

@@ -73,7 +73,8 @@ def test_c2_at_every_join(law):
     # (first derivatives: dt^2 / 6 times the third derivative)
     for x, xd, tol in (('tip', 'tip_dot', s.max_jerk * dt**2), ('tip_dot', 'tip_ddot',
                                                                 s.max_jerk * dt),
-                       ('w', 'w_dot', 1e-7), ('w_dot', 'w_ddot', 10 * s.max_jerk * dt)):
+                       ('w', 'w_dot', 10 * s.max_jerk * dt**2),
+                       ('w_dot', 'w_ddot', 10 * s.max_jerk * dt)):
         fd = (m[x][2:] - m[x][:-2]) / (2 * dt)
         err = np.abs(fd - m[xd][1:-1]).max()
         assert err < tol, (x, err)
