@@ -142,6 +142,27 @@ class PiecewiseQuintic:
             out.append(acc)
         return out
 
+    def at_fractions(self, u, order, pieces):
+        """``[X, X', ...]`` at the same local fractions ``u`` (m,) of every piece in
+        ``pieces`` (a slice): each (n, m, 6); one matrix product per derivative, no gather."""
+        u = np.asarray(u, dtype=float)
+        c = self.coef[pieces]
+        h = self.length[pieces][:, None, None]
+        out = []
+        for d in range(order + 1):
+            basis = np.zeros((6, len(u)))
+            for p in range(d, 6):
+                basis[p] = math.perm(p, d) * u ** (p - d)
+            out.append(np.einsum('npc,pm->nmc', c, basis) / h ** d)
+        return out
+
+
+CHUNK = 16384       # pieces per batch of the per-piece checks (bounded memory)
+
+
+def _chunks(n):
+    return [slice(a, min(a + CHUNK, n)) for a in range(0, n, CHUNK)]
+
 
 def _cap_reach(v1, dist, acc, jerk):
     """Largest speed ``v >= v1`` from which a jerk-limited change to ``v1`` (zero
@@ -305,15 +326,20 @@ class TimeLaw:
         if len(blends) == 0:
             return np.zeros(0), np.zeros(0, int), np.zeros((0, 3))
         u = np.linspace(0.0, 1.0, samples)
-        sig = (self.path.start[blends, None] + u * self.path.length[blends, None]).ravel()
-        tip = self.path.evaluate(sig, 0, np.repeat(blends, samples))[0][:, :3]
-        tip = tip.reshape(len(blends), samples, 3)
         vk = self.piece_owner[blends]
-        dist = np.minimum(_segment_distance(tip, self.points[vk - 1], self.points[vk]),
-                          _segment_distance(tip, self.points[vk], self.points[vk + 1]))
-        worst = np.argmax(dist, axis=1)
-        return (dist[np.arange(len(blends)), worst], vk,
-                tip[np.arange(len(blends)), worst])
+        dev, worst_tip = np.empty(len(blends)), np.empty((len(blends), 3))
+        for part in _chunks(len(blends)):
+            b = blends[part]
+            # blends are not contiguous pieces: their coefficients are gathered once
+            sub = PiecewiseQuintic(self.path.start[b], self.path.length[b], self.path.coef[b])
+            tip = sub.at_fractions(u, 0, slice(None))[0][..., :3]
+            k = vk[part]
+            dist = np.minimum(_segment_distance(tip, self.points[k - 1], self.points[k]),
+                              _segment_distance(tip, self.points[k], self.points[k + 1]))
+            worst = np.argmax(dist, axis=1)
+            rows = np.arange(len(b))
+            dev[part], worst_tip[part] = dist[rows, worst], tip[rows, worst]
+        return dev, vk, worst_tip
 
     # -- limits ------------------------------------------------------------------------
     def _limits(self, samples=9):
@@ -322,14 +348,16 @@ class TimeLaw:
         P = self.path
         n = len(P.start)
         u = np.linspace(0.0, 1.0, samples)
-        sig = (P.start[:, None] + u * P.length[:, None]).ravel()
-        k = np.repeat(np.arange(n), samples)
-        X, X1, X2, X3 = P.evaluate(sig, 3, k)
-        q2 = np.linalg.norm(X2[:, :3], axis=1).reshape(n, samples).max(axis=1) * 1.02
-        q3 = np.linalg.norm(X3[:, :3], axis=1).reshape(n, samples).max(axis=1) * 1.02
-        w, w1, w2 = _axis_derivatives(X[:, 3:], X1[:, 3:], X2[:, 3:])
-        w1 = np.linalg.norm(w1, axis=1).reshape(n, samples).max(axis=1) * 1.02
-        w2 = np.linalg.norm(w2, axis=1).reshape(n, samples).max(axis=1) * 1.02
+        q2, q3, w1, w2 = (np.empty(n) for _ in range(4))
+        for part in _chunks(n):
+            X, X1, X2, X3 = P.at_fractions(u, 3, part)
+            q2[part] = np.linalg.norm(X2[..., :3], axis=2).max(axis=1)
+            q3[part] = np.linalg.norm(X3[..., :3], axis=2).max(axis=1)
+            _, d1, d2 = _axis_derivatives(X[..., 3:], X1[..., 3:], X2[..., 3:])
+            w1[part] = np.linalg.norm(d1, axis=2).max(axis=1)
+            w2[part] = np.linalg.norm(d2, axis=2).max(axis=1)
+        # the largest of 9 samples of a low-degree polynomial's norm, with 2 % to spare
+        q2, q3, w1, w2 = 1.02 * q2, 1.02 * q3, 1.02 * w1, 1.02 * w2
         curved = q2 > 1e-9
         first, last = self.piece_first_move, self.piece_last_move
         # programmed feed: in a blend the smaller of both moves' (the tip rate there lies in
@@ -467,25 +495,32 @@ class TimeLaw:
             raise ConfigError('program', 'the tool axis sweeps too far (within 6 degrees of '
                               'the frame reference) for one reference frame')
         P = self.path
-        frac = np.linspace(0.0, 1.0, sub + 1)[:-1]
-        knots = np.concatenate([(P.start[:, None] + frac * P.length[:, None]).ravel(),
-                                [P.end]])
-        kp = np.concatenate([np.repeat(np.arange(len(P.start)), sub), [len(P.start) - 1]])
+        n = len(P.start)
+        frac = np.linspace(0.0, 1.0, sub + 1)
         gx, gw = np.polynomial.legendre.leggauss(5)
-        a, b = knots[:-1], knots[1:]
-        mid, half = 0.5 * (a + b), 0.5 * (b - a)
-        pts = (mid[:, None] + half[:, None] * gx).ravel()
-        rates = self._psi_rate(pts, np.repeat(kp[:-1], 5)).reshape(-1, 5)
-        psi = np.concatenate([[0.0], np.cumsum((rates * gw).sum(axis=1) * half)])
-        self._psi = CubicHermiteSpline(knots, psi, self._psi_rate(knots, kp))
+        # Gauss points of the sub-intervals and the knots, as fractions of each piece
+        gauss = (frac[:-1, None] + (gx + 1.0) / (2.0 * sub)).ravel()
+        increments = np.empty((n, sub))
+        knot_rate = np.empty((n, sub + 1))
+        for part in _chunks(n):
+            rate = self._psi_rate_at(np.r_[gauss, frac], part)
+            g = rate[:, :len(gauss)].reshape(-1, sub, 5)
+            increments[part] = (g * gw).sum(axis=2) * (P.length[part, None] / (2.0 * sub))
+            knot_rate[part] = rate[:, len(gauss):]
+        knots = np.concatenate([(P.start[:, None] + frac[:-1] * P.length[:, None]).ravel(),
+                                [P.end]])
+        psi = np.concatenate([[0.0], np.cumsum(increments.ravel())])
+        rates = np.concatenate([knot_rate[:, :-1].ravel(), knot_rate[-1:, -1]])
+        self._psi = CubicHermiteSpline(knots, psi, rates)
 
-    def _psi_rate(self, sigma, piece):
-        X, X1 = self.path.evaluate(sigma, 1, piece)
-        w, w1, _ = _axis_derivatives(X[:, 3:], X1[:, 3:], np.zeros_like(X1[:, 3:]))
-        ew = w @ self._e
-        g = self._e - ew[:, None] * w
-        gn = np.linalg.norm(g, axis=1)
-        Fv = np.cross(w, g / gn[:, None])
+    def _psi_rate_at(self, u, pieces):
+        """``psi'`` (see :meth:`_frame`) at fractions ``u`` of the pieces: (n, m)."""
+        X, X1 = self.path.at_fractions(u, 1, pieces)
+        w, w1, _ = _axis_derivatives(X[..., 3:], X1[..., 3:], np.zeros_like(X1[..., 3:]))
+        ew = dot(w, self._e)
+        g = self._e - ew[..., None] * w
+        gn = np.linalg.norm(g, axis=-1)
+        Fv = np.cross(w, g / gn[..., None])
         return ew * dot(w1, Fv) / gn
 
     # -- evaluation ----------------------------------------------------------------------
