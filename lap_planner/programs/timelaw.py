@@ -32,6 +32,8 @@ MIN_MOVE = 1e-9            # m: moves shorter than this (tip and axis) are dropp
 KIND_NAMES = {LINEAR: 'linear', ARC: 'arc', RAPID: 'rapid'}
 REASONS = ('none', 'ramp', 'normal_acceleration', 'jerk', 'axis_rate', 'axis_acceleration')
 _PASS_MARGIN = 0.995       # look-ahead passes use this share of the limits Ruckig is given
+FEED_RUN_SPREAD = 0.05     # pieces whose speed caps differ less share one feed segment
+SMOOTH_TURN = 0.35         # rad: tip turns below this at both ends make a move a smooth run's
 
 
 @dataclass(frozen=True)
@@ -164,6 +166,22 @@ def _chunks(n):
     return [slice(a, min(a + CHUNK, n)) for a in range(0, n, CHUNK)]
 
 
+def _feed_runs(cap, spread):
+    """Start indices of runs of consecutive pieces whose caps lie within ``spread`` of each
+    other (relative to the run's largest)."""
+    starts = [0]
+    lo = hi = cap[0]
+    for i in range(1, len(cap)):
+        c = cap[i]
+        nlo, nhi = min(lo, c), max(hi, c)
+        if nlo < (1.0 - spread) * nhi:
+            starts.append(i)
+            lo = hi = c
+        else:
+            lo, hi = nlo, nhi
+    return np.array(starts)
+
+
 def _cap_reach(v1, dist, acc, jerk):
     """Largest speed ``v >= v1`` from which a jerk-limited change to ``v1`` (zero
     acceleration at both ends) fits in ``dist``: the S-curve needs ``(v + v1)/2 * T`` with
@@ -259,66 +277,95 @@ class TimeLaw:
                 inverse_time, block, 1.0), np.inf)
         self.feed_cap_sigma = np.where(inverse_time, g93_cap, tip_cap)
 
-    def _geometry(self, scale=None):
-        """Blend half-lengths and the quintic pieces; shrinks blends that deviate too far."""
+    def _geometry(self):
+        """Blend lengths and the quintic pieces; shrinks blends that deviate too far.
+
+        The blend at vertex ``k`` runs ``La[k]`` back along the move before and ``Lb[k]``
+        on along the move after (at most half of each, so blends never overlap)."""
         tol = self.settings.path_tolerance
         D = np.concatenate([self.D_tip, self.D_axis], axis=1)         # (n, 6) dX/dsigma
         X = np.concatenate([self.points, self.axes], axis=1)         # (n+1, 6)
         n = len(self.sigma_length)
-        L = np.zeros(n + 1)
-        half = np.zeros(n + 1)
+        La, Lb = np.zeros(n + 1), np.zeros(n + 1)
+        half_a, half_b = np.zeros(n + 1), np.zeros(n + 1)
         if n > 1:
             jump = np.linalg.norm(self.D_tip[1:] - self.D_tip[:-1], axis=1)
-            half[1:-1] = 0.5 * np.minimum(self.sigma_length[1:], self.sigma_length[:-1])
-            # |X(mid) - corner| = 0.1875 L |d_out - d_in|: a bound on the deviation
+            half_a[1:-1], half_b[1:-1] = 0.5 * self.sigma_length[:-1], 0.5 * self.sigma_length[1:]
+            # |X(mid) - corner| = 0.1875 L |d_out - d_in| for a symmetric blend with
+            # straight ends: a bound on the deviation
             with np.errstate(divide='ignore'):
-                L[1:-1] = np.minimum(np.where(jump > 1e-12, tol / (0.1875 * jump), np.inf),
-                                     half[1:-1])
-        for attempt in range(4):
-            self._build(X, D, L)
+                by_tol = np.where(jump > 1e-12, tol / (0.1875 * jump), np.inf)
+            La[1:-1], Lb[1:-1] = np.minimum(by_tol, half_a[1:-1]), np.minimum(by_tol, half_b[1:-1])
+        for attempt in range(12):
+            self._build(X, D, La, Lb)
             dev, where, points = self._blend_deviation()
             if attempt == 0:
-                # the bound is conservative (1/cos(theta/2)); the deviation is linear in L
-                grow = (dev > 0) & (L[where] < half[where])
-                L[where[grow]] = np.minimum(L[where[grow]] * 0.995 * tol / dev[grow],
-                                            half[where[grow]])
+                # the bound is conservative (1/cos(theta/2)); the deviation ~ linear in L
+                grow = (dev > 0) & ((La[where] < half_a[where]) | (Lb[where] < half_b[where]))
+                k, g = where[grow], 0.995 * tol / dev[grow]
+                La[k], Lb[k] = np.minimum(La[k] * g, half_a[k]), np.minimum(Lb[k] * g, half_b[k])
                 continue
             too_far = dev > tol
             if not np.any(too_far):
                 break
-            L[where[too_far]] *= 0.995 * tol / dev[too_far]
-        self.blend_half_length = L
+            k = where[too_far]
+            g = np.minimum(0.995 * tol / dev[too_far], 0.9 if attempt < 6 else 0.5)
+            La[k] *= g
+            Lb[k] *= g
+        else:
+            raise ConfigError('time_law', 'corner blends do not meet the path tolerance')
+        self.blend_lengths = (La, Lb)
         self._deviation = (dev, where, points)
 
-    def _build(self, X, D, L):
+    def _build(self, X, D, La, Lb):
+        """Pieces from the blend lengths. Where two blends meet (no straight rest of the
+        move between them) on a smooth run (the tip turns less than ``SMOOTH_TURN`` at both
+        vertices), they share the second derivative of the underlying curve estimated from
+        the turn of the moves, instead of 0: finely chorded arcs and free-form passes keep
+        a curvature close to the true one instead of peaking at every vertex."""
         n = len(self.sigma_length)
-        vb = np.flatnonzero(L > 0)                                    # blended vertices
-        Din, Dout, Lb = D[vb - 1], D[vb], L[vb][:, None]
-        XA, XB = X[vb] - Lb * Din, X[vb] + Lb * Dout
-        ctrl = np.stack([XA, XA + 0.4 * Lb * Din, XA + 0.8 * Lb * Din,
-                         XB - 0.8 * Lb * Dout, XB - 0.4 * Lb * Dout, XB], axis=1)
-        blend_coef = np.einsum('pi,nic->npc', _BEZIER, ctrl)
-        s0 = self.S[:-1] + L[:-1]
-        length = self.S[1:] - L[1:] - s0
+        s0 = self.S[:-1] + Lb[:-1]
+        length = self.S[1:] - La[1:] - s0
         straight = np.flatnonzero(length > 1e-12)
+        vb = np.flatnonzero(La > 0)                                   # blended vertices
+        # the second derivative at each move's middle where blends meet
+        C = np.zeros((n, 6))
+        if n > 2:
+            turn = np.linalg.norm(self.D_tip[1:] - self.D_tip[:-1], axis=1)      # vertex 1..
+            K = (D[1:] - D[:-1]) / (0.5 * (self.sigma_length[1:] + self.sigma_length[:-1]))[
+                :, None]                                              # vertex k at K[k-1]
+            seg = np.arange(1, n - 1)                                 # both ends interior
+            meet = (length[seg] <= 1e-12) & (turn[seg - 1] < SMOOTH_TURN) & (
+                turn[seg] < SMOOTH_TURN)
+            seg = seg[meet]
+            C[seg] = 0.5 * (K[seg - 1] + K[seg])
+        Din, Dout = D[vb - 1], D[vb]
+        la, lb = La[vb][:, None], Lb[vb][:, None]
+        h = la + lb
+        XA, XB = X[vb] - la * Din, X[vb] + lb * Dout
+        P1, P4 = XA + h * Din / 5.0, XB - h * Dout / 5.0
+        P2 = 2.0 * P1 - XA + h * h * C[vb - 1] / 20.0
+        P3 = 2.0 * P4 - XB + h * h * C[vb] / 20.0
+        blend_coef = np.einsum('pi,nic->npc', _BEZIER, np.stack([XA, P1, P2, P3, P4, XB], 1))
         line_coef = np.zeros((len(straight), 6, 6))
-        line_coef[:, 0] = X[straight] + L[straight][:, None] * D[straight]
+        line_coef[:, 0] = X[straight] + Lb[straight][:, None] * D[straight]
         line_coef[:, 1] = length[straight][:, None] * D[straight]
-        start = np.concatenate([self.S[vb] - L[vb], s0[straight]])
-        lens = np.concatenate([2.0 * L[vb], length[straight]])
+        start = np.concatenate([self.S[vb] - La[vb], s0[straight]])
+        lens = np.concatenate([h[:, 0], length[straight]])
         coef = np.concatenate([blend_coef, line_coef])
         is_blend = np.concatenate([np.ones(len(vb), bool), np.zeros(len(straight), bool)])
+        shared = np.concatenate([np.any(C[vb - 1] != 0, axis=1) | np.any(C[vb] != 0, axis=1),
+                                 np.zeros(len(straight), bool)])
         # the move of a straight piece; a blend at vertex k belongs to moves k-1 and k
         owner = np.concatenate([vb, straight])
         order = np.argsort(start, kind='stable')
         self.path = PiecewiseQuintic(start[order], lens[order], coef[order])
         self.piece_is_blend = is_blend[order]
+        self.piece_shares_curvature = shared[order]
         self.piece_owner = owner[order]
         self.piece_first_move = np.where(self.piece_is_blend, self.piece_owner - 1,
                                          self.piece_owner)
         self.piece_last_move = self.piece_owner
-        assert np.all(self.path.start[1:] >= self.path.start[:-1])
-        del n
 
     def _blend_deviation(self, samples=17):
         """Largest tool-tip distance of each blend from the two programmed moves it joins."""
@@ -348,9 +395,10 @@ class TimeLaw:
         P = self.path
         n = len(P.start)
         u = np.linspace(0.0, 1.0, samples)
-        q2, q3, w1, w2 = (np.empty(n) for _ in range(4))
+        q1, q2, q3, w1, w2 = (np.empty(n) for _ in range(5))
         for part in _chunks(n):
             X, X1, X2, X3 = P.at_fractions(u, 3, part)
+            q1[part] = np.linalg.norm(X1[..., :3], axis=2).max(axis=1)
             q2[part] = np.linalg.norm(X2[..., :3], axis=2).max(axis=1)
             q3[part] = np.linalg.norm(X3[..., :3], axis=2).max(axis=1)
             _, d1, d2 = _axis_derivatives(X[..., 3:], X1[..., 3:], X2[..., 3:])
@@ -360,12 +408,15 @@ class TimeLaw:
         q2, q3, w1, w2 = 1.02 * q2, 1.02 * q3, 1.02 * w1, 1.02 * w2
         curved = q2 > 1e-9
         first, last = self.piece_first_move, self.piece_last_move
-        # programmed feed: in a blend the smaller of both moves' (the tip rate there lies in
-        # the convex hull of both moves' rates)
+        # programmed feed: in a blend the smaller of both moves'; the tip rate |dtip/dsigma|
+        # of a straight piece is its move's, of a blend with straight ends in the convex hull
+        # of both moves' (its derivative's Bezier points are), else the sampled maximum
         rate = np.linalg.norm(self.D_tip, axis=1)
         tip_feed = np.where(self.inverse_time, np.inf, self.programmed_feed)   # G93: below
         feed = np.minimum(tip_feed[first], tip_feed[last])
         hull = np.maximum(rate[first], rate[last])
+        hull = np.where(self.piece_shares_curvature, np.maximum(hull, 1.02 * q1), hull)
+        self.piece_tip_rate = hull
         g93 = np.minimum(np.where(self.inverse_time[first], self.feed_cap_sigma[first], np.inf),
                          np.where(self.inverse_time[last], self.feed_cap_sigma[last], np.inf))
         with np.errstate(divide='ignore', invalid='ignore'):
@@ -396,22 +447,32 @@ class TimeLaw:
 
     # -- feed --------------------------------------------------------------------------
     def _feed(self):
-        """Join speeds by look-ahead, then Ruckig's jerk-limited profile in every piece."""
+        """Feed segments (runs of pieces with caps within ``FEED_RUN_SPREAD``), their join
+        speeds by look-ahead, then Ruckig's jerk-limited profile in every segment.
+
+        The profile of a segment starts and ends at zero path acceleration, so a run of short
+        pieces is one segment: otherwise their slightly different caps would make the feed
+        ripple with an S-curve per piece."""
         InputParameter, Result, Ruckig, Trajectory = self._ruckig
         P = self.path
-        n = len(P.start)
-        cap, acc, jerk = self.piece_cap, self.piece_acc, self.piece_jerk
+        starts = _feed_runs(self.piece_cap.tolist(), FEED_RUN_SPREAD)
+        cap = np.minimum.reduceat(self.piece_cap, starts)
+        acc = np.minimum.reduceat(self.piece_acc, starts)
+        jerk = np.minimum.reduceat(self.piece_jerk, starts)
+        seg_start = P.start[starts]
+        lengths = np.diff(np.r_[seg_start, P.end])
+        n = len(starts)
+        self.segment_piece = starts
         V = np.zeros(n + 1)
         V[1:-1] = np.minimum(cap[1:], cap[:-1])
-        a_pass, j_pass = _PASS_MARGIN * acc, _PASS_MARGIN * jerk
-        lens = P.length.tolist()
+        a_pass, j_pass = (_PASS_MARGIN * acc).tolist(), (_PASS_MARGIN * jerk).tolist()
+        lens = lengths.tolist()
         Vl = V.tolist()
         for i in range(n - 1, -1, -1):           # backward: able to slow down in time
             Vl[i] = min(Vl[i], _cap_reach(Vl[i + 1], lens[i], a_pass[i], j_pass[i]))
         for i in range(n):                       # forward: able to speed up in time
             Vl[i + 1] = min(Vl[i + 1], _cap_reach(Vl[i], lens[i], a_pass[i], j_pass[i]))
-        V = np.array(Vl)
-        self.join_speed = V
+        self.join_speed = np.array(Vl)
         otg, traj, inp = Ruckig(1), Trajectory(1), InputParameter(1)
         phase_t = np.empty((n, 7))
         phase_j = np.empty((n, 7))
@@ -419,33 +480,33 @@ class TimeLaw:
         phase_v = np.empty((n, 8))
         phase_p = np.empty((n, 8))
         capl, accl, jerkl = cap.tolist(), acc.tolist(), jerk.tolist()
+        inp.current_acceleration, inp.target_acceleration = [0.0], [0.0]
+        inp.current_position = [0.0]
         for i in range(n):
-            inp.current_position, inp.current_velocity = [0.0], [Vl[i]]
-            inp.current_acceleration = [0.0]
+            inp.current_velocity = [Vl[i]]
             inp.target_position, inp.target_velocity = [lens[i]], [Vl[i + 1]]
-            inp.target_acceleration = [0.0]
             inp.max_velocity = [max(capl[i], Vl[i], Vl[i + 1])]
             inp.max_acceleration, inp.max_jerk = [accl[i]], [jerkl[i]]
             res = otg.calculate(inp, traj)
             if res not in (Result.Working, Result.Finished):
                 raise ConfigError('time_law', f'no jerk-limited feed profile for the move of '
-                                  f'line {self.line[self.piece_owner[i]]} ({res})')
+                                  f'line {self.line[self.piece_owner[starts[i]]]} ({res})')
             prof = traj.profiles[0][0]
             phase_t[i], phase_j[i] = prof.t, prof.j
             phase_a[i], phase_v[i], phase_p[i] = prof.a, prof.v, prof.p
         dur = phase_t.sum(axis=1)
-        self.piece_time = np.concatenate([[0.0], np.cumsum(dur)])
-        start = self.piece_time[:-1, None] + np.concatenate(
+        self.segment_time = np.concatenate([[0.0], np.cumsum(dur)])
+        start = self.segment_time[:-1, None] + np.concatenate(
             [np.zeros((n, 1)), np.cumsum(phase_t, axis=1)[:, :-1]], axis=1)
         self._ph_t0 = start.ravel()
-        self._ph_p0 = (phase_p[:, :7] + P.start[:, None]).ravel()
+        self._ph_p0 = (phase_p[:, :7] + seg_start[:, None]).ravel()
         self._ph_v0 = phase_v[:, :7].ravel()
         self._ph_a0 = phase_a[:, :7].ravel()
         self._ph_j = phase_j.ravel()
         self._ph_dur = phase_t.ravel()
-        self.duration = float(self.piece_time[-1])
-        self.piece_max_speed = phase_v.max(axis=1)
-        self.piece_min_speed = phase_v.min(axis=1)
+        self.duration = float(self.segment_time[-1])
+        self.piece_time = self.time_at(np.r_[P.start, P.end])
+        self.piece_time[0], self.piece_time[-1] = 0.0, self.duration
 
     def sigma(self, t, order=3):
         """``[sigma, sigma_dot, sigma_ddot, sigma_dddot][:order + 1]`` at times ``t``."""
@@ -550,20 +611,33 @@ class TimeLaw:
         return out
 
     # -- report --------------------------------------------------------------------------
+    def sampled_max_feed(self, rate=1000.0, max_samples=4_000_000):
+        """Largest executed tool-tip feed per move, sampled at ``rate`` (and at least 8 per
+        move and every move boundary), in chunks."""
+        n = len(self.kind)
+        count = int(min(max_samples, max(rate * self.duration, 8 * n)))
+        t = np.r_[np.linspace(0.0, self.duration, count), self.time_at(self.S[1:-1])]
+        out = np.zeros(n)
+        for a in range(0, len(t), 200_000):
+            s, sd = self.sigma(t[a:a + 200_000], order=1)
+            k = self.path.piece(s)
+            speed = np.linalg.norm(self.path.evaluate(s, 1, k)[1][:, :3], axis=1) * sd
+            np.maximum.at(out, self.move_at(s), speed)
+            # a boundary instant belongs to both moves
+            before = np.clip(self.move_at(s) - 1, 0, n - 1)
+            at_start = np.isclose(s, self.S[self.move_at(s)], rtol=0, atol=1e-12)
+            np.maximum.at(out, before[at_start], speed[at_start])
+        return out
+
     def move_table(self):
         """Per (kept) move: times, feeds and why the feed was reduced (arrays)."""
         n = len(self.kind)
         t_at = self.time_at(self.S)
         t_at[0], t_at[-1] = 0.0, self.duration
-        rate = np.linalg.norm(self.D_tip, axis=1)
-        hull = np.maximum(rate[self.piece_first_move], rate[self.piece_last_move])
-        piece_tip_speed = self.piece_max_speed * np.where(self.piece_is_blend, hull,
-                                                          rate[self.piece_owner])
-        max_feed = np.zeros(n)
-        np.maximum.at(max_feed, self.piece_first_move, piece_tip_speed)
-        np.maximum.at(max_feed, self.piece_last_move, piece_tip_speed)
+        hull = self.piece_tip_rate
+        max_feed = self.sampled_max_feed()
         # the binding limit: the most restrictive cap among the move's pieces below its feed
-        cap_tip = self.piece_cap * np.where(self.piece_is_blend, hull, rate[self.piece_owner])
+        cap_tip = self.piece_cap * hull
         lowest = np.full(n, np.inf)
         np.minimum.at(lowest, self.piece_first_move, cap_tip)
         np.minimum.at(lowest, self.piece_last_move, cap_tip)
