@@ -53,8 +53,9 @@ def test_c2_at_every_join(law):
     (blend/straight) of the path and every phase of the feed profile: their jumps over
     +-1 us are what the bounded next derivative allows."""
     s = law.settings
-    joins = law.piece_time[1:-1]
-    assert len(joins) > 10
+    joins = np.unique(np.r_[law.piece_time[1:-1], law._ph_t0])
+    joins = joins[(joins > 1e-5) & (joins < law.duration - 1e-5)]
+    assert len(joins) > 50
     eps = 1e-6
     a, b = law.evaluate(joins - eps, jerk=True), law.evaluate(joins + eps, jerk=True)
     jump = {k: np.linalg.norm(b[k] - a[k], axis=1).max() for k in
@@ -64,7 +65,10 @@ def test_c2_at_every_join(law):
     assert jump['tip_ddot'] <= 2 * eps * s.max_jerk * 1.01
     assert jump['w'] <= 2 * eps * s.max_axis_rate * 1.01
     assert jump['w_dot'] <= 2 * eps * s.max_axis_acceleration * 1.01
-    assert jump['w_ddot'] < 1e-3
+    # and every jump shrinks with the gap (no discontinuity hides below the bounds)
+    a, b = law.evaluate(joins - eps / 10, jerk=True), law.evaluate(joins + eps / 10, jerk=True)
+    for key, value in jump.items():
+        assert np.linalg.norm(b[key] - a[key], axis=1).max() < 0.2 * value + 1e-12, key
     # the derivatives are those of the motion (central differences on a fine grid)
     m = dense(law, 20000.0)
     dt = m['t'][1] - m['t'][0]

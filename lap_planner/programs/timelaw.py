@@ -33,6 +33,7 @@ KIND_NAMES = {LINEAR: 'linear', ARC: 'arc', RAPID: 'rapid'}
 REASONS = ('none', 'ramp', 'normal_acceleration', 'jerk', 'axis_rate', 'axis_acceleration')
 _PASS_MARGIN = 0.995       # look-ahead passes use this share of the limits Ruckig is given
 FEED_RUN_SPREAD = 0.05     # pieces whose speed caps differ less share one feed segment
+ACC_FLOOR = 0.05           # share of the tangential limit a curved piece's sigma_ddot keeps
 SMOOTH_TURN = 0.35         # rad: tip turns below this at both ends make a move a smooth run's
 
 
@@ -419,21 +420,32 @@ class TimeLaw:
         self.piece_tip_rate = hull
         g93 = np.minimum(np.where(self.inverse_time[first], self.feed_cap_sigma[first], np.inf),
                          np.where(self.inverse_time[last], self.feed_cap_sigma[last], np.inf))
+        At, An, J = s.max_tangential_acceleration, s.max_normal_acceleration, s.max_jerk
+        Aw = s.max_axis_acceleration
+        q1 = np.maximum(hull, 1e-12)           # bound on |q'|
+        inf = np.full(len(q2), np.inf)
         with np.errstate(divide='ignore', invalid='ignore'):
             feed_cap = np.minimum(np.where(hull > 1e-12, feed / hull, np.inf), g93)
-            acc = np.where(curved, 0.5, 1.0) * s.max_tangential_acceleration
-            acc = np.minimum(acc, np.where(w1 > 1e-12, 0.5 * s.max_axis_acceleration / w1,
-                                           np.inf))
-            jerk = np.where(curved, s.max_jerk / 3.0, s.max_jerk)
-            caps = np.stack([
-                feed_cap,
-                np.where(curved, np.sqrt(np.minimum(s.max_normal_acceleration,
-                                                    0.5 * s.max_tangential_acceleration) / q2),
-                         np.inf),
-                np.minimum(np.where(curved, s.max_jerk / (9.0 * q2 * acc), np.inf),
-                           np.where(q3 > 1e-9, np.cbrt(s.max_jerk / (3.0 * q3)), np.inf)),
-                np.where(w1 > 1e-12, s.max_axis_rate / w1, np.inf),
-                np.where(w2 > 1e-12, np.sqrt(0.5 * s.max_axis_acceleration / w2), np.inf)])
+            axis_rate = np.where(w1 > 1e-12, s.max_axis_rate / w1, inf)
+            axis_acc = np.where(w2 > 1e-12, np.sqrt(0.5 * Aw / w2), inf)    # |w''| v^2 <= Aw/2
+            acc_axis = np.where(w1 > 1e-12, 0.5 * Aw / w1, inf)            # |w'| a <= Aw/2
+            normal = np.where(curved, np.sqrt(An / q2), inf)
+            jerk3 = np.where(q3 > 1e-9, np.cbrt(J / (3.0 * q3)), inf)       # |q3| v^3 <= J/3
+            v = np.minimum.reduce([feed_cap, normal, jerk3, axis_rate, axis_acc])
+            # curved pieces: the path acceleration gets what the curvature leaves of the
+            # tangential limit (|q'| a + |q''| v^2 <= At) and of a third of the jerk
+            # (3 |q''| v a <= J/3), at least ACC_FLOOR * At; below it the speed gives way
+            tangential = np.where(curved, (At - q2 * v * v) / q1, At / q1)
+            jerk_acc = np.where(curved, J / (9.0 * q2 * v), inf)
+            floor = ACC_FLOOR * At / q1
+            acc = np.minimum.reduce([tangential, jerk_acc, acc_axis, At / q1])
+            low = curved & (acc < floor)
+            normal = np.where(low, np.minimum(normal, np.sqrt((1.0 - ACC_FLOOR) * At / q2)),
+                              normal)
+            jerk2 = np.where(low, J / (9.0 * q2 * floor), inf)
+            acc = np.where(low, np.minimum(floor, acc_axis), acc)
+            jerk = np.where(curved, J / 3.0, J) / q1
+            caps = np.stack([feed_cap, normal, np.minimum(jerk3, jerk2), axis_rate, axis_acc])
         # REASONS[2:] in the order of caps[1:]; caps[0] is the programme itself
         self.piece_cap = np.min(caps, axis=0)
         if not np.all(np.isfinite(self.piece_cap)):
