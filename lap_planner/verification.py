@@ -63,9 +63,30 @@ def force_violation(t, tau, lower, upper):
                      actuator=int(k) + 1)
 
 
+CHUNK = 20000   # dense instants evaluated at a time: memory does not grow with the duration
+
+
+def dense_count(duration, rate):
+    """Instants of the dense grid of a contour of ``duration`` s at ``rate`` Hz."""
+    return max(2, int(np.ceil(duration * rate)) + 1)
+
+
 def dense_times(duration, rate):
-    n = max(2, int(np.ceil(duration * rate)) + 1)
-    return np.linspace(0.0, duration, n)
+    return np.linspace(0.0, duration, dense_count(duration, rate))
+
+
+def dense_chunks(duration, rate, chunk=CHUNK):
+    """The dense grid in pieces of at most ``chunk + 1`` instants, each starting at the last
+    instant of the one before (so sums by the trapezoidal rule add up); the values are those
+    of :func:`dense_times`, bit for bit."""
+    n = dense_count(duration, rate)
+    step = duration / (n - 1)
+    for i0 in range(0, n - 1, chunk):
+        i1 = min(n - 1, i0 + chunk)
+        t = np.arange(i0, i1 + 1, dtype=float) * step + 0.0   # as np.linspace computes it
+        if i1 == n - 1:
+            t[-1] = duration
+        yield t
 
 
 @dataclass
@@ -98,18 +119,55 @@ def evaluate_dense(robot, contour, t, phi, phi_dot, phi_ddot, f):
                            f=f, motion=motion, tau=tau, lower=lower, upper=upper)
 
 
-def verify(robot, dense, grid_t, grid_tau, grid_q_dot, max_fraction=0.005):
-    """Verify a trajectory on its dense evaluation (:func:`evaluate_dense`) and on its own
-    grid: the force bounds on both, every kinematic limit on the dense grid."""
-    ok, why = kinematically_feasible(robot, dense.samples, dense.phi)
+@dataclass
+class DenseCheck:
+    """What the dense evaluation of a plan found, gathered chunk by chunk."""
+
+    force: Violation            # the worst force violation
+    rate: float                 # Hz
+    kinematics_ok: bool
+    kinematics_error: str       # '' when ok
+
+
+def dense_check(robot, contour, rate, trajectory, force, on_chunk=None, cancel=None,
+                chunk=CHUNK):
+    """Evaluate ``trajectory(t, nu)`` (``d^nu phi``) and ``force(t)`` exactly at ``rate`` Hz
+    over the contour, ``chunk`` instants at a time: memory stays bounded whatever the
+    duration. ``on_chunk(evaluation)`` sees every :class:`DenseEvaluation`; ``cancel()`` is
+    polled between chunks (it raises to stop). Returns a :class:`DenseCheck`."""
+    worst = None
     message = ''
-    if not np.all(ok):
-        i = int(np.argmin(ok))
-        message = (f'the {why[i]} limit fails at t = {dense.t[i]:.4f} s (phi = '
-                   f'{dense.phi[i]:.4f} rad) between grid points')
-    rate = (len(dense.t) - 1) / (dense.t[-1] - dense.t[0])
+    for t in dense_chunks(contour.duration, rate, chunk):
+        if cancel is not None:
+            cancel()
+        ev = evaluate_dense(robot, contour, t, trajectory(t, 0), trajectory(t, 1),
+                            trajectory(t, 2), force(t))
+        v = force_violation(t, ev.tau, ev.lower, ev.upper)
+        if worst is None:
+            worst = v
+        else:
+            # the first instant of the largest fraction, the largest excess in newtons
+            first = worst if worst.fraction >= v.fraction else v
+            worst = Violation(newtons=max(worst.newtons, v.newtons), fraction=first.fraction,
+                              time=first.time, actuator=first.actuator)
+        if not message:
+            ok, why = kinematically_feasible(robot, ev.samples, ev.phi)
+            if not np.all(ok):
+                i = int(np.argmin(ok))
+                message = (f'the {why[i]} limit fails at t = {t[i]:.4f} s (phi = '
+                           f'{ev.phi[i]:.4f} rad) between grid points')
+        if on_chunk is not None:
+            on_chunk(ev)
+    n = dense_count(contour.duration, rate)
+    return DenseCheck(force=worst, rate=float((n - 1) / contour.duration),
+                      kinematics_ok=not message, kinematics_error=message)
+
+
+def verify(robot, dense, grid_t, grid_tau, grid_q_dot, max_fraction=0.005):
+    """Verify a trajectory on its dense check (:func:`dense_check`) and on its own grid: the
+    force bounds on both, every kinematic limit on the dense grid."""
     return Verification(grid=force_violation(grid_t, grid_tau,
                                              *force_bounds(robot.config, grid_q_dot)),
-                        dense=force_violation(dense.t, dense.tau, dense.lower, dense.upper),
-                        dense_rate=float(rate), kinematics_ok=bool(np.all(ok)),
-                        kinematics_error=message, max_fraction=max_fraction)
+                        dense=dense.force, dense_rate=dense.rate,
+                        kinematics_ok=dense.kinematics_ok,
+                        kinematics_error=dense.kinematics_error, max_fraction=max_fraction)

@@ -4,7 +4,7 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
-from lap_planner.optimizer.solverwrapper import solve
+from lap_planner.optimizer.solverwrapper import CLARABEL_SOLVER, solve
 
 
 def _parametrised_lp(n=40):
@@ -42,7 +42,8 @@ def test_clarabel_without_refinement_matches_a_refined_solve_on_every_re_solve(q
         reference = cp.Problem(problem.objective, problem.constraints).solve(
             solver=cp.CLARABEL, iterative_refinement_enable=True)
         assert fast.value == pytest.approx(reference, rel=1e-7, abs=1e-8)
-    assert problem._solver_cache['CLARABEL'].get_settings().iterative_refinement_enable is False
+    cached = problem._solver_cache[CLARABEL_SOLVER.name()]
+    assert cached.get_settings().iterative_refinement_enable is False
 
 
 @pytest.mark.parametrize('backend', ['highs', 'clarabel'])

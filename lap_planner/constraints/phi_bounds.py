@@ -16,6 +16,9 @@ from ..robots.base import platform_orientation
 
 LIMITS = ('reach', 'stroke', 'base_joint', 'platform_joint', 'link_distance', 'singularity')
 _PAIRS = np.array([(i, j) for i in range(6) for j in range(i + 1, 6)])
+# poses evaluated per vectorised call of the scans: bounds their memory and the time between
+# two polls of the caller's cancel check (about 0.05 s per 8000 poses, Stewart)
+POSES = 8000
 
 
 def kinematic_margins(robot, P, R):
@@ -80,7 +83,25 @@ class InfeasibleReference(Exception):
         super().__init__(f'{limit} limit violated at grid point {index}')
 
 
-def _first_infeasible(robot, samples, reference, offsets, chunk):
+def _feasible(robot, samples, phi, rows=None, check=None):
+    """:func:`kinematically_feasible` at ``phi`` for the points ``rows`` of ``samples`` (all
+    if None), ``POSES`` at a time, with ``check()`` (raises to cancel) between the pieces."""
+    n = len(samples) if rows is None else len(rows)
+    if n <= POSES and check is None:
+        return kinematically_feasible(robot, samples if rows is None else samples.take(rows),
+                                      phi)
+    oks, whys = [], []
+    for i in range(0, n, POSES):
+        if check is not None:
+            check()
+        idx = np.arange(i, min(n, i + POSES)) if rows is None else rows[i:i + POSES]
+        ok, why = kinematically_feasible(robot, samples.take(idx), phi[i:i + POSES])
+        oks.append(ok)
+        whys.append(why)
+    return np.concatenate(oks), np.concatenate(whys)
+
+
+def _first_infeasible(robot, samples, reference, offsets, chunk, check=None):
     """Index of the first infeasible ``reference + offsets[i]`` per point (``len(offsets)``
     where none is) and the limit that fails there. Scans ``chunk`` offsets at a time and only
     the points still feasible so far: bands narrower than the span cost less."""
@@ -94,8 +115,8 @@ def _first_infeasible(robot, samples, reference, offsets, chunk):
         offs = offsets[start:start + chunk]
         c = len(offs)
         rows = np.repeat(todo, c)
-        ok, why = kinematically_feasible(robot, samples.take(rows),
-                                         (reference[todo, None] + offs[None, :]).ravel())
+        ok, why = _feasible(robot, samples, (reference[todo, None] + offs[None, :]).ravel(),
+                            rows, check)
         hit = ~ok.reshape(len(todo), c)
         found = hit.any(axis=1)
         j = np.argmax(hit, axis=1)
@@ -106,7 +127,8 @@ def _first_infeasible(robot, samples, reference, offsets, chunk):
     return first, why_first.astype(str)
 
 
-def phi_bounds(robot, samples, reference, span=np.pi, step=0.05, refine=10, chunk=8):
+def phi_bounds(robot, samples, reference, span=np.pi, step=0.05, refine=10, chunk=8,
+               check=None):
     """The connected feasible interval of ``phi`` around ``reference`` (N,) at every point.
 
     Parameters
@@ -122,9 +144,11 @@ def phi_bounds(robot, samples, reference, span=np.pi, step=0.05, refine=10, chun
         Scan resolution, rad; the edges are then bisected ``refine`` times.
     chunk : int
         Offsets scanned per vectorised pass (points that have hit a limit drop out).
+    check : callable, optional
+        Called between pieces of the scan (at most ``POSES`` poses each); raises to cancel.
     """
     reference = np.asarray(reference, dtype=float)
-    ok0, why0 = kinematically_feasible(robot, samples, reference)
+    ok0, why0 = _feasible(robot, samples, reference, check=check)
     if not np.all(ok0):
         bad = int(np.argmin(ok0))
         raise InfeasibleReference(bad, str(why0[bad]))
@@ -132,7 +156,8 @@ def phi_bounds(robot, samples, reference, span=np.pi, step=0.05, refine=10, chun
     k = len(offsets)
     result = {}
     for sign, name in ((-1.0, 'lower'), (1.0, 'upper')):
-        first, why_first = _first_infeasible(robot, samples, reference, sign * offsets, chunk)
+        first, why_first = _first_infeasible(robot, samples, reference, sign * offsets, chunk,
+                                             check)
         any_hit = first < k
         first = np.minimum(first, k - 1)
         inside = np.where(first > 0, offsets[np.maximum(first - 1, 0)], 0.0)
@@ -140,7 +165,7 @@ def phi_bounds(robot, samples, reference, span=np.pi, step=0.05, refine=10, chun
         limit = np.where(any_hit, why_first, 'span')
         for _ in range(refine):
             mid = 0.5 * (inside + outside)
-            good, _ = kinematically_feasible(robot, samples, reference + sign * mid)
+            good, _ = _feasible(robot, samples, reference + sign * mid, check=check)
             good = good | ~any_hit
             inside = np.where(good, mid, inside)
             outside = np.where(good, outside, mid)
@@ -149,7 +174,7 @@ def phi_bounds(robot, samples, reference, span=np.pi, step=0.05, refine=10, chun
                      lower_limit=result['lower'][1], upper_limit=result['upper'][1])
 
 
-def check_workspace(robot, samples, reference):
+def check_workspace(robot, samples, reference, check=None):
     """Raise :class:`ConfigError` ('contour') where no ``phi`` at all meets the limits.
 
     Where the reference is infeasible but another ``phi`` works, the feasible ``phi`` closest
@@ -157,14 +182,13 @@ def check_workspace(robot, samples, reference):
     """
     from ..errors import ConfigError
     reference = np.array(reference, dtype=float)
-    ok, why = kinematically_feasible(robot, samples, reference)
+    ok, why = _feasible(robot, samples, reference, check=check)
     if np.all(ok):
         return reference
     bad = np.flatnonzero(~ok)
     offsets = np.linspace(-np.pi, np.pi, 181)
-    sub = samples.take(np.repeat(bad, len(offsets)))
     trial = (reference[bad, None] + offsets[None, :]).ravel()
-    good, _ = kinematically_feasible(robot, sub, trial)
+    good, _ = _feasible(robot, samples, trial, np.repeat(bad, len(offsets)), check)
     good = good.reshape(len(bad), len(offsets))
     if not np.all(good.any(axis=1)):
         i = bad[int(np.argmin(good.any(axis=1)))]

@@ -23,6 +23,9 @@ Boundary conditions (the paper's): ``phi_0`` given, ``phi_dot_0 = 0``, ``phi_dot
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline, CubicSpline
 
+from .cancellation import PlanCancelled, run_cancellable, stop_when
+from .solverwrapper import CLARABEL_SOLVER
+
 SCHEMES = ('euler', 'cubic')
 
 
@@ -75,11 +78,15 @@ def interpolate(t, phi, phi_dot, scheme):
     return lambda tt, nu=0: spline(tt, nu)
 
 
-def initial_trajectory(reference, lower, upper, h, scheme, phi0, margin=0.05, phi_end=None):
+def initial_trajectory(reference, lower, upper, h, scheme, phi0, margin=0.05, phi_end=None,
+                       phi_dot0=0.0, phi_ddot0=None, phi_dot_end=0.0, phi_ddot_end=0.0,
+                       cancel=None):
     """The initial guess: the discrete trajectory closest to ``reference`` that satisfies the
     difference equations and boundary conditions and stays inside the phi band (shrunk by
-    ``margin`` of its width), ending at ``phi_end`` if given. A small QP; the paper's
-    Appendix B is lost (method.md §6).
+    ``margin`` of its width, except where a given ``phi0`` / ``phi_end`` lies nearer the
+    edge), ending at ``phi_end`` if given. The rate conditions (``phi_dot0`` ...) are fixed
+    where given, free where ``None``. A small QP; the paper's Appendix B is lost (method.md
+    §6). ``cancel()`` is answered during its compilation and solve (:mod:`.cancellation`).
 
     Returns ``(phi, phi_dot, phi_ddot)`` or raises ``ValueError`` if no such trajectory.
     """
@@ -87,15 +94,30 @@ def initial_trajectory(reference, lower, upper, h, scheme, phi0, margin=0.05, ph
     n = len(reference)
     phi, phid, phidd = cp.Variable(n), cp.Variable(n), cp.Variable(n)
     width = upper - lower
-    cons = recursion_constraints(phi, phid, phidd, h, scheme) + [
-        phi[0] == phi0, phid[0] == 0, phid[-1] == 0, phidd[-1] == 0,
-        phi >= lower + margin * width, phi <= upper - margin * width]
+    lo, hi = lower + margin * width, upper - margin * width
+    lo[0], hi[0] = min(lo[0], phi0), max(hi[0], phi0)
+    if phi_end is not None:
+        lo[-1], hi[-1] = min(lo[-1], phi_end), max(hi[-1], phi_end)
+    cons = recursion_constraints(phi, phid, phidd, h, scheme) + [phi[0] == phi0]
+    for expr, value in ((phid[0], phi_dot0), (phid[-1], phi_dot_end),
+                        (phidd[-1], phi_ddot_end), (phidd[0], phi_ddot0)):
+        if value is not None:
+            cons.append(expr == value)
+    cons += [phi >= lo, phi <= hi]
     if phi_end is not None:
         cons.append(phi[-1] == phi_end)
     scale = max(1.0, float(np.max(np.abs(reference))))
     objective = cp.sum_squares(phi - reference) / scale**2 + 1e-8 * h * cp.sum_squares(phidd)
     problem = cp.Problem(cp.Minimize(objective), cons)
-    problem.solve(solver=cp.CLARABEL, canon_backend='COO')
+    cancel = cancel or (lambda: False)
+    with stop_when(cancel):
+        # compiled in a worker thread (cancellable), solved here (Clarabel's callback)
+        data = run_cancellable(lambda: problem.get_problem_data(CLARABEL_SOLVER,
+                                                                canon_backend='COO'), cancel)
+        del data
+        problem.solve(solver=CLARABEL_SOLVER, canon_backend='COO')
+    if cancel():
+        raise PlanCancelled('planning cancelled')
     if problem.status not in ('optimal', 'optimal_inaccurate'):
         raise ValueError(f'no smooth trajectory inside the phi band ({problem.status})')
     return phi.value, phid.value, phidd.value

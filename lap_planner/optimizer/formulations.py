@@ -34,6 +34,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from . import canonicalisation
+from .boundary import DEFAULT_MODES, GIVEN, ZERO
 from .discretisation import difference_matrices, recursion_constraints
 
 canonicalisation.install()
@@ -134,6 +135,14 @@ class LinearisedProblem:
         grid points.
     extra : tuple of arrays (segment, fraction), optional
         More sub-points (with ``midpoints``), where a dense verification found violations.
+    boundary : tuple of (name, mode) pairs, optional
+        :meth:`Boundary.modes` of the rate conditions (``phi_dot0``, ``phi_ddot0``,
+        ``phi_dot_end``, ``phi_ddot_end``): 'free', 'zero' or 'given' (a Parameter of that
+        name); default the paper's (at rest at both ends, ``phi_ddot0`` free).
+    masked : bool
+        P1 / P2 force only: the contour has non-cutting points, where the force is 0
+        (Parameter ``idle``, 1 there, for P1; ``cutting``, 1 on cutting points, for P2,
+        whose constant ``level`` applies on the cutting points only).
 
     Attributes
     ----------
@@ -146,7 +155,8 @@ class LinearisedProblem:
     """
 
     def __init__(self, n, h, scheme, kind, condensed=False, trust_region=True, force_rate=None,
-                 midpoints=False, closed=False, extra=None, step_penalty=False):
+                 midpoints=False, closed=False, extra=None, step_penalty=False, boundary=None,
+                 masked=False):
         if kind not in KINDS:
             raise ValueError(f'unknown problem kind {kind!r}')
         if midpoints and scheme != 'cubic':
@@ -164,19 +174,38 @@ class LinearisedProblem:
                            'phi_upper': cp.Parameter(points, name='phi_upper'),
                            'phi0': cp.Parameter(name='phi0')}
         phidd = self.phi_ddot = cp.Variable(n, name='phi_ddot')
-        cons = [phidd[-1] == 0]
+        modes = dict(DEFAULT_MODES if boundary is None else boundary)
+
+        def fix(expr, name):
+            """The boundary condition ``name`` on ``expr``, as its mode says."""
+            if modes[name] == ZERO:
+                return [expr == 0]
+            if modes[name] == GIVEN:
+                p[name] = cp.Parameter(name=name)
+                return [expr == p[name]]
+            return []
+
+        cons = fix(phidd[-1], 'phi_ddot_end')
         if condensed:
             Ap, Av = difference_matrices(n - 1, h, scheme)
             start = cp.Variable(name='phi_start')      # keeps phi affine in variables (DPP)
             cons.append(start == p['phi0'])
             phi = start + Ap @ phidd
             phid = Av @ phidd
-            cons.append(phid[-1] == 0)
+            if modes['phi_dot0'] != ZERO:
+                # Eq. 33 with phi_dot_0 != 0: phi_j += j h phi_dot_0, phi_dot_j += phi_dot_0
+                rate0 = cp.Variable(name='phi_dot_start')
+                cons += fix(rate0, 'phi_dot0')
+                phi = phi + (h * np.arange(n)) * rate0
+                phid = phid + rate0
+            cons += fix(phid[-1], 'phi_dot_end')
         else:
             phi = cp.Variable(n, name='phi')
             phid = cp.Variable(n, name='phi_dot')
             cons += recursion_constraints(phi, phid, phidd, h, scheme)
-            cons += [phi[0] == p['phi0'], phid[0] == 0, phid[-1] == 0]
+            cons += [phi[0] == p['phi0']] + fix(phid[0], 'phi_dot0')
+            cons += fix(phid[-1], 'phi_dot_end')
+        cons += fix(phidd[0], 'phi_ddot0')
         self.phi, self.phi_dot = phi, phid
         if closed:
             p['phi_end'] = cp.Parameter(name='phi_end')
@@ -193,11 +222,20 @@ class LinearisedProblem:
         # the rows as expressions of the grid values, not variables: a smaller LP/QP
         Mp, Mv, Ma, Mf = self.maps
         cons += [Mp[:points] @ z >= p['phi_lower'], Mp[:points] @ z <= p['phi_upper']]
-        self.f = None
+        self.f = self.level = None
         if kind in ('p1', 'p2_force'):
             self.f = cp.Variable(n, nonneg=True, name='f')
-        if kind == 'p2_force':
+        if kind == 'p2_force' and masked:
+            # the constant force on the cutting points, 0 elsewhere
+            p['cutting'] = cp.Parameter(n, nonneg=True, name='cutting')
+            self.level = cp.Variable(n, nonneg=True, name='level')
+            cons += [self.level[1:] == self.level[:-1],
+                     self.f == cp.multiply(p['cutting'], self.level)]
+        elif kind == 'p2_force':
             cons.append(self.f[1:] == self.f[:-1])
+        if kind == 'p1' and masked:
+            p['idle'] = cp.Parameter(n, nonneg=True, name='idle')
+            cons.append(cp.multiply(p['idle'], self.f) == 0)
         col = self.columns
         # g for all actuators, (6 R,): the normalised forces of Eq. 38 at every row
         g = (cp.multiply(col['B'], _tile(Ma) @ z) + cp.multiply(col['C'], _tile(Mv) @ z)
@@ -230,7 +268,8 @@ class LinearisedProblem:
                 objective = cp.Minimize(cp.sum_squares(g) / R
                                         + SMOOTHING * h * cp.sum_squares(jerk))
             else:
-                objective = cp.Maximize(cp.sum(self.f) / n if kind == 'p1' else self.f[0])
+                top = self.f[0] if self.level is None else self.level[0]
+                objective = cp.Maximize(cp.sum(self.f) / n if kind == 'p1' else top)
         if force_rate:
             tau = (cp.multiply(col['Bt'], _tile(Ma) @ z) + cp.multiply(col['Ct'], _tile(Mv) @ z)
                    + cp.multiply(col['Dt'], _tile(Mp) @ z) + col['Kt'])
@@ -246,7 +285,8 @@ class LinearisedProblem:
         self.problem = cp.Problem(objective, cons)
 
     def set(self, lin, force_limit, speed_coefficient, lower, upper, phi0, phi_r, phi_dot_r,
-            f_fixed=None, phi_ddot_ref=None, rho=None, frozen_speed=False, phi_end=None):
+            f_fixed=None, phi_ddot_ref=None, rho=None, frozen_speed=False, phi_end=None,
+            boundary_values=None, cutting=None):
         """Load one iteration's data.
 
         Parameters
@@ -264,6 +304,10 @@ class LinearisedProblem:
             A fixed force; its term ``E f`` is folded into ``K``.
         frozen_speed : bool
             Freeze ``q_dot`` at the iterate (the paper's Eq. 37).
+        boundary_values : dict, optional
+            :meth:`Boundary.values`: the given rate conditions.
+        cutting : ndarray of bool, shape (n,), optional
+            The cutting mask on the grid (``masked`` problems).
         """
         c, F = np.asarray(speed_coefficient, float), np.asarray(force_limit, float)
         if frozen_speed:
@@ -284,6 +328,12 @@ class LinearisedProblem:
         p['phi0'].value = phi0
         if 'phi_end' in p:
             p['phi_end'].value = phi_end
+        for name, value in (boundary_values or {}).items():
+            p[name].value = value
+        if 'idle' in p:
+            p['idle'].value = 1.0 - np.asarray(cutting, float)
+        if 'cutting' in p:
+            p['cutting'].value = np.asarray(cutting, float)
         if 'rho' in p:
             p['phi_ddot_ref'].value = phi_ddot_ref
             p['rho'].value = rho
@@ -317,11 +367,12 @@ class ProblemPool:
     :mod:`.canonicalisation`); a node that plans the same grid size again takes the compiled
     problem from here. A problem is handed to one plan at a time
     (taken out while in use, returned by :meth:`release`), so concurrent plans never share
-    one. At most ``size`` idle problems are kept, the least recently returned dropped first.
+    one. At most ``size`` idle problems are kept, holding at most ``budget`` bytes
+    (:func:`problem_nbytes`), the least recently returned dropped first.
     """
 
-    def __init__(self, size=24):
-        self.size = size
+    def __init__(self, size=24, budget=512 * 2**20):
+        self.size, self.budget = size, budget
         self._idle = []            # [(key, problem)], oldest first
         self._lock = threading.Lock()
 
@@ -339,9 +390,55 @@ class ProblemPool:
         return problem
 
     def release(self, problem):
+        # the solver's own state (a Clarabel KKT factorisation) is not reused by the next
+        # plan (acquire clears it): free it now
+        problem.problem._solver_cache.clear()
+        problem.nbytes = problem_nbytes(problem)
         with self._lock:
             self._idle.append((problem.pool_key, problem))
             del self._idle[:-self.size]
+            while self._idle and self.nbytes() > self.budget:
+                del self._idle[0]
+
+    def nbytes(self):
+        """Bytes held by the idle problems (:func:`problem_nbytes`)."""
+        return sum(problem.nbytes for _, problem in self._idle)
+
+    def __len__(self):
+        return len(self._idle)
+
+
+def problem_nbytes(problem):
+    """Bytes of the arrays a built (and compiled) problem holds: every numpy array and
+    scipy sparse matrix reachable from it (its maps, cvxpy's expression constants and the
+    compiled parameter tensors, which dominate: about 19 kB per grid point for P2's LP).
+    Python objects' own overhead is not counted. Memoised once compiled (the sizes no
+    longer change)."""
+    compiled = problem.problem._cache.param_prog is not None
+    if compiled and getattr(problem, '_nbytes_compiled', None) is not None:
+        return problem._nbytes_compiled
+    seen, total, stack = set(), 0, [problem]
+    while stack:
+        obj = stack.pop()
+        if id(obj) in seen:
+            continue
+        seen.add(id(obj))
+        if isinstance(obj, np.ndarray):
+            total += obj.nbytes
+        elif sp.issparse(obj):
+            for name in ('data', 'indices', 'indptr', 'row', 'col'):
+                part = getattr(obj, name, None)
+                total += part.nbytes if isinstance(part, np.ndarray) else 0
+        elif isinstance(obj, dict):
+            stack.extend(obj.keys())
+            stack.extend(obj.values())
+        elif isinstance(obj, (list, tuple, set, frozenset)):
+            stack.extend(obj)
+        elif hasattr(obj, '__dict__') and not isinstance(obj, type):
+            stack.append(vars(obj))
+    if compiled:
+        problem._nbytes_compiled = total
+    return total
 
 
 def _hashable(options):

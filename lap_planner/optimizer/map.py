@@ -27,9 +27,11 @@ from ..constraints.actuator_forces import (force_bounds, normalised_excess, norm
 from ..constraints.phi_bounds import check_workspace, phi_bounds
 from ..dynamics import (actuator_forces, cutting_force_coefficient, cutting_wrench, linearise,
                         spindle_motor_power)
-from ..errors import LapPlannerError, PlanningError
-from ..verification import dense_times, evaluate_dense, verify
+from ..errors import PlanningError
+from ..verification import dense_check, verify
 from ..contours import MotionSamples
+from .boundary import DEFAULT_MODES, Boundary
+from .cancellation import PlanCancelled
 from .discretisation import initial_trajectory, interpolate
 from .formulations import POOL, SMOOTHING, collocation_maps, subpoints
 from .options import PlanOptions
@@ -51,10 +53,6 @@ FLAT_QP = 3e-4
 # rejected (measured, both robots)
 QP_TRUST_START = 0.5
 LINE_SEARCH = 0.25  # the fraction of a rejected step tried before the radius shrinks
-
-
-class PlanCancelled(LapPlannerError):
-    """The caller's ``cancel()`` returned true."""
 
 
 @dataclass
@@ -137,26 +135,33 @@ class PlanResult:
     interpolant: object = None
     refined_points: int = 0       # collocation points added by verification-driven refinement
     force_profile: object = None  # the given force f(t) of the margin problem
+    cutting: np.ndarray = None    # (n,) bool: the grid points that cut (None: all)
+    cutting_mask: object = None   # the contour's cutting_mask(t), None: all cutting
+    cancelled: bool = False       # ended by the caller's cancel()
 
     @property
     def success(self):
         return (self.converged and not self.error and self.verification is not None
                 and self.verification.passed)
 
+    def _cutting_f(self):
+        """The grid force on the cutting points."""
+        return self.f if self.cutting is None else self.f[self.cutting]
+
     @property
     def f_min(self):
-        return None if self.f is None else float(np.min(self.f))
+        return None if self.f is None else float(np.min(self._cutting_f()))
 
     @property
     def f_max(self):
-        return None if self.f is None else float(np.max(self.f))
+        return None if self.f is None else float(np.max(self._cutting_f()))
 
     @property
     def objective(self):
         if self.f is None:
             return None
         if self.options.problem == 'p1':
-            return float(np.mean(self.f))
+            return float(np.mean(self._cutting_f()))
         if self.options.problem == 'p2':
             return self.f_const
         return self.margin
@@ -199,20 +204,35 @@ class PlanResult:
     def sample(self, t):
         """The planned motion at times ``t`` (any rate): phi and its derivatives, f."""
         phi = self.interpolant(t, 0)
-        f = (np.interp(t, self.t, self.f) if self.force_profile is None
-             else self.force_profile(t))
+        if self.force_profile is not None:
+            f = self.force_profile(t)
+        else:
+            f = np.interp(t, self.t, self.f)
+            if self.cutting_mask is not None:
+                f = np.where(np.asarray(self.cutting_mask(t), dtype=bool), f, 0.0)
         return phi, self.interpolant(t, 1), self.interpolant(t, 2), f
 
 
 class _Context:
-    def __init__(self, robot, contour, options, progress, cancel):
+    def __init__(self, robot, contour, options, progress, cancel, boundary=None):
         self.problems = {}
         self.robot, self.contour, self.options = robot, contour, options
         self.progress, self.cancel = progress or (lambda it: None), cancel or (lambda: False)
+        self.boundary = Boundary() if boundary is None else boundary
+        if not isinstance(self.boundary, Boundary):
+            from ..errors import ConfigError
+            raise ConfigError('boundary', f'must be a Boundary, got {type(boundary).__name__}')
         cfg = robot.config
         self.samples = contour.grid(options.segments, cfg.tool_length)
         self.n = len(self.samples)
         self.h = contour.duration / options.segments
+        self.cutting = _cutting_mask(contour, self.samples.t)
+        if self.cutting is not None:
+            if not self.cutting.any() and options.problem != 'margin':
+                from ..errors import ConfigError
+                raise ConfigError('cutting_mask', f'no cutting point on the grid: '
+                                  f'{options.problem} has no force to maximise')
+            self.first_cut = int(np.argmax(self.cutting)) if self.cutting.any() else 0
         self.midpoints = options.method == 'default'
         self.set_subpoints(None)
         self.phi_end = None
@@ -236,17 +256,27 @@ class _Context:
         if kind not in self.problems:
             paper = self.options.method == 'paper'
             rate = self.options.force_rate if kind in ('margin', 'p2_distribution') else None
+            # structure beyond the paper's only where asked for: the pool keys (and so the
+            # compiled problems) of plans without a boundary or a cutting mask are unchanged
+            more = {}
+            modes = self.boundary.modes()
+            if modes != DEFAULT_MODES:
+                more['boundary'] = tuple(sorted(modes.items()))
+            if self.cutting is not None and kind in ('p1', 'p2_force'):
+                more['masked'] = True
             self.problems[kind] = POOL.acquire(
                 self.n, self.h, self.options.scheme, kind, condensed=paper, trust_region=True,
                 step_penalty=not paper and kind != 'p2_distribution',
                 force_rate=rate, midpoints=self.midpoints, closed=self.phi_end is not None,
-                extra=self.extra)
+                extra=self.extra, **more)
         return self.problems[kind]
 
     def release(self):
-        """Return the problems to the pool (end of the plan, or new collocation points)."""
+        """Return the problems to the pool (end of the plan, or new collocation points);
+        one whose compilation was abandoned on cancel is dropped (a worker still has it)."""
         for problem in self.problems.values():
-            POOL.release(problem)
+            if not getattr(problem.problem, 'abandoned', False):
+                POOL.release(problem)
         self.problems = {}
 
     def collocation(self, s):
@@ -276,7 +306,7 @@ class _Context:
         largest one the trajectory allows (grid and midpoints)."""
         ex = self.exact(s)
         if kind in ('p1', 'p2_force') and not project:
-            value = float(np.mean(s.f)) if kind == 'p1' else float(s.f[0])
+            value = float(np.mean(s.f)) if kind == 'p1' else self.level(s.f)
             return s, value - _penalty(ex), value, ex
         if kind in ('p1', 'p2_force'):
             fmax = np.clip(ex.f_max, 0.0, None)
@@ -285,10 +315,13 @@ class _Context:
                 fmax = fmax[:self.n].copy()
                 np.minimum.at(fmax, self.sub_seg, sub_max)
                 np.minimum.at(fmax, self.sub_seg + 1, sub_max)
-            f = fmax if kind == 'p1' else np.full(self.n, fmax.min())
+            if self.cutting is None:
+                f = fmax if kind == 'p1' else np.full(self.n, fmax.min())
+            else:
+                f = self.on_cutting(fmax if kind == 'p1' else fmax[self.cutting].min())
             s = State(s.phi, s.phi_dot, s.phi_ddot, f)
             ex = ex.with_force(self.collocation(s)[3])
-            value = float(np.mean(f)) if kind == 'p1' else float(f[0])
+            value = float(np.mean(f)) if kind == 'p1' else self.level(f)
             return s, value - _penalty(ex), value, ex
         cfg = self.robot.config
         g = (ex.tau + cfg.speed_coefficient * ex.q_dot) / cfg.force_limit
@@ -303,20 +336,64 @@ class _Context:
         value = float(np.mean(np.sum(g**2, axis=1)) + SMOOTHING * self.h * np.sum(jerk**2))
         return s, -value - _penalty(ex), value, ex
 
+    def on_cutting(self, f):
+        """The force ``f`` (scalar or (n,)) on the cutting grid points, 0 elsewhere."""
+        if self.cutting is None:
+            return f
+        return np.where(self.cutting, f, 0.0)
+
+    def level(self, f):
+        """P2's constant force of a grid force ``f``: its value at the first cutting point."""
+        return float(f[0] if self.cutting is None else f[self.first_cut])
+
+    def min_force(self, f):
+        """The smallest force on the cutting points."""
+        return float(np.min(f if self.cutting is None else f[self.cutting]))
+
+    def check_cancel(self):
+        """Raise :class:`PlanCancelled` if the caller's ``cancel()`` says so."""
+        if self.cancel():
+            raise PlanCancelled('planning cancelled')
+
     def dense(self, s):
-        """The exact evaluation of ``s`` at the verification rate (the last one is kept: the
-        refinement check and the final verification see the same plan)."""
+        """The exact evaluation of ``s`` at the verification rate, streamed in chunks:
+        ``(DenseCheck, sub-points to refine, dense work)``. The last one is kept: the
+        refinement check and the final verification see the same plan."""
         if self._dense is not None and self._dense[0] is s:
             return self._dense[1]
         opts = self.options
-        td = dense_times(self.contour.duration, opts.verify_rate)
         interp = interpolate(self.samples.t, s.phi, s.phi_dot, opts.scheme)
-        f = (_dense_given_force(self, td) if opts.problem == 'margin'
-             else np.interp(td, self.samples.t, s.f))
-        value = evaluate_dense(self.robot, self.contour, td, interp(td, 0), interp(td, 1),
-                               interp(td, 2), f)
+        if opts.problem == 'margin':
+            def force(t):
+                return _dense_given_force(self, t)
+        else:
+            def force(t):
+                return _dense_mask(self.contour, t, np.interp(t, self.samples.t, s.f))
+        limit = REFINE_AT * opts.max_violation_fraction
+        flagged = set()
+        work = dict.fromkeys(('actuators_J', 'cutting_J', 'spindle_motor_J'), 0.0)
+
+        def gather(ev):
+            flagged.update(self.sub_points_at(ev.t[ev.excess_fraction() > limit]))
+            w = work_done(self.robot, ev.samples, State(ev.phi, ev.phi_dot, ev.phi_ddot, ev.f),
+                          ev.tau, ev.motion.q_dot, ev.motion)
+            for key in work:
+                work[key] += w[key]
+
+        check = dense_check(self.robot, self.contour, opts.verify_rate, interp, force,
+                            on_chunk=gather, cancel=self.check_cancel)
+        work['total_J'] = work['actuators_J'] + work['cutting_J']
+        value = (check, flagged, work)
         self._dense = (s, value)
         return value
+
+    def sub_points_at(self, t):
+        """``(segment, fraction)`` pairs of the times ``t``, fractions rounded to eighths,
+        without the grid points and midpoints."""
+        seg = np.minimum((t / self.h).astype(int), self.n - 2)
+        where = np.round((t / self.h - seg) * 8) / 8
+        keep = (where > 0) & (where < 1) & (where != 0.5)
+        return set(zip(seg[keep].tolist(), where[keep].tolist()))
 
     def record(self, **kw):
         it = Iteration(index=len(self.log) + 1, seconds=time.perf_counter() - self.start, **kw)
@@ -362,11 +439,12 @@ def iterate(ctx, kind, state, f_fixed=None, trust_start=None):
         lp.set(lin, cfg.force_limit, cfg.speed_coefficient, lower, upper, ctx.phi0,
                coll[0][rows], coll[1][rows], f_fixed=None if f_fixed is None else coll[3][rows],
                phi_ddot_ref=state.phi_ddot, rho=min(rho, 1e6), frozen_speed=paper,
-               phi_end=ctx.phi_end)
+               phi_end=ctx.phi_end, boundary_values=ctx.boundary.values(),
+               cutting=ctx.cutting)
         if 'step_weight' in lp.params:
             scale = max(1.0, abs(value)) if kind in ('p1', 'p2_force') else 1.0
             lp.params['step_weight'].value = opts.step_penalty * scale
-        res = solve(lp.problem, backend)
+        res = solve(lp.problem, backend, cancel=ctx.cancel)
         if not res.ok:
             ctx.record(stage=kind, objective=value, step=0.0, accepted=False,
                        max_violation_N=_newtons(ex), trust_radius=rho)
@@ -397,7 +475,7 @@ def iterate(ctx, kind, state, f_fixed=None, trust_start=None):
         else:
             rho = 0.25 * taken
         ctx.record(stage=kind, objective=value, step=taken, accepted=accepted,
-                   max_violation_N=_newtons(ex), trust_radius=rho, force=float(np.min(state.f)))
+                   max_violation_N=_newtons(ex), trust_radius=rho, force=ctx.min_force(state.f))
         flat = gain <= flat_tol * (1 + abs(merit))
         if (accepted and taken <= opts.tolerance) or flat or rho <= opts.tolerance:
             return state, True, res.status
@@ -418,17 +496,27 @@ def _newtons(ex):
     return float(np.max(ex.violation * (ex.upper - ex.lower)))
 
 
-def plan(robot, contour, options=None, progress=None, cancel=None):
+def plan(robot, contour, options=None, progress=None, cancel=None, boundary=None):
     """Plan ``phi(t)`` and the feed-forward forces for ``contour`` on ``robot``.
+
+    ``progress(iteration)`` is called after every iteration; ``cancel()`` is polled (at
+    least every 0.5 s) and a true answer ends the plan with ``error = 'planning
+    cancelled'`` and ``cancelled = True``. ``boundary`` (:class:`Boundary`) sets the start
+    and end state of ``phi``; the default is the paper's (and a closed contour's).
 
     Invalid input raises :class:`ConfigError`; a plan that cannot be made (infeasible, not
     converged, failed verification) comes back with ``success = False`` and ``error`` (and
     ``explanation`` for infeasibility) set.
     """
     options = options or PlanOptions()
-    ctx = _Context(robot, contour, options, progress, cancel)
+    ctx = _Context(robot, contour, options, progress, cancel, boundary)
     try:
         return _plan(ctx)
+    except PlanCancelled as exc:      # before the iterations or in the verification
+        result = PlanResult(options=options, robot=robot.config.name, iterations=ctx.log,
+                            error=str(exc), cancelled=True)
+        result.solve_time_s = time.perf_counter() - ctx.start
+        return result
     finally:
         ctx.release()
 
@@ -438,22 +526,35 @@ def _plan(ctx):
     result = PlanResult(options=options, robot=robot.config.name, iterations=ctx.log)
     samples = ctx.samples
     reference = check_workspace(robot, samples,
-                                contour.reference_phi(samples.t, robot.home_rotation())[0])
-    ctx.bounds = phi_bounds(robot, samples, reference)
-    ctx.band = _band(ctx)
-    ctx.phi0 = reference[0] if options.phi0 is None else float(options.phi0)
-    # a closed contour returns the platform to its start pose: phi winds like the reference
-    ctx.phi_end = (ctx.phi0 + reference[-1] - reference[0]
-                   if contour.is_closed(robot.config.tool_length) else None)
+                                contour.reference_phi(samples.t, robot.home_rotation())[0],
+                                check=ctx.check_cancel)
+    ctx.bounds = phi_bounds(robot, samples, reference, check=ctx.check_cancel)
+    bc = ctx.boundary
+    if bc.phi0 is not None:
+        ctx.phi0 = bc.phi0
+    else:
+        ctx.phi0 = reference[0] if options.phi0 is None else float(options.phi0)
+    if bc.phi_end is not None:
+        ctx.phi_end = bc.phi_end
+    else:
+        # a closed contour returns the platform to its start pose: phi winds like the
+        # reference
+        ctx.phi_end = (ctx.phi0 + reference[-1] - reference[0]
+                       if contour.is_closed(robot.config.tool_length) else None)
     result.t, result.phi_lower, result.phi_upper = samples.t, ctx.bounds.lower, ctx.bounds.upper
-    if not ctx.bounds.lower[0] < ctx.phi0 < ctx.bounds.upper[0]:
-        from ..errors import ConfigError
-        raise ConfigError('phi0', f'{ctx.phi0:.4f} rad is outside the feasible band '
-                          f'[{ctx.bounds.lower[0]:.4f}, {ctx.bounds.upper[0]:.4f}] at t = 0')
+    result.cutting, result.cutting_mask = ctx.cutting, getattr(contour, 'cutting_mask', None)
+    _check_in_band(ctx, 'boundary.phi0' if bc.phi0 is not None else 'phi0', ctx.phi0, 0)
+    if bc.phi_end is not None:
+        _check_in_band(ctx, 'boundary.phi_end', bc.phi_end, -1)
+    ctx.band = _band(ctx)
     try:
         phi, phid, phidd = initial_trajectory(reference, ctx.bounds.lower, ctx.bounds.upper,
                                               ctx.h, options.scheme, ctx.phi0,
-                                              phi_end=ctx.phi_end)
+                                              phi_end=ctx.phi_end, phi_dot0=bc.phi_dot0,
+                                              phi_ddot0=bc.phi_ddot0,
+                                              phi_dot_end=bc.phi_dot_end,
+                                              phi_ddot_end=bc.phi_ddot_end,
+                                              cancel=ctx.cancel)
     except ValueError as exc:
         result.error = f'initial trajectory: {exc}'
         return _finish(ctx, result, None)
@@ -464,7 +565,7 @@ def _plan(ctx):
     try:
         state, converged, status = _solve_problem(ctx, result, state)
     except PlanCancelled as exc:
-        result.error = str(exc)
+        result.error, result.cancelled = str(exc), True
         return _finish(ctx, result, None)
     except PlanningError as exc:
         result.error = str(exc)
@@ -475,7 +576,7 @@ def _plan(ctx):
             state, converged = _refine(ctx, result, state)
             result.refined_points = 0 if ctx.extra is None else len(ctx.extra[0])
         except PlanCancelled as exc:
-            result.error = str(exc)
+            result.error, result.cancelled = str(exc), True
             return _finish(ctx, result, None)
     result.converged = converged
     if not converged and not result.error:
@@ -493,14 +594,29 @@ def _band(ctx):
         lo = np.concatenate([lo, (1 - a) * lo[j] + a * lo[j + 1]])
         hi = np.concatenate([hi, (1 - a) * hi[j] + a * hi[j + 1]])
     margin = np.minimum(BAND_MARGIN, 0.25 * (hi - lo))
-    return lo + margin, hi - margin
+    lo, hi = lo + margin, hi - margin
+    # a fixed phi(0) / phi(T) inside the band but within the margin stays feasible
+    lo[0], hi[0] = min(lo[0], ctx.phi0), max(hi[0], ctx.phi0)
+    if ctx.phi_end is not None:
+        lo[ctx.n - 1] = min(lo[ctx.n - 1], ctx.phi_end)
+        hi[ctx.n - 1] = max(hi[ctx.n - 1], ctx.phi_end)
+    return lo, hi
+
+
+def _check_in_band(ctx, field, value, index):
+    lo, hi = ctx.bounds.lower[index], ctx.bounds.upper[index]
+    if not lo < value < hi:
+        from ..errors import ConfigError
+        raise ConfigError(field, f'{value:.4f} rad is outside the feasible band '
+                          f'[{lo:.4f}, {hi:.4f}] at t = {ctx.samples.t[index]:.4g} s')
 
 
 def _given_force(ctx):
     if ctx.options.force is not None:
-        return np.full(ctx.n, float(ctx.options.force))
+        return ctx.on_cutting(np.full(ctx.n, float(ctx.options.force)))
     if ctx.contour.force_profile is not None:
-        return np.asarray(ctx.contour.force_profile(ctx.samples.t), dtype=float)
+        return ctx.on_cutting(np.asarray(ctx.contour.force_profile(ctx.samples.t),
+                                         dtype=float))
     from ..errors import ConfigError
     raise ConfigError('force', 'the margin problem needs a force (option or contour file)')
 
@@ -541,9 +657,9 @@ def _solve_problem(ctx, result, state):
     if opts.search == 'direct':
         state, conv1, status = iterate(ctx, 'p2_force', state)
         _check_lp(ctx, result, state, status, zero)
-        f_const = float(state.f[0]) * (1.0 - 1e-4)
+        f_const = ctx.level(state.f) * (1.0 - 1e-4)
         state, conv2, status = iterate(ctx, 'p2_distribution', state,
-                                       f_fixed=np.full(ctx.n, f_const),
+                                       f_fixed=ctx.on_cutting(np.full(ctx.n, f_const)),
                                        trust_start=QP_TRUST_START)
         conv = conv1 and conv2
     else:
@@ -555,15 +671,8 @@ def _solve_problem(ctx, result, state):
 def _dense_violations(ctx, state):
     """Sub-points ``(segment, fraction)`` where the plan, interpolated and evaluated exactly
     at the verification rate, exceeds a force bound by more than REFINE_AT of its range."""
-    dense = ctx.dense(state)
-    td = dense.t
-    idx = np.flatnonzero(dense.excess_fraction()
-                         > REFINE_AT * ctx.options.max_violation_fraction)
-    seg = np.minimum((td[idx] / ctx.h).astype(int), ctx.n - 2)
-    where = np.round((td[idx] / ctx.h - seg) * 8) / 8
-    keep = (where > 0) & (where < 1) & (where != 0.5)
     have = set(zip(*ctx.extra)) if ctx.extra is not None else set()
-    return sorted(set(zip(seg[keep].tolist(), where[keep].tolist())) - have)
+    return sorted(ctx.dense(state)[1] - have)
 
 
 def _refine(ctx, result, state):
@@ -586,9 +695,9 @@ def _refine(ctx, result, state):
         else:
             trial, conv, status = iterate(ctx, 'p2_force', state)
             if status in ('optimal', 'optimal_inaccurate', 'max_iterations'):
-                f_const = float(trial.f[0]) * (1.0 - 1e-4)
+                f_const = ctx.level(trial.f) * (1.0 - 1e-4)
                 trial, conv2, status = iterate(ctx, 'p2_distribution', trial,
-                                               f_fixed=np.full(ctx.n, f_const),
+                                               f_fixed=ctx.on_cutting(np.full(ctx.n, f_const)),
                                                trust_start=QP_TRUST_START)
                 conv = conv and conv2
                 result.f_const = f_const
@@ -623,7 +732,8 @@ def _bisection(ctx, state):
     for _ in range(200):
         if hi is not None and hi - lo <= opts.force_tolerance:
             break
-        trial, conv, status = iterate(ctx, 'p2_distribution', best, f_fixed=np.full(ctx.n, f))
+        trial, conv, status = iterate(ctx, 'p2_distribution', best,
+                                      f_fixed=ctx.on_cutting(np.full(ctx.n, f)))
         ex = ctx.exact(trial)
         ok = status in ('optimal', 'optimal_inaccurate') and conv and \
             ex.violation.max() <= 1e-3 * opts.max_violation_fraction
@@ -657,13 +767,10 @@ def _finish(ctx, result, state):
     result.interpolant = interpolate(samples.t, state.phi, state.phi_dot, opts.scheme)
     if opts.problem == 'margin':
         result.force_profile = lambda t: _dense_given_force(ctx, t)
-    dense = ctx.dense(state)
-    result.verification = verify(robot, dense, samples.t, result.tau, result.q_dot,
+    check, _, dense_work = ctx.dense(state)
+    result.verification = verify(robot, check, samples.t, result.tau, result.q_dot,
                                  opts.max_violation_fraction)
     result.work = work_done(robot, samples, state, result.tau, result.q_dot)
-    dense_work = work_done(robot, dense.samples, State(dense.phi, dense.phi_dot,
-                                                       dense.phi_ddot, dense.f),
-                           dense.tau, dense.motion.q_dot, dense.motion)
     result.work['dense_total_J'] = dense_work['total_J']
     if not result.error and not result.verification.passed:
         result.error = 'verification failed: ' + result.verification.failure()
@@ -673,8 +780,28 @@ def _finish(ctx, result, state):
 
 def _dense_given_force(ctx, t):
     if ctx.options.force is not None:
-        return np.full(len(t), float(ctx.options.force))
-    return np.asarray(ctx.contour.force_profile(t), dtype=float)
+        return _dense_mask(ctx.contour, t, np.full(len(t), float(ctx.options.force)))
+    return _dense_mask(ctx.contour, t, np.asarray(ctx.contour.force_profile(t), dtype=float))
+
+
+def _cutting_mask(contour, t):
+    """The contour's ``cutting_mask(t)`` (bool, (N,)), or ``None`` where it has none or it
+    is all true (then the plan is the one of a contour without a mask)."""
+    fn = getattr(contour, 'cutting_mask', None)
+    if fn is None:
+        return None
+    mask = np.asarray(fn(t))
+    if mask.shape != np.shape(t) or mask.dtype != bool:
+        from ..errors import ConfigError
+        raise ConfigError('cutting_mask', f'must give one bool per instant, got '
+                          f'{mask.dtype} of shape {mask.shape} for {np.size(t)} instants')
+    return None if mask.all() else mask
+
+
+def _dense_mask(contour, t, f):
+    """``f`` at times ``t`` with 0 where the contour does not cut."""
+    fn = getattr(contour, 'cutting_mask', None)
+    return f if fn is None else np.where(np.asarray(fn(t), dtype=bool), f, 0.0)
 
 
 def energy_closure(robot, contour, options, segments=(25, 50, 100, 200)):

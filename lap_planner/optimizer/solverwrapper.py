@@ -8,8 +8,11 @@ from dataclasses import dataclass
 import cvxpy as cp
 import numpy as np
 from cvxpy import settings as s
+from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import CLARABEL
 from cvxpy.reductions.solvers.conic_solvers.conic_solver import dims_to_solver_dict
 from cvxpy.reductions.solvers.conic_solvers.highs_conif import HIGHS
+
+from .cancellation import PlanCancelled, run_cancellable, should_stop, stop_when
 
 
 def _silence_highs_banner():
@@ -90,6 +93,49 @@ class WarmStartHighs(HIGHS):
         return results
 
 
+class CancellableClarabel(CLARABEL):
+    """cvxpy's Clarabel interface with a termination callback: a solve in a thread under
+    :func:`cancellation.stop_when` ends at its next interior-point iteration once the plan
+    is cancelled. Otherwise the same solver, settings and data."""
+
+    def name(self):
+        return 'CLARABEL_CANCELLABLE'
+
+    def solve_via_data(self, data, warm_start, verbose, solver_opts, solver_cache=None):
+        """cvxpy's ``CLARABEL.solve_via_data`` (a cached solver is updated with the new data
+        where Clarabel allows it), with the callback set before the solve."""
+        import clarabel
+        import scipy.sparse as sp
+        from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import dims_to_solver_cones
+        from cvxpy.reductions.solvers.conic_solvers.conic_solver import ConicSolver
+        A, b, q = data[s.A], data[s.B], data[s.C]
+        P = data[s.P] if s.P in data else sp.csc_array((q.size, q.size))
+        P = sp.triu(P).tocsc()
+        solver = None
+        cached = (solver_cache or {}).get(self.name()) if warm_start else None
+        if cached is not None and cached.is_data_update_allowed():
+            settings = self.parse_solver_opts(verbose, solver_opts, cached.get_settings())
+            try:
+                cached.update(P=P, q=q, A=A, b=b, settings=settings)
+                solver = cached
+            except Exception:       # another sparsity pattern: a new solver, as cvxpy does
+                solver = None
+        if solver is None:
+            solver = clarabel.DefaultSolver(P, q, A, b,
+                                            dims_to_solver_cones(data[ConicSolver.DIMS]),
+                                            self.parse_solver_opts(verbose, solver_opts))
+        solver.set_termination_callback(lambda info: should_stop())
+        try:
+            results = solver.solve()
+        finally:
+            solver.unset_termination_callback()
+        if solver_cache is not None:
+            solver_cache[self.name()] = solver
+        return results
+
+
+CLARABEL_SOLVER = CancellableClarabel()
+
 # COO canonicalisation: compiling the parametrised problems is many times faster than with
 # the default backend for elementwise parameter-variable products (bench/README numbers).
 _CANON = dict(canon_backend='COO')
@@ -100,7 +146,7 @@ BACKENDS = {
     # without iterative refinement of the KKT solves: 40-45 % less time per solve on our
     # LP/QPs (m = 800), the same optima and IPM iterations in every benchmark plan; a solve
     # that does not end 'optimal' is repeated with refinement (REFINED) before the fallback
-    'clarabel': dict(solver=cp.CLARABEL, iterative_refinement_enable=False, **_CANON),
+    'clarabel': dict(solver=CLARABEL_SOLVER, iterative_refinement_enable=False, **_CANON),
     'osqp': dict(solver=cp.OSQP, eps_abs=1e-8, eps_rel=1e-8, max_iter=200000, polish=True,
                  **_CANON),
 }
@@ -109,7 +155,8 @@ OK = ('optimal', 'optimal_inaccurate')
 # second attempt for both LPs and QPs.
 FALLBACK = {'highs': 'clarabel', 'clarabel': 'osqp', 'osqp': 'clarabel'}
 # explicit: cvxpy re-uses a cached Clarabel solver and keeps the settings not named here
-REFINED = {'clarabel': dict(solver=cp.CLARABEL, iterative_refinement_enable=True, **_CANON)}
+REFINED = {'clarabel': dict(solver=CLARABEL_SOLVER, iterative_refinement_enable=True,
+                            **_CANON)}
 
 
 @dataclass
@@ -147,15 +194,38 @@ def _attempt(problem, backend):
     return status
 
 
-def solve(problem, backend):
-    """Solve a (parametrised, already built) cvxpy problem; never raises on solver failure."""
+def compile_problem(problem, backend, cancel):
+    """Compile ``problem`` for ``backend`` (cvxpy's canonicalisation, cached in the problem)
+    unless it is: in a worker thread, so that ``cancel()`` is answered meanwhile."""
+    if problem._cache.param_prog is not None:
+        return
+    options = dict(_options(problem, backend)[0])
+    solver, backend_name = options.pop('solver'), options.pop('canon_backend')
+    options.pop('warm_start', None)
+    try:
+        run_cancellable(lambda: problem.get_problem_data(solver, canon_backend=backend_name,
+                                                         solver_opts=options), cancel)
+    except PlanCancelled:
+        problem.abandoned = True      # still being compiled: not for the pool
+        raise
+
+
+def solve(problem, backend, cancel=None):
+    """Solve a (parametrised, already built) cvxpy problem; never raises on solver failure,
+    raises :class:`PlanCancelled` within about 0.1 s (m = 3000) of ``cancel()`` turning
+    true (Clarabel: at its next iteration; compilation: see :func:`compile_problem`)."""
     if backend not in BACKENDS:
         raise ValueError(f'unknown solver backend {backend!r}; choose from {sorted(BACKENDS)}')
     start = time.perf_counter()
     status = ''
-    for attempt in (backend, FALLBACK[backend]):
-        status = _attempt(problem, attempt)
-        if not status.startswith('solver_error'):
-            break
+    cancel = cancel or (lambda: False)
+    compile_problem(problem, backend, cancel)
+    with stop_when(cancel):
+        for attempt in (backend, FALLBACK[backend]):
+            status = _attempt(problem, attempt)
+            if cancel():
+                raise PlanCancelled('planning cancelled')
+            if not status.startswith('solver_error'):
+                break
     value = problem.value if status in OK else float('nan')
     return SolveResult(status=status, value=float(value), seconds=time.perf_counter() - start)

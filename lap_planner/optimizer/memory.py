@@ -1,0 +1,44 @@
+"""How much memory a plan needs at most, before it runs (a node refuses plans beyond its
+budget).
+
+A plan's memory has three parts (``bench/memory.py`` measures them against this estimate):
+
+- per collocation point (grid points, and the midpoints of the default method): the LP/QPs
+  of the stage in use (cvxpy's compiled parameter tensors and their transient copies
+  while compiling, the solver's KKT system), the linearisation and the exact evaluations;
+- for the paper's condensed method, per (grid point)^2: the dense Eq. 33 maps and the
+  dense LP/QP rows they make;
+- per dense verification instant, up to one chunk (``verification.CHUNK``): the motion,
+  forces and bounds at 1 kHz, evaluated chunk by chunk whatever the contour's duration;
+  and a constant (the band scan works on ``phi_bounds.POSES`` poses at a time).
+
+The coefficients are measured peak resident-set growths (Stewart, P1 / P2 / margin, the
+largest), with a margin of ``SAFETY``.
+"""
+from ..constraints.phi_bounds import POSES
+from ..errors import ConfigError
+from ..verification import CHUNK, dense_count
+from .options import PlanOptions
+
+SAFETY = 1.5
+BASE = 40e6                # B: the process's growth on a first small plan
+PER_POINT = 60e3           # B per collocation point
+PER_POINT2 = 600.0         # B per grid point squared (paper's condensed method)
+PER_INSTANT = 6e3          # B per dense instant in one chunk
+PER_POSE = 3e3             # B per pose of a band-scan call
+
+
+def memory_estimate(contour, options):
+    """Bytes a plan of ``contour`` with ``options`` needs at most (see the module doc)."""
+    if not isinstance(options, PlanOptions):
+        raise ConfigError('options', f'must be PlanOptions, got {type(options).__name__}')
+    duration = float(getattr(contour, 'duration', 0.0))
+    if not duration > 0:
+        raise ConfigError('contour', f'duration must be positive, got {duration!r}')
+    n = options.segments + 1
+    points = 2 * n - 1 if options.method == 'default' else n
+    instants = min(dense_count(duration, options.verify_rate), CHUNK + 1)
+    total = (BASE + PER_POINT * points + PER_INSTANT * instants + PER_POSE * POSES)
+    if options.method == 'paper':
+        total += PER_POINT2 * n * n
+    return int(SAFETY * total)
