@@ -63,7 +63,9 @@ def force_violation(t, tau, lower, upper):
                      actuator=int(k) + 1)
 
 
-CHUNK = 20000   # dense instants evaluated at a time: memory does not grow with the duration
+# dense instants evaluated at a time: memory does not grow with the duration, and cancel() is
+# polled between chunks (bench/cancel_latency.py)
+CHUNK = 4000
 
 
 def dense_count(duration, rate):

@@ -17,8 +17,9 @@ from ..robots.base import platform_orientation
 LIMITS = ('reach', 'stroke', 'base_joint', 'platform_joint', 'link_distance', 'singularity')
 _PAIRS = np.array([(i, j) for i in range(6) for j in range(i + 1, 6)])
 # poses evaluated per vectorised call of the scans: bounds their memory and the time between
-# two polls of the caller's cancel check (about 0.05 s per 8000 poses, Stewart)
-POSES = 8000
+# two polls of the caller's cancel check (bench/cancel_latency.py; 2000 was not slower than
+# 8000 or one call for the band scan at m = 3000)
+POSES = 2000
 
 
 def kinematic_margins(robot, P, R):

@@ -25,8 +25,8 @@ import numpy as np
 from ..constraints.actuator_forces import (force_bounds, normalised_excess, normalised_margin,
                                            pointwise_max_force)
 from ..constraints.phi_bounds import check_workspace, phi_bounds
-from ..dynamics import (actuator_forces, cutting_force_coefficient, cutting_wrench, linearise,
-                        spindle_motor_power)
+from ..dynamics import (Linearisation, actuator_forces, cutting_force_coefficient,
+                        cutting_wrench, linearise, spindle_motor_power)
 from ..errors import PlanningError
 from ..verification import dense_check, verify
 from ..contours import MotionSamples
@@ -53,6 +53,9 @@ FLAT_QP = 3e-4
 # rejected (measured, both robots)
 QP_TRUST_START = 0.5
 LINE_SEARCH = 0.25  # the fraction of a rejected step tried before the radius shrinks
+# collocation points linearised per call: bounds the time between two polls of cancel()
+# (bench/cancel_latency.py) and the linearisation's temporaries
+LINEARISE_POINTS = 1000
 
 
 @dataclass
@@ -350,6 +353,21 @@ class _Context:
         """The smallest force on the cutting points."""
         return float(np.min(f if self.cutting is None else f[self.cutting]))
 
+    def linearise(self, coll):
+        """Eq. 32 at the collocation points, ``LINEARISE_POINTS`` at a time (cancel is
+        polled between the pieces)."""
+        n = len(self.points)
+        if n <= LINEARISE_POINTS:
+            return linearise(self.robot, self.points, *coll)
+        pieces = []
+        for i in range(0, n, LINEARISE_POINTS):
+            self.check_cancel()
+            idx = np.arange(i, min(n, i + LINEARISE_POINTS))
+            pieces.append(linearise(self.robot, self.points.take(idx),
+                                    *(np.broadcast_to(x, (n,))[idx] for x in coll)))
+        return Linearisation(**{k: np.concatenate([getattr(p, k) for p in pieces])
+                                for k in pieces[0].__dict__})
+
     def check_cancel(self):
         """Raise :class:`PlanCancelled` if the caller's ``cancel()`` says so."""
         if self.cancel():
@@ -434,7 +452,7 @@ def iterate(ctx, kind, state, f_fixed=None, trust_start=None):
             raise PlanCancelled('planning cancelled')
         coll = ctx.collocation(state)
         rows = lp.row_points
-        lin = linearise(ctx.robot, ctx.points, *coll).take(rows)
+        lin = ctx.linearise(coll).take(rows)
         cfg = ctx.robot.config
         lp.set(lin, cfg.force_limit, cfg.speed_coefficient, lower, upper, ctx.phi0,
                coll[0][rows], coll[1][rows], f_fixed=None if f_fixed is None else coll[3][rows],
@@ -511,6 +529,7 @@ def plan(robot, contour, options=None, progress=None, cancel=None, boundary=None
     options = options or PlanOptions()
     ctx = _Context(robot, contour, options, progress, cancel, boundary)
     try:
+        ctx.check_cancel()
         return _plan(ctx)
     except PlanCancelled as exc:      # before the iterations or in the verification
         result = PlanResult(options=options, robot=robot.config.name, iterations=ctx.log,

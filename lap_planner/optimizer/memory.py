@@ -12,19 +12,22 @@ A plan's memory has three parts (``bench/memory.py`` measures them against this 
   forces and bounds at 1 kHz, evaluated chunk by chunk whatever the contour's duration;
   and a constant (the band scan works on ``phi_bounds.POSES`` poses at a time).
 
-The coefficients are measured peak resident-set growths (Stewart, P1 / P2 / margin, the
-largest), with a margin of ``SAFETY``.
+The coefficients are fitted to measured peak resident-set growths (``bench/memory.py``,
+Stewart, a fresh process per plan; P2, the largest of the three problems at m = 800): 124,
+183 and 533 MB for the default method at m = 200, 800, 3200 (+73 kB per collocation point);
+108, 133 and 254 MB for the paper's at m = 50, 200, 400 (+1.0 kB per grid point squared),
+with a margin of ``SAFETY``.
 """
 from ..constraints.phi_bounds import POSES
 from ..errors import ConfigError
 from ..verification import CHUNK, dense_count
 from .options import PlanOptions
 
-SAFETY = 1.5
-BASE = 40e6                # B: the process's growth on a first small plan
-PER_POINT = 60e3           # B per collocation point
-PER_POINT2 = 600.0         # B per grid point squared (paper's condensed method)
-PER_INSTANT = 6e3          # B per dense instant in one chunk
+SAFETY = 1.25
+BASE = 90e6                # B: a first small plan in a fresh process (caches, the band scan)
+PER_POINT = 75e3           # B per collocation point
+PER_POINT2 = 1000.0        # B per grid point squared (the paper's condensed method)
+PER_INSTANT = 3e3          # B per dense instant in one chunk
 PER_POSE = 3e3             # B per pose of a band-scan call
 
 

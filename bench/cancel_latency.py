@@ -1,0 +1,74 @@
+"""Cancel latency in every phase of a plan: cancel at a series of instants into the plan and
+measure the time from ``cancel()`` turning true to ``plan`` returning.
+
+    .venv/bin/python bench/cancel_latency.py [--segments 3000] [--duration 10]
+        [--delays 0.1,0.3,...] [--problem p2] [--method default]
+
+For each delay one plan (Stewart, the paper's circle stretched to ``--duration`` s) is
+cancelled; the phase is the innermost lap_planner function the main thread was in when
+the cancel came. The target is at most 0.5 s everywhere.
+"""
+import argparse
+import os
+import sys
+import threading
+import time
+import traceback
+
+os.environ.setdefault('OMP_NUM_THREADS', '1')
+os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
+
+from lap_planner.contours import PaperCircle  # noqa: E402
+from lap_planner.optimizer import PlanOptions, plan  # noqa: E402
+from lap_planner.paths import config_dir  # noqa: E402
+from lap_planner.robots import load_robot  # noqa: E402
+
+
+def phase(frame):
+    """``module.function`` of the innermost lap_planner frame in the stack of ``frame``."""
+    frames = [f for f in traceback.extract_stack(frame) if f'{os.sep}lap_planner{os.sep}'
+              in f.filename]
+    if not frames:
+        return '-'
+    f = frames[-1]
+    return f'{os.path.basename(f.filename)[:-3]}.{f.name}'
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--segments', type=int, default=3000)
+    parser.add_argument('--duration', type=float, default=10.0)
+    parser.add_argument('--problem', default='p2')
+    parser.add_argument('--method', default='default')
+    parser.add_argument('--delays', default='0.1,0.3,0.6,1,1.5,2,3,4,5,6,8,10,12,15,20')
+    args = parser.parse_args()
+    robot = load_robot(config_dir() / 'stewart.yaml')
+    contour = PaperCircle(duration=args.duration)
+    opts = PlanOptions(problem=args.problem, method=args.method, segments=args.segments)
+    main_id = threading.main_thread().ident
+    print('| delay s | phase at cancel | latency s |')
+    print('|---|---|---|')
+    worst = 0.0
+    for delay in (float(d) for d in args.delays.split(',')):
+        flag, fired = threading.Event(), {}
+
+        def fire():
+            fired['where'] = phase(sys._current_frames()[main_id])
+            fired['t'] = time.perf_counter()
+            flag.set()
+        timer = threading.Timer(delay, fire)
+        timer.start()
+        res = plan(robot, contour, opts, cancel=flag.is_set)
+        back = time.perf_counter()
+        timer.cancel()
+        if 't' not in fired:
+            print(f'| {delay:g} | (plan ended first, {res.solve_time_s:.1f} s) | |')
+            break
+        latency = back - fired['t']
+        worst = max(worst, latency)
+        print(f'| {delay:g} | {fired["where"]} | {latency:.3f} |', flush=True)
+    print(f'\nworst latency {worst:.3f} s')
+
+
+if __name__ == '__main__':
+    main()
