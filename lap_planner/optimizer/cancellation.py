@@ -40,6 +40,11 @@ def stop_when(cancel):
         _local.cancel = saved
 
 
+def active():
+    """Whether a cancel function is set for this thread's solves."""
+    return getattr(_local, 'cancel', None) is not None
+
+
 def should_stop():
     """Whether the current thread's solve should stop (see :func:`stop_when`)."""
     cancel = getattr(_local, 'cancel', None)

@@ -221,6 +221,7 @@ class _Context:
         self.problems = {}
         self.robot, self.contour, self.options = robot, contour, options
         self.progress, self.cancel = progress or (lambda it: None), cancel or (lambda: False)
+        self.cancel_given = cancel is not None      # else no solver callbacks
         self.boundary = Boundary() if boundary is None else boundary
         if not isinstance(self.boundary, Boundary):
             from ..errors import ConfigError
@@ -462,7 +463,7 @@ def iterate(ctx, kind, state, f_fixed=None, trust_start=None):
         if 'step_weight' in lp.params:
             scale = max(1.0, abs(value)) if kind in ('p1', 'p2_force') else 1.0
             lp.params['step_weight'].value = opts.step_penalty * scale
-        res = solve(lp.problem, backend, cancel=ctx.cancel)
+        res = solve(lp.problem, backend, cancel=ctx.cancel if ctx.cancel_given else None)
         if not res.ok:
             ctx.record(stage=kind, objective=value, step=0.0, accepted=False,
                        max_violation_N=_newtons(ex), trust_radius=rho)

@@ -12,7 +12,7 @@ from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import CLARABEL
 from cvxpy.reductions.solvers.conic_solvers.conic_solver import dims_to_solver_dict
 from cvxpy.reductions.solvers.conic_solvers.highs_conif import HIGHS
 
-from .cancellation import PlanCancelled, run_cancellable, should_stop, stop_when
+from .cancellation import PlanCancelled, active, run_cancellable, should_stop, stop_when
 
 
 def _silence_highs_banner():
@@ -74,6 +74,8 @@ class WarmStartHighs(HIGHS):
         for start in ((basis, None) if basis is not None else (None,)):
             solver = hp.Highs()
             solver.setOptionValue('output_flag', bool(verbose))
+            if active():
+                _interrupt_on_cancel(solver, hp)
             for name, value in solver_opts.items():
                 if solver.setOptionValue(name, value) == hp.HighsStatus.kError:
                     raise ValueError(f'HiGHS option {name} = {value!r} refused')
@@ -91,6 +93,15 @@ class WarmStartHighs(HIGHS):
         elif status == 'kInfeasible':
             results['dual_ray'] = solver.getDualRay()
         return results
+
+
+def _interrupt_on_cancel(solver, hp):
+    """HiGHS stops its simplex / interior-point iterations once the plan is cancelled."""
+    def callback(kind, message, data_out, data_in, user_data):
+        data_in.user_interrupt = should_stop()
+    solver.setCallback(callback, None)
+    for kind in ('kCallbackSimplexInterrupt', 'kCallbackIpmInterrupt'):
+        solver.startCallback(getattr(hp.cb.HighsCallbackType, kind))
 
 
 class CancellableClarabel(CLARABEL):
@@ -218,12 +229,11 @@ def solve(problem, backend, cancel=None):
         raise ValueError(f'unknown solver backend {backend!r}; choose from {sorted(BACKENDS)}')
     start = time.perf_counter()
     status = ''
-    cancel = cancel or (lambda: False)
-    compile_problem(problem, backend, cancel)
+    compile_problem(problem, backend, cancel or (lambda: False))
     with stop_when(cancel):
         for attempt in (backend, FALLBACK[backend]):
             status = _attempt(problem, attempt)
-            if cancel():
+            if cancel is not None and cancel():
                 raise PlanCancelled('planning cancelled')
             if not status.startswith('solver_error'):
                 break
