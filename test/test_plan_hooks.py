@@ -10,7 +10,8 @@ import pytest
 from lap_planner.contours import Contour, PaperCircle
 from lap_planner.errors import ConfigError
 from lap_planner.optimizer import Boundary, PlanOptions, memory_estimate, plan
-from lap_planner.optimizer.formulations import POOL
+from lap_planner.optimizer.formulations import ProblemPool
+from lap_planner.optimizer.solverwrapper import compile_problem
 from lap_planner.verification import dense_chunks, dense_check, dense_times
 
 
@@ -136,21 +137,25 @@ def test_the_memory_estimate_grows_with_the_grid_not_with_the_duration():
         memory_estimate(PaperCircle(), {'segments': 200})
 
 
-def test_twenty_grid_sizes_do_not_grow_the_pool_beyond_its_budget(robots, circle):
-    saved = POOL.budget
-    POOL.budget = 4 * 2**20
-    try:
-        sizes = []
-        for m in range(8, 28):
-            plan(robots['stewart'], circle, PlanOptions(problem='margin', force=50.0,
-                                                        segments=m, max_iterations=2))
-            sizes.append(POOL.nbytes())
-            assert POOL.nbytes() <= POOL.budget
-        kept = {key[0] for key, _ in POOL._idle}
-        assert 28 in kept and 9 not in kept       # the latest kept, the oldest evicted
-        assert len(POOL) < 20
-    finally:
-        POOL.budget = saved
+def test_twenty_grid_sizes_do_not_grow_the_pool_beyond_its_budget():
+    pool = ProblemPool(budget=3 * 2**20)
+    held = []
+    for n in range(9, 29):
+        problem = pool.acquire(n, 10.0 / (n - 1), 'cubic', 'p2_force', trust_region=True,
+                               midpoints=True, closed=True, step_penalty=True)
+        for parameter in problem.problem.parameters():
+            parameter.value = np.ones(parameter.shape)
+        compile_problem(problem.problem, 'clarabel', lambda: False)   # cvxpy's tensors
+        pool.release(problem)
+        held.append(pool.nbytes())
+        assert pool.nbytes() <= pool.budget
+    kept = {key[0] for key, _ in pool._idle}
+    assert 28 in kept and 9 not in kept       # the latest kept, the oldest evicted
+    assert len(pool) < 20 and max(held) > 0.5 * pool.budget   # the budget, not the count
+    # a problem of that size comes back compiled, not rebuilt
+    again = pool.acquire(28, 10.0 / 27, 'cubic', 'p2_force', trust_region=True,
+                         midpoints=True, closed=True, step_penalty=True)
+    assert again.problem._cache.param_prog is not None
 
 
 @pytest.mark.parametrize('contour_name,segments', [('circle', 3000), ('long', 20000)])
