@@ -101,6 +101,15 @@ def test_plan_a_program_end_to_end(contour, planned):
     assert result.t[-1] == pytest.approx(contour.duration)
     assert result.f_const > 50.0
     assert np.all(np.isfinite(result.phi))
+    # no cutting force on the rapid, P2's constant force on every cutting point
+    cutting = contour.cutting_mask(result.t)
+    assert cutting.any() and not cutting.all()
+    f = np.asarray(result.f)
+    assert np.all(f[~cutting] == 0.0)
+    assert np.allclose(f[cutting], result.f_const)
+    # phi continuous through the rapid (C2 interpolant: its grid steps bounded by phi_dot)
+    step = np.abs(np.diff(result.phi))
+    assert step.max() <= np.abs(result.phi_dot).max() * (result.t[1] - result.t[0]) * 1.5 + 1e-9
 
 
 def test_program_report_and_plots(contour, planned, tmp_path):
