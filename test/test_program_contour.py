@@ -80,6 +80,19 @@ def test_cutting_mask_and_force_profile():
         ProgramContour(two_arcs(), force=-1.0)
 
 
+def test_event_times():
+    """The grid hints: the sharp corners of the rapid (lift, traverse, plunge) and the two
+    cut/rapid switches; the arcs' vertices turn by 5 degrees and are not events."""
+    c = ProgramContour(two_arcs())
+    ev = c.event_times()
+    corners = ev[ev[:, 1] > ev[:, 0]]
+    switches = ev[ev[:, 1] == ev[:, 0], 0]
+    assert len(corners) == 4 and len(switches) == 2
+    mask = c.cutting_mask(np.r_[switches - 1e-3, switches + 1e-3])
+    assert list(mask) == [True, False, False, True]
+    assert np.all(np.diff(ev[:, 0]) >= 0) and np.all(ev[:, 1] <= c.duration)
+
+
 def test_reference_phi_continuous(contour):
     robot = load_robot(paths.default_robot())
     t = np.linspace(0, contour.duration, 4001)

@@ -70,6 +70,27 @@ class ProgramContour(Contour):
         s = self.time_law.sigma(np.atleast_1d(np.asarray(t, dtype=float)), order=0)[0]
         return self.time_law.move_at(s)
 
+    def event_times(self, min_turn=0.35):
+        """Instants a plan's grid should resolve, sorted: ``(t_start, t_end)`` rows of the
+        blends where the tool tip turns by at least ``min_turn`` rad (the cutting direction
+        turns as fast there), and ``(t, t)`` rows where cutting starts or stops (the force
+        steps between 0 and the plan's)."""
+        law = self.time_law
+        blend = np.flatnonzero(law.piece_is_blend)
+        k = law.piece_owner[blend]
+        d_in, d_out = law.D_tip[k - 1], law.D_tip[k]
+        norm = np.linalg.norm(d_in, axis=1) * np.linalg.norm(d_out, axis=1)
+        with np.errstate(invalid='ignore', divide='ignore'):
+            turn = np.arccos(np.clip(dot(d_in, d_out) / norm, -1.0, 1.0))
+        sharp = blend[np.nan_to_num(turn, nan=np.pi) >= min_turn]
+        rows = [np.stack([law.piece_time[sharp], law.piece_time[sharp + 1]], axis=1)]
+        switch = np.flatnonzero(law.cutting[1:] != law.cutting[:-1]) + 1
+        if len(switch):
+            t = law.time_at(law.S[switch])
+            rows.append(np.stack([t, t], axis=1))
+        out = np.concatenate(rows)
+        return out[np.argsort(out[:, 0], kind='stable')]
+
     def report(self, moves=True):
         """The time law's report (cycle time, deviation, feed reductions, per-move table)."""
         out = self.time_law.report(moves)
