@@ -168,6 +168,18 @@ def test_load_program_files_and_jobs(tmp_path):
     home_tip = robot.config.home_position + robot.config.tool_length * robot.config.home_axis
     box = job.toolpath.points
     assert np.allclose((box.min(0) + box.max(0)) / 2, home_tip, atol=1e-9)
+    # a bare program the identity puts outside the workspace: refused with what to do
+    with pytest.raises(ConfigError, match='placement: auto'):
+        load_contour(config / 'programs' / 'slot_3axis.ngc', robot=robot)
+    # one written in machine coordinates (APT axis -Z, so w = +Z at the home tool tip) plans
+    apt = tmp_path / 'machine.apt'
+    apt.write_text('UNITS/MM\nMULTAX/ON\nSPINDL/RPM,20000,CLW\nFEDRAT/600,MMPM\n'
+                   'GOTO/0,0,250,0,0,-1\nGOTO/10,0,250,0,0,-1\nGOTO/10,10,250,0,0,-1\n'
+                   'RAPID\nGOTO/0,0,252,0,0,-1\nEND\n')
+    machine = load_contour(apt, robot=robot)
+    assert machine.toolpath.points[0] == pytest.approx([0, 0, 0.25])
+    assert machine.report(False)['nominal_time_s'] == pytest.approx(
+        0.02 / 0.01 + np.linalg.norm([0.01, 0.01, 0.002]) / machine.settings.rapid_feed)
     # a job's bad time-law setting is refused by its name
     bad = tmp_path / 'bad.yaml'
     bad.write_text(f"program: {config / 'programs' / 'tilt_5axis.ngc'}\nformat: gcode\n"

@@ -8,6 +8,7 @@ from ..contours import Contour, MotionSamples, REFERENCES, cutting_direction
 from ..errors import ConfigError
 from ..geometry import dot
 from .timelaw import TimeLaw, TimeLawSettings
+from .toolpath import Toolpath
 
 JOB_SUFFIXES = ('.yaml', '.yml')
 
@@ -96,6 +97,9 @@ class ProgramContour(Contour):
         out = self.time_law.report(moves)
         out['source'] = self.source
         out['reference'] = self.reference
+        out['notes'] = list(self.toolpath.notes) + (
+            [f'{self.time_law.dropped} moves without tip or axis motion dropped']
+            if self.time_law.dropped else [])
         return out
 
     def plan_report(self, result):
@@ -118,7 +122,27 @@ def load_program(path, reference=None, roots=None, robot=None):
     if Path(path).suffix.lower() in JOB_SUFFIXES:
         return job_contour(load_job(path, roots), reference, roots, robot)
     toolpath = place(read_program(path, roots=roots, field='contour'), Placement())
+    if robot is not None:
+        _check_start_reachable(toolpath, robot, path)
     return ProgramContour(toolpath, TimeLawSettings(), reference or 'tool_tip')
+
+
+def _check_start_reachable(toolpath, robot, path):
+    """A bare program placed by the identity is usually outside the workspace: say so at
+    once, with what to do, instead of failing in the planner."""
+    from .placement import reachability
+    first = Toolpath(toolpath.points[:2], toolpath.axes[:2], toolpath.feed[:1],
+                     toolpath.block_time[:1], toolpath.kind[:1], toolpath.cutting[:1],
+                     toolpath.line[:1], toolpath.source, 'machine')
+    ok, limit = reachability(first, robot)
+    if not ok[0]:
+        p, w = toolpath.points[0], toolpath.axes[0]
+        raise ConfigError('contour', f'{path}: a bare program is placed by the identity, and '
+                          f'its first point (tool tip {np.round(p, 4).tolist()} m, axis '
+                          f'{np.round(w, 3).tolist()}) is outside the workspace of '
+                          f'{robot.config.name} ({limit[0]} limit): name it in a job file '
+                          f'with "placement: auto", or the placement "lap-planner place {path}"'
+                          ' prints')
 
 
 def job_contour(job, reference=None, roots=None, robot=None):

@@ -222,7 +222,7 @@ class TimeLaw:
 
     # -- geometry ----------------------------------------------------------------------
     def _moves(self, tp):
-        """Per-move data; moves without tip or axis motion are dropped (kept in notes)."""
+        """Per-move data; moves without tip or axis motion are dropped (counted)."""
         tip_len = tp.lengths()
         turn = np.arccos(np.clip(dot(tp.axes[1:], tp.axes[:-1]), -1.0, 1.0))
         sig = np.hypot(tip_len, AXIS_LENGTH_SCALE * turn)
