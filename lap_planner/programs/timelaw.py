@@ -33,7 +33,8 @@ KIND_NAMES = {LINEAR: 'linear', ARC: 'arc', RAPID: 'rapid'}
 REASONS = ('none', 'ramp', 'normal_acceleration', 'jerk', 'axis_rate', 'axis_acceleration')
 _PASS_MARGIN = 0.995       # look-ahead passes use this share of the limits Ruckig is given
 FEED_RUN_SPREAD = 0.05     # pieces whose speed caps differ less share one feed segment
-ACC_FLOOR = 0.05           # share of the tangential limit a curved piece's sigma_ddot keeps
+ACC_FLOOR = 0.05           # share of the tangential limit a corner blend's sigma_ddot keeps
+ACC_FLOOR_RUN = 0.3        # the same on smooth runs (shared curvature)
 SMOOTH_TURN = 0.35         # rad: tip turns below this at both ends make a move a smooth run's
 
 
@@ -437,11 +438,13 @@ class TimeLaw:
             # (3 |q''| v a <= J/3), at least ACC_FLOOR * At; below it the speed gives way
             tangential = np.where(curved, (At - q2 * v * v) / q1, At / q1)
             jerk_acc = np.where(curved, J / (9.0 * q2 * v), inf)
-            floor = ACC_FLOOR * At / q1
+            # sharp corners are short (the speed hardly changes in them): a small floor
+            # there; smooth runs (arcs, free-form passes) must speed up and slow down in them
+            share = np.where(self.piece_shares_curvature, ACC_FLOOR_RUN, ACC_FLOOR)
+            floor = share * At / q1
             acc = np.minimum.reduce([tangential, jerk_acc, acc_axis, At / q1])
             low = curved & (acc < floor)
-            normal = np.where(low, np.minimum(normal, np.sqrt((1.0 - ACC_FLOOR) * At / q2)),
-                              normal)
+            normal = np.where(low, np.minimum(normal, np.sqrt((1.0 - share) * At / q2)), normal)
             jerk2 = np.where(low, J / (9.0 * q2 * floor), inf)
             acc = np.where(low, np.minimum(floor, acc_axis), acc)
             jerk = np.where(curved, J / 3.0, J) / q1
