@@ -174,9 +174,8 @@ def test_report_per_move_and_reasons(law):
 
 def test_tight_arc_is_slowed_by_normal_acceleration():
     """A 2 mm radius arc at 0.1 m/s would need 5 m/s^2 across the path: the feed drops below
-    sqrt(a_n R) and the report says why and on which line. (The sampled arc is a blended
-    polyline whose curvature peaks at its vertices, and half the tangential limit is kept
-    for the curvature's share: 0.44 sqrt(a_n R) here.)"""
+    sqrt(a_n R) and the report says why and on which line (part of the tangential limit is
+    kept for slowing down to the program's end on the arc)."""
     a = np.linspace(0, np.pi, 91)
     pts = np.stack([0.002 * np.cos(a), 0.002 * np.sin(a), np.full_like(a, Z)], axis=1)
     pts = np.vstack([[[0.05, 0, Z]], pts])
