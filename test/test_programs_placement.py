@@ -139,3 +139,42 @@ def test_cli_place_prints_a_yaml_placement(capsys):
     assert cli.main(['place', str(prog)]) == 2            # A words need the kinematics
     err = capsys.readouterr().err
     assert 'line 8' in err and 'rotary word A' in err
+
+
+def test_open_job_plain_program_and_text_job(robots):
+    from lap_planner.programs.job import job_from_text, open_job
+    plain = open_job(CONFIG / 'programs' / 'pocket.apt')
+    assert plain.placement == 'auto' and plain.format is None
+    tp_file = plain.toolpath()
+    text = (CONFIG / 'programs' / 'pocket.apt').read_text()
+    sent = job_from_text(text, 'apt', planning={'problem': 'margin'})
+    tp_text = sent.toolpath()
+    np.testing.assert_array_equal(tp_text.points, tp_file.points)
+    assert tp_text.source == '<message>' and sent.plan_options().problem == 'margin'
+    placed, placement = sent.machine_toolpath(robots['stewart'])
+    assert placed.frame == 'machine'
+    with pytest.raises(ConfigError, match='unknown keys'):
+        job_from_text(text, 'apt', robot='/etc/passwd')
+    with pytest.raises(ConfigError, match=r'<message>, line 2'):
+        job_from_text('UNITS/MM\nGOTO/0,0,0,0,0,0\n').toolpath()
+    with pytest.raises(ConfigError, match='names its format'):
+        open_job(CONFIG / 'jobs' / 'pocket_apt.yaml', format='apt')
+    assert open_job(CONFIG / 'jobs' / 'pocket_apt.yaml').placement.translation[2] > 0.2
+
+
+def test_cli_place_exits_1_when_a_point_is_out_of_reach(tmp_path, capsys):
+    prog = tmp_path / 'long.ngc'
+    steps = ''.join(f'X{x}\n' for x in range(100, 1001, 100))
+    prog.write_text('G21\nG0 X0 Y0 Z0\nG1 F1000\n' + steps)
+    assert cli.main(['place', str(prog), '--robot', str(CONFIG / 'hexaglide.yaml')]) == 1
+    out = capsys.readouterr().out
+    assert 'first unreachable point: line' in out and 'of 11 points reachable' in out
+    assert cli.main(['place', str(prog), '--robot', str(tmp_path / 'none.yaml')]) == 2
+
+
+def test_program_text_is_bounded():
+    from lap_planner import inputs
+    with pytest.raises(ConfigError, match='program: must be text'):
+        read_program_text(b'G0 X0', 'gcode')
+    with pytest.raises(ConfigError, match='more than'):
+        read_program_text('(' + 'x' * inputs.MAX_CONTOUR_BYTES + ')\n', 'gcode')
