@@ -76,6 +76,11 @@ def test_cutting_mask_and_force_profile():
     assert np.array_equal(mask, kind != RAPID)
     assert mask.any() and not mask.all()
     assert np.array_equal(c.force_profile(t), np.where(mask, 120.0, 0.0))
+    # worker processes get the contour by pickle
+    import pickle
+    copy = pickle.loads(pickle.dumps(c))
+    assert np.array_equal(copy.force_profile(t), c.force_profile(t))
+    assert np.array_equal(copy.sample(t, TOOL).R0, c.sample(t, TOOL).R0)
     with pytest.raises(Exception, match='contour.force'):
         ProgramContour(two_arcs(), force=-1.0)
 

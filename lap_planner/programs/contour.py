@@ -38,7 +38,7 @@ class ProgramContour(Contour):
             force = float(force)
             if not (np.isfinite(force) and force >= 0):
                 raise ConfigError('contour.force', 'must be a non-negative number')
-            self.force_profile = lambda t: force * self.cutting_mask(t)
+            self.force_profile = _CuttingForce(self, force)
         self.force = force
 
     def sample(self, t, tool_length):
@@ -106,6 +106,16 @@ class ProgramContour(Contour):
         """What a program plan adds to the plan's JSON (:mod:`.report`)."""
         from .report import program_plan_report
         return program_plan_report(self, result)
+
+
+class _CuttingForce:
+    """``f(t)``: the given force on cutting moves, 0 elsewhere (picklable, for workers)."""
+
+    def __init__(self, contour, force):
+        self.contour, self.force = contour, force
+
+    def __call__(self, t):
+        return self.force * self.contour.cutting_mask(t)
 
 
 def load_program(path, reference=None, roots=None, robot=None):
