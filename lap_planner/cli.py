@@ -27,7 +27,7 @@ def _load(args):
     from .contours import load_contour
     from .robots import load_robot
     robot = load_robot(args.robot)
-    contour = load_contour(args.contour, getattr(args, 'contour_reference', None))
+    contour = load_contour(args.contour, getattr(args, 'contour_reference', None), robot=robot)
     return robot, contour
 
 
@@ -96,6 +96,8 @@ def cmd_plan(args):
         if session is not None:
             bag = str(session.finish(result))
     data = result.to_json()
+    if hasattr(contour, 'plan_report'):              # a part program: its time law, per move
+        data['program'] = contour.plan_report(result)
     closure = None
     if args.closure:
         closure = energy_closure(robot, contour, options, args.closure)
