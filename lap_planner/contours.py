@@ -65,8 +65,10 @@ def cutting_direction(tip_tangent, w, fallback=None):
             return fallback
         raise ConfigError('contour', 'the tool tip does not move: no cutting direction')
     idx = np.arange(len(length))
-    nearest = np.interp(idx, idx[ok], idx[ok]).round().astype(int)
-    nearest = np.where(ok, idx, nearest)
+    valid = idx[ok]
+    right = valid[np.searchsorted(valid, idx).clip(0, len(valid) - 1)]
+    left = valid[(np.searchsorted(valid, idx) - 1).clip(0, len(valid) - 1)]
+    nearest = np.where(np.abs(idx - left) <= np.abs(right - idx), left, right)
     return -tangent[nearest] / length[nearest, None]
 
 

@@ -114,3 +114,18 @@ def test_the_paper_circles_minus_theta_is_its_home_aligned_rotation(circle):
     np.testing.assert_allclose(np.angle(np.exp(1j * (phi - g))), 0.0, atol=1e-9)
     np.testing.assert_allclose(phi_dot, g_dot, atol=1e-9)
     np.testing.assert_allclose(phi_ddot, g_ddot, atol=1e-8)
+
+
+def test_cutting_direction_takes_the_nearest_defined_tangent_inside_a_dwell():
+    """A dwell between two moves (zero tangent at points 2-4) takes the direction of the
+    nearest moving point, never NaN (the old lookup interpolated the indices linearly and
+    so returned the dwell's own, undefined, points)."""
+    from lap_planner.contours import cutting_direction
+    tangent = np.array([[1.0, 0, 0], [1.0, 0, 0], [0, 0, 0], [0, 0, 0], [0, 0, 0],
+                        [0, 1.0, 0], [0, 1.0, 0]])
+    w = np.tile([0.0, 0.0, 1.0], (7, 1))
+    u = cutting_direction(tangent, w)
+    assert np.all(np.isfinite(u))
+    np.testing.assert_allclose(u[2], [-1, 0, 0])     # nearest: point 1
+    np.testing.assert_allclose(u[4], [0, -1, 0])     # nearest: point 5
+    np.testing.assert_allclose(u[3], [-1, 0, 0])     # a tie goes to the earlier point
