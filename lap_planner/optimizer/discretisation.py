@@ -115,7 +115,12 @@ def initial_trajectory(reference, lower, upper, h, scheme, phi0, margin=0.05, ph
         data = run_cancellable(lambda: problem.get_problem_data(CLARABEL_SOLVER,
                                                                 canon_backend='COO'), cancel)
         del data
-        problem.solve(solver=CLARABEL_SOLVER, canon_backend='COO')
+        try:
+            problem.solve(solver=CLARABEL_SOLVER, canon_backend='COO')
+        except cp.error.SolverError as exc:
+            if cancel():          # stopped by the callback: not a solver failure
+                raise PlanCancelled('planning cancelled') from exc
+            raise ValueError(f'no smooth trajectory inside the phi band ({exc})') from exc
     if cancel():
         raise PlanCancelled('planning cancelled')
     if problem.status not in ('optimal', 'optimal_inaccurate'):
