@@ -71,37 +71,3 @@ def _save(fig, path):
     import matplotlib.pyplot as plt
     plt.close(fig)
     return str(path)
-
-
-def plot_layout(robot, path, contour=None):
-    """3-D picture of a robot at its home pose (and the contour), for the README."""
-    plt = _pyplot()
-    from .geometry import axis_angle
-    cfg = robot.config
-    w = cfg.home_axis
-    k = np.cross([0, 0, 1.0], w)
-    R = axis_angle(k / np.linalg.norm(k), np.arccos(w[2])) if np.linalg.norm(k) > 1e-9 \
-        else np.eye(3)
-    geo = robot.geometry(cfg.home_position, R)
-    fig = plt.figure(figsize=(7, 6))
-    ax = fig.add_subplot(projection='3d')
-    if cfg.type == 'hexaglide':
-        for b, e in zip(cfg.base_joints, cfg.rail_directions):
-            ends = np.array([b, b + cfg.stroke[1] * e])
-            ax.plot(*ends.T, color='0.5', lw=3)
-    for i in range(6):
-        seg = np.array([geo.lower[i], geo.joints[i]])
-        ax.plot(*seg.T, 'C0', lw=2)
-        ax.text(*geo.lower[i], f'{i + 1}', color='C3')
-    ring = np.vstack([geo.joints, geo.joints[:1]])
-    ax.plot(*ring.T, 'k-', lw=1)
-    tip = cfg.home_position + cfg.tool_length * w
-    ax.plot(*np.array([cfg.home_position, tip]).T, 'C1', lw=3, label='spindle axis')
-    if contour is not None:
-        s = contour.sample(np.linspace(0, contour.duration, 200), cfg.tool_length)
-        ax.plot(*s.P.T, 'C2--', lw=1, label='contour (platform centre)')
-    ax.set(xlabel='X [m]', ylabel='Y [m]', zlabel='Z [m]',
-           title=f'{cfg.name}: home pose, legs numbered at their lower joints')
-    ax.legend(loc='upper left')
-    ax.set_box_aspect((np.ptp(ax.get_xlim()), np.ptp(ax.get_ylim()), np.ptp(ax.get_zlim())))
-    return _save(fig, Path(path))

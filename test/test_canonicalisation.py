@@ -7,6 +7,7 @@ from cvxpy import settings as s
 
 from lap_planner.optimizer import canonicalisation
 from lap_planner.optimizer.formulations import LinearisedProblem
+from lap_planner.optimizer.solverwrapper import compile_problem
 
 CASES = [
     ('p1', dict(midpoints=True, step_penalty=True)),
@@ -22,12 +23,13 @@ CASES = [
 def _compiled(kind, options, short_cut):
     options = dict(options)
     scheme = options.pop('scheme', 'cubic')
-    (canonicalisation.install if short_cut else canonicalisation.uninstall)()
-    try:
-        lp = LinearisedProblem(13, 0.1, scheme, kind, **options)
+    lp = LinearisedProblem(13, 0.1, scheme, kind, **options)
+    if short_cut:
+        with canonicalisation.patched():
+            data, _, _ = lp.problem.get_problem_data(cp.CLARABEL, canon_backend='COO')
+    else:
+        assert not canonicalisation.installed()
         data, _, _ = lp.problem.get_problem_data(cp.CLARABEL, canon_backend='COO')
-    finally:
-        canonicalisation.install()
     return data[s.PARAM_PROB]
 
 
@@ -49,6 +51,21 @@ def test_the_short_cut_compiles_to_the_same_problem_data(kind, options):
     assert fast.A.nnz > 0
 
 
-def test_the_short_cut_is_in_place_once_the_formulations_are_imported():
-    # if this fails after a cvxpy upgrade, compilation is quadratic in m again
-    assert canonicalisation.installed()
+def test_the_short_cut_is_in_place_only_while_our_problems_compile():
+    # if the first assertion fails after a cvxpy upgrade, compilation is quadratic in m again
+    seen = []
+    original = canonicalisation.CooCanonBackend._to_coo_tensor
+
+    lp = LinearisedProblem(13, 0.1, 'cubic', 'p1', midpoints=True, step_penalty=True)
+    for parameter in lp.problem.parameters():
+        parameter.value = np.ones(parameter.shape)
+    with canonicalisation.patched():
+        seen.append(canonicalisation.installed())
+        with canonicalisation.patched():          # nested: still in place
+            seen.append(canonicalisation.installed())
+        seen.append(canonicalisation.installed())
+    assert seen == [True, True, True]
+    assert not canonicalisation.installed()       # a host process's cvxpy is its own again
+    assert canonicalisation.CooCanonBackend._to_coo_tensor is original
+    compile_problem(lp.problem, 'clarabel', lambda: False)
+    assert lp.problem._cache.param_prog is not None and not canonicalisation.installed()

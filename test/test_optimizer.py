@@ -74,8 +74,9 @@ def test_p2_force_is_maximal_and_direct_equals_bisection(plans, robots, circle):
     over = plan(robots['stewart'], circle, PlanOptions(problem='margin', segments=M,
                                                        force=direct.f_const * 1.01))
     assert over.margin < 0 and not over.success
-    assert over.explanation['smaller_force_helps'] if 'smaller_force_helps' in \
-        over.explanation else over.explanation['feasible_at_zero_force']
+    # the contour is feasible without cutting, so the explanation says a smaller force helps
+    assert over.explanation['feasible_at_zero_force'] is True
+    assert 'a smaller force would help' in over.explanation['message']
 
 
 def test_margin_is_positive_below_p2_force_falls_with_force_and_vanishes_at_it(plans):
@@ -141,7 +142,7 @@ def test_violations_between_collocation_points_are_refined_away(robots, circle):
 
 
 def test_the_same_request_gives_the_same_plan_whatever_was_planned_before(robots, circle):
-    """Compiled problems are reused across plans (formulations.POOL); their solver state is
+    """Compiled problems are reused across plans (pool.POOL); their solver state is
     not, so a plan does not depend on the plans before it."""
     opts = PlanOptions(problem='p2', segments=40)
     first = plan(robots['stewart'], circle, opts)
@@ -152,7 +153,7 @@ def test_the_same_request_gives_the_same_plan_whatever_was_planned_before(robots
 
 
 def test_a_plan_leaves_its_compiled_problems_for_the_next_plan_of_that_size(robots, circle):
-    from lap_planner.optimizer.formulations import POOL
+    from lap_planner.optimizer.pool import POOL
     plan(robots['hexaglide'], circle, PlanOptions(problem='p2', segments=30))
     kinds = {key[3] for key, _ in POOL._idle if key[0] == 31}
     assert {'p2_force', 'p2_distribution'} <= kinds

@@ -10,7 +10,8 @@ import pytest
 from lap_planner.contours import Contour, PaperCircle
 from lap_planner.errors import ConfigError
 from lap_planner.optimizer import Boundary, PlanOptions, memory_estimate, plan
-from lap_planner.optimizer.formulations import ProblemPool
+from lap_planner.optimizer.context import PlanContext
+from lap_planner.optimizer.pool import ProblemPool
 from lap_planner.optimizer.solverwrapper import compile_problem
 from lap_planner.verification import dense_chunks, dense_check, dense_times
 
@@ -178,3 +179,20 @@ def test_cancel_is_answered_within_half_a_second(robots, circle, contour_name, s
     assert 't' in fired, 'the plan ended before it was cancelled'
     assert res.cancelled and 'cancel' in res.error and not res.success
     assert returned - fired['t'] <= 0.5
+
+
+def test_refined_points_map_to_the_grid_segment_they_lie_in(robots, circle):
+    """The sub-point table, not ``row - n``, says where a collocation row lies (explain)."""
+    ctx = PlanContext(robots['stewart'], circle, PlanOptions(problem='p1', segments=20))
+    try:
+        ctx.add_subpoints([(3, 0.25), (7, 0.75), (19, 0.125)])
+        t, grid = ctx.points.t, ctx.samples.t
+        rows = np.arange(len(t))
+        g = np.array([ctx.grid_point(r) for r in rows])
+        assert np.all(grid[g] <= t + 1e-12)
+        sub = rows >= ctx.n
+        assert np.all(t[sub] < grid[g[sub] + 1])        # inside the segment after g
+        assert [ctx.grid_point(r) for r in rows[-3:]] == [3, 7, 19]
+        assert len(ctx.band[0]) == len(t)         # the band follows the new points
+    finally:
+        ctx.release()

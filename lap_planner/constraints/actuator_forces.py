@@ -1,8 +1,11 @@
-r"""Actuator force-speed limits (Eq. 26).
+r"""Actuator force-speed limits (Eq. 26), the one owner of that equation.
 
 .. math::  -F_{max} - c\,\dot q \;\le\; \tau \;\le\; F_{max} - c\,\dot q
 
-``F_max`` is ``actuators.force_limit`` (N) and ``c`` the ``speed_coefficient`` (N s/m).
+``F_max`` is ``actuators.force_limit`` (N) and ``c`` the ``speed_coefficient`` (N s/m). In
+normalised form ``g = (tau + c q_dot) / F_max in [-1, 1]`` (:func:`normalised_force`); the
+LP/QPs use its linearisation (:func:`linearised_rows`), the merit and the verification its
+exact value and excess, so all three see the same constraint.
 """
 import numpy as np
 
@@ -40,3 +43,31 @@ def normalised_excess(tau, lower, upper):
 def normalised_margin(tau, lower, upper):
     """Distance to the nearer bound over the bound range, ``(N, 6)``: 0.5 at mid, < 0 outside."""
     return np.minimum(tau - lower, upper - tau) / (upper - lower)
+
+
+def normalised_force(config, tau, q_dot):
+    """``g = (tau + c q_dot) / F_max`` (N, 6): Eq. 26 holds where ``|g| <= 1``."""
+    return (tau + config.speed_coefficient * q_dot) / config.force_limit
+
+
+def linearised_rows(lin, force_limit, speed_coefficient, phi, phi_dot, f_fixed=None,
+                    frozen_speed=False):
+    """Coefficients of ``g`` linearised about an iterate (Eq. 32 in Eq. 26), each (R, 6):
+    ``g ~ B phi_ddot + C phi_dot + D phi + E f + K`` at the rows of ``lin``
+    (:class:`~lap_planner.dynamics.Linearisation`), where the iterate is ``phi, phi_dot``
+    (R,). ``q_dot`` is linearised with the iterate, or frozen at it (``frozen_speed``, the
+    paper's Eq. 37); a fixed force ``f_fixed`` (R,) is folded into ``K``.
+
+    Returns ``(rows, K_tau)``: ``rows`` the dict ``B, C, D, E, K`` of ``g``, ``K_tau`` the
+    constant of ``tau`` itself (with ``f_fixed``; for force-rate rows).
+    """
+    c, F = np.asarray(speed_coefficient, float), np.asarray(force_limit, float)
+    if frozen_speed:
+        qd_v = qd_p = np.zeros_like(lin.q_dot)
+    else:
+        qd_v, qd_p = lin.q_dot_dphi_dot, lin.q_dot_dphi
+    q0 = lin.q_dot - qd_v * phi_dot[:, None] - qd_p * phi[:, None]
+    K = lin.K if f_fixed is None else lin.K + lin.E * np.asarray(f_fixed)[:, None]
+    rows = {'B': lin.B / F, 'C': (lin.C + c * qd_v) / F, 'D': (lin.D + c * qd_p) / F,
+            'E': lin.E / F, 'K': (K + c * q0) / F}
+    return rows, K

@@ -14,7 +14,9 @@ through cvxpy's own code. ``test_canonicalisation`` checks that every problem th
 builds compiles to the same data with and without the short cut, and that it is in place
 (``setup.py`` pins cvxpy to 1.9.x for that reason).
 """
+import contextlib
 import inspect
+import threading
 
 import numpy as np
 
@@ -43,6 +45,28 @@ def _compatible():
         return False
     params = list(inspect.signature(_original).parameters)
     return params == ['self', 'matrix', 'param_id']
+
+
+_lock = threading.Lock()
+_users = 0
+
+
+@contextlib.contextmanager
+def patched():
+    """The short cut while the block runs (our compilations), cvxpy's own code otherwise:
+    no lasting change to a host process's cvxpy. Nested and concurrent blocks share it."""
+    global _users
+    with _lock:
+        if _users == 0 and not installed():
+            install()
+        _users += 1
+    try:
+        yield
+    finally:
+        with _lock:
+            _users -= 1
+            if _users == 0:
+                uninstall()
 
 
 def install():

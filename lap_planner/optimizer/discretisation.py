@@ -49,12 +49,6 @@ def difference_matrices(m, h, scheme):
     return Ap, Av
 
 
-def integrate(phi0, phi_ddot, h, scheme):
-    """``phi``, ``phi_dot`` from ``phi_ddot`` (n,) with ``phi_dot_0 = 0``."""
-    Ap, Av = difference_matrices(len(phi_ddot) - 1, h, scheme)
-    return phi0 + Ap @ phi_ddot, Av @ phi_ddot
-
-
 def recursion_constraints(phi, phi_dot, phi_ddot, h, scheme):
     """The difference equations as cvxpy constraints on variables of length ``m + 1``."""
     if scheme == 'euler':

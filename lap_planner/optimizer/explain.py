@@ -2,7 +2,9 @@
 much, and whether a smaller force or another ``phi(0)`` would help."""
 import numpy as np
 
-from .map import State, iterate
+from .iteration import iterate
+from .results import State
+from .stages import PHASE1
 
 
 def _worst(ctx, ex):
@@ -12,17 +14,19 @@ def _worst(ctx, ex):
     return j, k, side, float(excess[j, k])
 
 
-def _residual(ctx, state, f):
-    trial, _, _ = iterate(ctx, 'phase1', state, f_fixed=f)
-    ex = ctx.exact(State(trial.phi, trial.phi_dot, trial.phi_ddot, f))
+def _residual(ctx, ev, state, f, phi0=None):
+    """The smallest force-bound excess (N) the feasibility phase reaches from ``state`` at
+    the force ``f`` (starting at ``phi0``, default the plan's)."""
+    trial, _, _ = iterate(ctx, ev, PHASE1, state, f_fixed=f, phi0=phi0)
+    ex = ev.exact(State(trial.phi, trial.phi_dot, trial.phi_ddot, f))
     return float(np.max(ex.violation * (ex.upper - ex.lower))), trial
 
 
-def explain(ctx, state, f, ex):
+def explain(ctx, ev, state, f, ex):
     """A dict with ``message`` (one paragraph) and the facts behind it."""
     t = ctx.points.t
     j, k, side, excess = _worst(ctx, ex)
-    g = j if j < ctx.n else j - ctx.n      # grid point at or just before a midpoint
+    g = ctx.grid_point(j)      # the grid point at or just before a sub-point
     limit = ctx.robot.config.force_limit[k]
     facts = {'constraint': 'actuator_force', 'actuator': int(k) + 1, 't': float(t[j]),
              'bound': side, 'excess_N': excess, 'force_limit_N': float(limit),
@@ -32,7 +36,7 @@ def explain(ctx, state, f, ex):
     band = ctx.bounds
     facts['phi_band_at_t'] = [float(band.lower[g]), float(band.upper[g])]
     zero = np.zeros(ctx.n)
-    at_zero = excess if not np.any(f) else _residual(ctx, state, zero)[0]
+    at_zero = excess if not np.any(f) else _residual(ctx, ev, state, zero)[0]
     facts['feasible_at_zero_force'] = bool(at_zero <= 1e-6)
     phi0_help = None
     if not facts['feasible_at_zero_force'] or np.any(f):
@@ -40,14 +44,9 @@ def explain(ctx, state, f, ex):
         best = at_zero if not np.any(f) else excess
         for frac in (0.25, 0.5, 0.75):
             candidate = lo + frac * (hi - lo)
-            saved = ctx.phi0
-            ctx.phi0 = candidate
-            shift = candidate - saved
-            try:
-                res, _ = _residual(ctx, State(state.phi + shift, state.phi_dot, state.phi_ddot,
-                                              f), f)
-            finally:
-                ctx.phi0 = saved
+            shift = candidate - ctx.phi0
+            res, _ = _residual(ctx, ev, State(state.phi + shift, state.phi_dot,
+                                              state.phi_ddot, f), f, phi0=candidate)
             if res < 0.5 * best and res < excess:
                 best, phi0_help = res, float(candidate)
     facts['phi0_suggestion'] = phi0_help

@@ -14,33 +14,23 @@ of the bounds is ``-c q_dot``, so Eq. 45's ``(T - U)^T (T - U)`` is ``sum F^2 g^
 Constraints hold at collocation rows ``r``: the grid points and, for the default method, the
 segment midpoints (for P1 twice, once with the force of either end; see ``rows``).
 
-Kinds:
-
-``p1``              maximise ``mean_j f_j``, ``f_j >= 0``                       (Eq. 38-40)
-``p2_force``        maximise a constant ``f >= 0``                              (direct P2)
-``p2_distribution`` minimise ``mean sum_k g^2`` at a fixed ``f`` (Eq. 45-46), plus a tiny
-                    jerk term ``SMOOTHING h sum (delta phi_ddot / h)^2``
-``margin``          maximise ``s`` with ``|g| <= 1 - 2 s`` at a fixed ``f(t)``   (given force)
-``phase1``          minimise the mean excess ``max(|g| - 1, 0)`` at a fixed ``f`` (diagnosis)
+The stages (objective, sense, variables, stop rule) are described in :mod:`.stages`.
 
 The constant ``f`` of ``p2_force`` and ``s`` of ``margin`` are vectors over the grid chained
 by ``x_{j+1} = x_j``, so every force row stays local (a scalar is a dense column, a known
 burden for sparse factorisations; for HiGHS's simplex no difference was measured).
 """
-import threading
-
 import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-from . import canonicalisation
+from ..constraints.actuator_forces import linearised_rows
 from .boundary import DEFAULT_MODES, GIVEN, ZERO
 from .discretisation import difference_matrices, recursion_constraints
-
-canonicalisation.install()
+from .stages import CONSTANT, PER_POINT, STAGES
 
 ACTUATORS = 6
-KINDS = ('p1', 'p2_force', 'p2_distribution', 'margin', 'phase1')
+KINDS = tuple(STAGES)
 # weight of the squared jerk (rad/s^3)^2 s in P2's force-distribution QP: the QP objective is
 # flat in phi_ddot (A4 is small); this tie-breaker picks the smooth trajectory among the
 # near-optimal ones (Stewart m = 200: 37 -> 22 iterations, same force, smaller violations)
@@ -161,8 +151,9 @@ class LinearisedProblem:
             raise ValueError(f'unknown problem kind {kind!r}')
         if midpoints and scheme != 'cubic':
             raise ValueError('midpoints need the cubic scheme')
+        stage = self.stage = STAGES[kind]
         self.kind, self.n = kind, n
-        self.maps = collocation_maps(n, h, midpoints, kind == 'p1', extra)
+        self.maps = collocation_maps(n, h, midpoints, stage.force == PER_POINT, extra)
         R = self.rows = self.maps[0].shape[0]
         self.points = points = n + len(subpoints(n, extra)[0]) if midpoints else n
         self.row_points = np.concatenate([np.arange(points), np.arange(n, points)])[:R]
@@ -174,7 +165,42 @@ class LinearisedProblem:
                            'phi_upper': cp.Parameter(points, name='phi_upper'),
                            'phi0': cp.Parameter(name='phi0')}
         phidd = self.phi_ddot = cp.Variable(n, name='phi_ddot')
-        modes = dict(DEFAULT_MODES if boundary is None else boundary)
+        cons = self._trajectory(h, scheme, condensed, closed,
+                                dict(DEFAULT_MODES if boundary is None else boundary))
+        if trust_region:
+            p['phi_ddot_ref'] = cp.Parameter(n, name='phi_ddot_ref')
+            p['rho'] = cp.Parameter(nonneg=True, name='rho')
+            # |phi_ddot - ref| <= move <= rho; the move also carries the step penalty (DPP:
+            # the penalty weight multiplies a variable, not a parametrised expression)
+            self.move = cp.Variable(n, nonneg=True, name='move')
+            cons += [phidd - p['phi_ddot_ref'] <= self.move,
+                     p['phi_ddot_ref'] - phidd <= self.move, self.move <= p['rho']]
+        z = self.z = cp.hstack([self.phi, self.phi_dot, phidd])
+        # the rows as expressions of the grid values, not variables: a smaller LP/QP
+        Mp = self.maps[0]
+        cons += [Mp[:points] @ z >= p['phi_lower'], Mp[:points] @ z <= p['phi_upper']]
+        cons += self._forces(stage, masked)
+        g, more = self._normalised_rows(condensed or stage.quadratic)
+        cons += more
+        objective, more = self._objective(stage, g, h)
+        cons += more
+        if force_rate:
+            tau = self._rows(('Bt', 'Ct', 'Dt', 'Kt'))
+            rate = _grid_differences(n, R) @ tau
+            cons += [rate <= force_rate * h, rate >= -force_rate * h]
+        if trust_region and step_penalty:
+            # mean |delta phi_ddot| at the price step_weight (objective units per rad/s^2)
+            p['step_weight'] = cp.Parameter(nonneg=True, name='step_weight', value=0.0)
+            penalty = p['step_weight'] * cp.sum(self.move) / n
+            objective = (cp.Maximize(objective.args[0] - penalty)
+                         if isinstance(objective, cp.Maximize)
+                         else cp.Minimize(objective.args[0] + penalty))
+        self.problem = cp.Problem(objective, cons)
+
+    def _trajectory(self, h, scheme, condensed, closed, modes):
+        """``phi``, ``phi_dot`` of ``phi_ddot`` (Eq. 28-31 or the cubic scheme; condensed:
+        Eq. 33) and the boundary conditions (:class:`.boundary.Boundary` modes)."""
+        n, p, phidd = self.n, self.params, self.phi_ddot
 
         def fix(expr, name):
             """The boundary condition ``name`` on ``expr``, as its mode says."""
@@ -210,79 +236,69 @@ class LinearisedProblem:
         if closed:
             p['phi_end'] = cp.Parameter(name='phi_end')
             cons.append(phi[-1] == p['phi_end'])
-        if trust_region:
-            p['phi_ddot_ref'] = cp.Parameter(n, name='phi_ddot_ref')
-            p['rho'] = cp.Parameter(nonneg=True, name='rho')
-            # |phi_ddot - ref| <= move <= rho; the move also carries the step penalty (DPP:
-            # the penalty weight multiplies a variable, not a parametrised expression)
-            self.move = cp.Variable(n, nonneg=True, name='move')
-            cons += [phidd - p['phi_ddot_ref'] <= self.move,
-                     p['phi_ddot_ref'] - phidd <= self.move, self.move <= p['rho']]
-        z = cp.hstack([phi, phid, phidd])
-        # the rows as expressions of the grid values, not variables: a smaller LP/QP
-        Mp, Mv, Ma, Mf = self.maps
-        cons += [Mp[:points] @ z >= p['phi_lower'], Mp[:points] @ z <= p['phi_upper']]
+        return cons
+
+    def _forces(self, stage, masked):
+        """The cutting-force variables of a stage that chooses the force (none otherwise)."""
+        n, p, cons = self.n, self.params, []
         self.f = self.level = None
-        if kind in ('p1', 'p2_force'):
+        if stage.chooses_force:
             self.f = cp.Variable(n, nonneg=True, name='f')
-        if kind == 'p2_force' and masked:
+        if stage.force == CONSTANT and masked:
             # the constant force on the cutting points, 0 elsewhere
             p['cutting'] = cp.Parameter(n, nonneg=True, name='cutting')
             self.level = cp.Variable(n, nonneg=True, name='level')
             cons += [self.level[1:] == self.level[:-1],
                      self.f == cp.multiply(p['cutting'], self.level)]
-        elif kind == 'p2_force':
+        elif stage.force == CONSTANT:
             cons.append(self.f[1:] == self.f[:-1])
-        if kind == 'p1' and masked:
+        if stage.force == PER_POINT and masked:
             p['idle'] = cp.Parameter(n, nonneg=True, name='idle')
             cons.append(cp.multiply(p['idle'], self.f) == 0)
-        col = self.columns
-        # g for all actuators, (6 R,): the normalised forces of Eq. 38 at every row
-        g = (cp.multiply(col['B'], _tile(Ma) @ z) + cp.multiply(col['C'], _tile(Mv) @ z)
-             + cp.multiply(col['D'], _tile(Mp) @ z) + col['K'])
+        return cons
+
+    def _rows(self, names):
+        """``B phi_ddot + C phi_dot + D phi + K`` at every row of every actuator, (6 R,), with
+        the coefficient Parameters ``names``."""
+        col, z, (Mp, Mv, Ma, _) = self.columns, self.z, self.maps
+        b, c, d, k = names
+        return (cp.multiply(col[b], _tile(Ma) @ z) + cp.multiply(col[c], _tile(Mv) @ z)
+                + cp.multiply(col[d], _tile(Mp) @ z) + col[k])
+
+    def _normalised_rows(self, as_variable):
+        """``g`` of Eq. 26 for all actuators at every row (linearised, Eq. 32)."""
+        g = self._rows(('B', 'C', 'D', 'K'))
         if self.f is not None:
-            g = g + cp.multiply(col['E'], _tile(Mf) @ self.f)
-        if condensed or kind == 'p2_distribution':
-            # g as a variable: the QP's squares act on a plain variable (a diagonal P), and a
-            # condensed row (dense in phi_ddot) appears once, not once per bound. In the
-            # sparse LPs bounds on the expression solve faster (no 6 R equalities: 30 % less
-            # time per Clarabel iteration at m = 800)
-            gv = cp.Variable(ACTUATORS * R, name='g')
-            cons.append(gv == g)
-            g = gv
+            g = g + cp.multiply(self.columns['E'], _tile(self.maps[3]) @ self.f)
+        if not as_variable:
+            return g, []
+        # g as a variable: the QP's squares act on a plain variable (a diagonal P), and a
+        # condensed row (dense in phi_ddot) appears once, not once per bound. In the sparse
+        # LPs bounds on the expression solve faster (no 6 R equalities: 30 % less time per
+        # Clarabel iteration at m = 800)
+        gv = cp.Variable(ACTUATORS * self.rows, name='g')
+        return gv, [gv == g]
+
+    def _objective(self, stage, g, h):
+        """The stage's objective (:mod:`.stages`) and the force-bound rows it comes with."""
+        n, R = self.n, self.rows
         self.s = None
-        if kind == 'margin':
+        if stage.objective == 'margin':
             self.s = cp.Variable(n, name='margin')
-            cons.append(self.s[1:] == self.s[:-1])
-            s_r = _tile(Mf) @ self.s
-            cons += [g <= 1 - 2 * s_r, g >= -1 + 2 * s_r]
-            objective = cp.Maximize(self.s[0])
-        elif kind == 'phase1':
+            s_r = _tile(self.maps[3]) @ self.s
+            return cp.Maximize(self.s[0]), [self.s[1:] == self.s[:-1], g <= 1 - 2 * s_r,
+                                            g >= -1 + 2 * s_r]
+        if stage.objective == 'excess':
             self.slack = cp.Variable(ACTUATORS * R, nonneg=True, name='excess')
-            cons += [g <= 1 + self.slack, g >= -1 - self.slack]
-            objective = cp.Minimize(cp.sum(self.slack) / R)
-        else:
-            cons += [g <= 1, g >= -1]
-            if kind == 'p2_distribution':
-                jerk = cp.diff(phidd) / h
-                objective = cp.Minimize(cp.sum_squares(g) / R
-                                        + SMOOTHING * h * cp.sum_squares(jerk))
-            else:
-                top = self.f[0] if self.level is None else self.level[0]
-                objective = cp.Maximize(cp.sum(self.f) / n if kind == 'p1' else top)
-        if force_rate:
-            tau = (cp.multiply(col['Bt'], _tile(Ma) @ z) + cp.multiply(col['Ct'], _tile(Mv) @ z)
-                   + cp.multiply(col['Dt'], _tile(Mp) @ z) + col['Kt'])
-            rate = _grid_differences(n, R) @ tau
-            cons += [rate <= force_rate * h, rate >= -force_rate * h]
-        if trust_region and step_penalty:
-            # mean |delta phi_ddot| at the price step_weight (objective units per rad/s^2)
-            p['step_weight'] = cp.Parameter(nonneg=True, name='step_weight', value=0.0)
-            penalty = p['step_weight'] * cp.sum(self.move) / n
-            objective = (cp.Maximize(objective.args[0] - penalty)
-                         if isinstance(objective, cp.Maximize)
-                         else cp.Minimize(objective.args[0] + penalty))
-        self.problem = cp.Problem(objective, cons)
+            return (cp.Minimize(cp.sum(self.slack) / R),
+                    [g <= 1 + self.slack, g >= -1 - self.slack])
+        cons = [g <= 1, g >= -1]
+        if stage.objective == 'distribution':
+            jerk = cp.diff(self.phi_ddot) / h
+            return cp.Minimize(cp.sum_squares(g) / R + SMOOTHING * h * cp.sum_squares(jerk)), cons
+        if stage.force == PER_POINT:
+            return cp.Maximize(cp.sum(self.f) / n), cons
+        return cp.Maximize(self.f[0] if self.level is None else self.level[0]), cons
 
     def set(self, lin, force_limit, speed_coefficient, lower, upper, phi0, phi_r, phi_dot_r,
             f_fixed=None, phi_ddot_ref=None, rho=None, frozen_speed=False, phi_end=None,
@@ -309,15 +325,8 @@ class LinearisedProblem:
         cutting : ndarray of bool, shape (n,), optional
             The cutting mask on the grid (``masked`` problems).
         """
-        c, F = np.asarray(speed_coefficient, float), np.asarray(force_limit, float)
-        if frozen_speed:
-            qd_v = qd_p = np.zeros_like(lin.q_dot)
-        else:
-            qd_v, qd_p = lin.q_dot_dphi_dot, lin.q_dot_dphi
-        q0 = lin.q_dot - qd_v * phi_dot_r[:, None] - qd_p * phi_r[:, None]
-        K = lin.K if f_fixed is None else lin.K + lin.E * np.asarray(f_fixed)[:, None]
-        data = {'B': lin.B / F, 'C': (lin.C + c * qd_v) / F, 'D': (lin.D + c * qd_p) / F,
-                'E': lin.E / F, 'K': (K + c * q0) / F}
+        data, K = linearised_rows(lin, force_limit, speed_coefficient, phi_r, phi_dot_r,
+                                  f_fixed, frozen_speed)
         if 'Bt' in self.columns:
             data.update(Bt=lin.B, Ct=lin.C, Dt=lin.D, Kt=K)
         for name, value in data.items():
@@ -347,106 +356,8 @@ class LinearisedProblem:
             value = value + pen if isinstance(self.problem.objective, cp.Maximize) else value - pen
         return value
 
-    def at_rows(self, phi, phi_dot, phi_ddot, f):
-        """An iterate's values at the collocation rows: ``phi, phi_dot, phi_ddot, f``."""
-        z = np.concatenate([phi, phi_dot, phi_ddot])
-        return (self.maps[0] @ z, self.maps[1] @ z, self.maps[2] @ z, self.maps[3] @ f)
-
     def solution(self):
         """``phi, phi_dot, phi_ddot`` and ``f`` (or ``None``) of the last solve."""
         f = None if self.f is None else np.broadcast_to(self.f.value, (self.n,)).copy()
         return (np.asarray(self.phi.value), np.asarray(self.phi_dot.value),
                 np.asarray(self.phi_ddot.value), f)
-
-
-class ProblemPool:
-    """Built problems kept for reuse across plans, keyed by their structure.
-
-    Building and compiling a :class:`LinearisedProblem` costs about one of its solves (cvxpy
-    canonicalisation: 0.03-0.06 s at m = 200, 0.1-0.3 s at m = 1600, linear in m with
-    :mod:`.canonicalisation`); a node that plans the same grid size again takes the compiled
-    problem from here. A problem is handed to one plan at a time
-    (taken out while in use, returned by :meth:`release`), so concurrent plans never share
-    one. At most ``size`` idle problems are kept, holding at most ``budget`` bytes
-    (:func:`problem_nbytes`), the least recently returned dropped first.
-    """
-
-    def __init__(self, size=24, budget=512 * 2**20):
-        self.size, self.budget = size, budget
-        self._idle = []            # [(key, problem)], oldest first
-        self._lock = threading.Lock()
-
-    def acquire(self, n, h, scheme, kind, **options):
-        key = (n, float(h), scheme, kind, _hashable(options))
-        with self._lock:
-            for i, (k, problem) in enumerate(self._idle):
-                if k == key:
-                    del self._idle[i]
-                    # no warm start from another plan: the same request gives the same plan
-                    problem.problem._solver_cache.clear()
-                    return problem
-        problem = LinearisedProblem(n, h, scheme, kind, **options)
-        problem.pool_key = key
-        return problem
-
-    def release(self, problem):
-        # the solver's own state (a Clarabel KKT factorisation) is not reused by the next
-        # plan (acquire clears it): free it now
-        problem.problem._solver_cache.clear()
-        problem.nbytes = problem_nbytes(problem)
-        with self._lock:
-            self._idle.append((problem.pool_key, problem))
-            del self._idle[:-self.size]
-            while self._idle and self.nbytes() > self.budget:
-                del self._idle[0]
-
-    def nbytes(self):
-        """Bytes held by the idle problems (:func:`problem_nbytes`)."""
-        return sum(problem.nbytes for _, problem in self._idle)
-
-    def __len__(self):
-        return len(self._idle)
-
-
-def problem_nbytes(problem):
-    """Bytes of the arrays a built (and compiled) problem holds: every numpy array and
-    scipy sparse matrix reachable from it (its maps, cvxpy's expression constants and the
-    compiled parameter tensors, which dominate: about 19 kB per grid point for P2's LP).
-    Python objects' own overhead is not counted. Memoised once compiled (the sizes no
-    longer change)."""
-    compiled = problem.problem._cache.param_prog is not None
-    if compiled and getattr(problem, '_nbytes_compiled', None) is not None:
-        return problem._nbytes_compiled
-    seen, total, stack = set(), 0, [problem]
-    while stack:
-        obj = stack.pop()
-        if id(obj) in seen:
-            continue
-        seen.add(id(obj))
-        if isinstance(obj, np.ndarray):
-            total += obj.nbytes
-        elif sp.issparse(obj):
-            for name in ('data', 'indices', 'indptr', 'row', 'col'):
-                part = getattr(obj, name, None)
-                total += part.nbytes if isinstance(part, np.ndarray) else 0
-        elif isinstance(obj, dict):
-            stack.extend(obj.keys())
-            stack.extend(obj.values())
-        elif isinstance(obj, (list, tuple, set, frozenset)):
-            stack.extend(obj)
-        elif hasattr(obj, '__dict__') and not isinstance(obj, type):
-            stack.append(vars(obj))
-    if compiled:
-        problem._nbytes_compiled = total
-    return total
-
-
-def _hashable(options):
-    def freeze(v):
-        if isinstance(v, (tuple, list, np.ndarray)):
-            return tuple(freeze(x) for x in v)
-        return v.item() if isinstance(v, np.generic) else v
-    return tuple(sorted((k, freeze(v)) for k, v in options.items()))
-
-
-POOL = ProblemPool()

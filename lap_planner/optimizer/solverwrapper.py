@@ -1,41 +1,48 @@
 """Solver back-ends behind one call: HiGHS for LPs, Clarabel or OSQP for QPs, via cvxpy."""
 import os
 import sys
+import threading
 import time
 import warnings
 from dataclasses import dataclass
 
+import clarabel
 import cvxpy as cp
+import highspy as hp
 import numpy as np
+import scipy.sparse as sp
 from cvxpy import settings as s
-from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import CLARABEL
-from cvxpy.reductions.solvers.conic_solvers.conic_solver import dims_to_solver_dict
+from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import CLARABEL, dims_to_solver_cones
+from cvxpy.reductions.solvers.conic_solvers.conic_solver import ConicSolver, dims_to_solver_dict
 from cvxpy.reductions.solvers.conic_solvers.highs_conif import HIGHS
 
+from . import canonicalisation
 from .cancellation import PlanCancelled, active, run_cancellable, should_stop, stop_when
 
 
-def _silence_highs_banner():
-    """HiGHS prints its banner on standard output (from C++) when the first solver object
-    is made; make that object with stdout pointed at /dev/null, so ``--json`` output and
-    piped CLI output stay clean."""
-    try:
-        import highspy
-    except ImportError:     # pragma: no cover - highspy is a dependency
-        return
-    sys.stdout.flush()
-    saved = os.dup(1)
-    null = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(null, 1)
-        highspy.Highs()
-    finally:
-        os.dup2(saved, 1)
-        os.close(saved)
-        os.close(null)
+_banner = {'shown': False}
+_banner_lock = threading.Lock()
 
 
-_silence_highs_banner()
+def quiet_highs_banner():
+    """HiGHS prints its banner on standard output (from C++) when the first solver object of
+    the process is made; make that one with stdout pointed at /dev/null, once, at our first
+    HiGHS solve (so ``--json`` and piped CLI output stay clean). Later calls do nothing:
+    file descriptor 1 is redirected only for the construction of that one object."""
+    with _banner_lock:
+        if _banner['shown']:
+            return
+        sys.stdout.flush()
+        saved = os.dup(1)
+        null = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(null, 1)
+            hp.Highs()
+        finally:
+            os.dup2(saved, 1)
+            os.close(saved)
+            os.close(null)
+            _banner['shown'] = True
 
 
 class WarmStartHighs(HIGHS):
@@ -52,7 +59,6 @@ class WarmStartHighs(HIGHS):
         return 'HIGHS_WARM'
 
     def solve_via_data(self, data, warm_start, verbose, solver_opts, solver_cache=None):
-        import highspy as hp
         inf = hp.kHighsInf
         dims = dims_to_solver_dict(data[s.DIMS])
         A = data[s.A].tocsc()
@@ -75,7 +81,7 @@ class WarmStartHighs(HIGHS):
             solver = hp.Highs()
             solver.setOptionValue('output_flag', bool(verbose))
             if active():
-                _interrupt_on_cancel(solver, hp)
+                _interrupt_on_cancel(solver)
             for name, value in solver_opts.items():
                 if solver.setOptionValue(name, value) == hp.HighsStatus.kError:
                     raise ValueError(f'HiGHS option {name} = {value!r} refused')
@@ -95,7 +101,7 @@ class WarmStartHighs(HIGHS):
         return results
 
 
-def _interrupt_on_cancel(solver, hp):
+def _interrupt_on_cancel(solver):
     """HiGHS stops its simplex / interior-point iterations once the plan is cancelled."""
     def callback(kind, message, data_out, data_in, user_data):
         data_in.user_interrupt = should_stop()
@@ -115,10 +121,6 @@ class CancellableClarabel(CLARABEL):
     def solve_via_data(self, data, warm_start, verbose, solver_opts, solver_cache=None):
         """cvxpy's ``CLARABEL.solve_via_data`` (a cached solver is updated with the new data
         where Clarabel allows it), with the callback set before the solve."""
-        import clarabel
-        import scipy.sparse as sp
-        from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import dims_to_solver_cones
-        from cvxpy.reductions.solvers.conic_solvers.conic_solver import ConicSolver
         A, b, q = data[s.A], data[s.B], data[s.C]
         P = data[s.P] if s.P in data else sp.csc_array((q.size, q.size))
         P = sp.triu(P).tocsc()
@@ -191,16 +193,19 @@ def _options(problem, backend):
 
 def _attempt(problem, backend):
     """The status of one backend's solve (with its careful repetition where it has one)."""
+    if backend == 'highs':
+        quiet_highs_banner()
     for options in _options(problem, backend):
         try:
             with warnings.catch_warnings():
                 # 'optimal_inaccurate' is a status we handle (every plan is verified exactly)
                 warnings.filterwarnings('ignore', message='Solution may be inaccurate')
-                problem.solve(**options)
+                with canonicalisation.patched():    # a fallback solver compiles anew
+                    problem.solve(**options)
             status = problem.status
         except (cp.error.SolverError, ValueError) as exc:
             status = f'solver_error ({backend}): {str(exc).splitlines()[0]}'
-        if status == 'optimal':
+        if status == 'optimal' or should_stop():     # no careful repetition once cancelled
             break
     return status
 
@@ -213,9 +218,12 @@ def compile_problem(problem, backend, cancel):
     options = dict(_options(problem, backend)[0])
     solver, backend_name = options.pop('solver'), options.pop('canon_backend')
     options.pop('warm_start', None)
+
+    def compile_it():
+        with canonicalisation.patched():
+            problem.get_problem_data(solver, canon_backend=backend_name, solver_opts=options)
     try:
-        run_cancellable(lambda: problem.get_problem_data(solver, canon_backend=backend_name,
-                                                         solver_opts=options), cancel)
+        run_cancellable(compile_it, cancel)
     except PlanCancelled:
         problem.abandoned = True      # still being compiled: not for the pool
         raise

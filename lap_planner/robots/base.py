@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import KinematicsError
-from ..geometry import axis_angle, dot, rot_z, skew, vee_log
+from ..geometry import axis_angle, dot, rot_z, skew
 
 
 @dataclass
@@ -258,8 +258,3 @@ class Robot:
             raise ConfigError('actuators.stroke', f'home pose needs q = '
                               f'{np.round(geo.q, 4).tolist()} m, outside [{lo}, {hi}]')
         return geo
-
-
-def rotation_difference(R_a, R_b):
-    """Rotation vector taking ``R_b`` to ``R_a`` (fixed frame)."""
-    return vee_log(R_a @ np.swapaxes(R_b, -1, -2))

@@ -1,0 +1,198 @@
+"""Exact (nonlinear) evaluation of iterates and the merit the MAP loop maximises.
+
+The LP/QPs work on the linearisation (Eq. 32); here every candidate is evaluated with the
+full model (Eq. 16) at the collocation points, its force-bound excess measured with Eq. 26
+(:mod:`..constraints.actuator_forces`) and its stage's objective computed exactly
+(:data:`OBJECTIVES`, one function per objective of :mod:`.stages`).
+"""
+import numpy as np
+
+from ..constraints.actuator_forces import (force_bounds, normalised_excess, normalised_force,
+                                           normalised_margin, pointwise_max_force)
+from ..dynamics import (Linearisation, actuator_forces, cutting_force_coefficient, cutting_wrench,
+                        linearise, spindle_motor_power)
+from ..verification import dense_check
+from .context import mask_force
+from .discretisation import interpolate
+from .formulations import SMOOTHING
+from .results import Exact, State
+
+PENALTY = 1e3      # merit penalty per unit of normalised bound violation
+VIOLATION_TOL = 1e-6   # normalised bound violation treated as zero (solver accuracy)
+REFINE_AT = 0.5       # refine where the dense violation exceeds this share of the limit
+# collocation points linearised per call: bounds the time between two polls of cancel()
+# (bench/cancel_latency.py) and the linearisation's temporaries
+LINEARISE_POINTS = 1000
+
+
+def _mean_force(ev, s, ex):
+    return float(np.mean(s.f))
+
+
+def _constant_force(ev, s, ex):
+    return ev.ctx.level(s.f)
+
+
+def _margin(ev, s, ex):
+    return float(normalised_margin(ex.tau, ex.lower, ex.upper).min())
+
+
+def _excess(ev, s, ex):
+    g = normalised_force(ev.ctx.robot.config, ex.tau, ex.q_dot)
+    return float(np.mean(np.sum(np.maximum(np.abs(g) - 1.0, 0.0), axis=1)))
+
+
+def _distribution(ev, s, ex):
+    """The QP's objective, Eq. 45 plus its jerk tie-breaker, so predictions compare."""
+    g = normalised_force(ev.ctx.robot.config, ex.tau, ex.q_dot)
+    h = ev.ctx.h
+    jerk = np.diff(s.phi_ddot) / h
+    return float(np.mean(np.sum(g**2, axis=1)) + SMOOTHING * h * np.sum(jerk**2))
+
+
+OBJECTIVES = {'mean_force': _mean_force, 'constant_force': _constant_force,
+              'margin': _margin, 'excess': _excess, 'distribution': _distribution}
+
+
+def penalty(ex):
+    """Merit penalty of an exact evaluation; violations within solver accuracy are free."""
+    return PENALTY * max(float(ex.violation.max()) - VIOLATION_TOL, 0.0)
+
+
+def newtons(ex):
+    """The largest force-bound excess of an exact evaluation, N."""
+    return float(np.max(ex.violation * (ex.upper - ex.lower)))
+
+
+class Evaluator:
+    """Exact evaluation on a :class:`~.context.PlanContext`'s collocation points (read, not
+    changed); keeps the last dense evaluation."""
+
+    def __init__(self, ctx):
+        self.ctx = ctx
+        self._dense = None
+
+    def collocation(self, s):
+        """``phi, phi_dot, phi_ddot, f`` at the collocation points (grid, then sub-points)."""
+        ctx = self.ctx
+        if not ctx.midpoints:
+            return s.phi, s.phi_dot, s.phi_ddot, s.f
+        z = np.concatenate([s.phi, s.phi_dot, s.phi_ddot])
+        Mp, Mv, Ma, Mf = ctx.point_maps
+        return Mp @ z, Mv @ z, Ma @ z, Mf @ s.f
+
+    def exact(self, s):
+        """Exact evaluation of ``s`` at every collocation point (rows: grid, then midpoints)."""
+        robot, samples = self.ctx.robot, self.ctx.points
+        phi, phid, phidd, f = self.collocation(s)
+        motion = robot.motion(samples, phi, phid, phidd)
+        tau0 = actuator_forces(robot, samples, None, None, None, 0.0, motion=motion)
+        a1 = cutting_force_coefficient(robot, samples, motion.R)
+        lower, upper = force_bounds(robot.config, motion.q_dot)
+        tau = tau0 + a1 * f[:, None]
+        viol = normalised_excess(tau, lower, upper)
+        return Exact(tau=tau, q=motion.q, q_dot=motion.q_dot, lower=lower, upper=upper,
+                     f_max=pointwise_max_force(tau0, a1, lower, upper), violation=viol,
+                     R=motion.R, tau0=tau0, a1=a1)
+
+    def merit(self, stage, s, project=True):
+        """Score ``s`` exactly: ``(s, merit, objective, exact)``. With ``project``, a stage
+        that chooses the force first replaces it by the largest one the trajectory allows
+        (grid and sub-points)."""
+        ex = self.exact(s)
+        if stage.chooses_force and project:
+            s = self._projected(stage, s, ex)
+            ex = ex.with_force(self.collocation(s)[3])
+        value = OBJECTIVES[stage.objective](self, s, ex)
+        merit = value if stage.maximise else -value
+        if stage.penalised:
+            merit = merit - penalty(ex)
+        return s, merit, value, ex
+
+    def _projected(self, stage, s, ex):
+        ctx = self.ctx
+        fmax = np.clip(ex.f_max, 0.0, None)
+        if ctx.midpoints:
+            sub_max = fmax[ctx.n:]
+            fmax = fmax[:ctx.n].copy()
+            np.minimum.at(fmax, ctx.sub_seg, sub_max)
+            np.minimum.at(fmax, ctx.sub_seg + 1, sub_max)
+        per_point = stage.objective == 'mean_force'
+        if ctx.cutting is None:
+            f = fmax if per_point else np.full(ctx.n, fmax.min())
+        else:
+            f = ctx.on_cutting(fmax if per_point else fmax[ctx.cutting].min())
+        return State(s.phi, s.phi_dot, s.phi_ddot, f)
+
+    def linearise(self, coll):
+        """Eq. 32 at the collocation points, ``LINEARISE_POINTS`` at a time (cancel is
+        polled between the pieces)."""
+        ctx = self.ctx
+        n = len(ctx.points)
+        if n <= LINEARISE_POINTS:
+            return linearise(ctx.robot, ctx.points, *coll)
+        pieces = []
+        for i in range(0, n, LINEARISE_POINTS):
+            ctx.check_cancel()
+            idx = np.arange(i, min(n, i + LINEARISE_POINTS))
+            pieces.append(linearise(ctx.robot, ctx.points.take(idx),
+                                    *(np.broadcast_to(x, (n,))[idx] for x in coll)))
+        return Linearisation(**{k: np.concatenate([getattr(p, k) for p in pieces])
+                                for k in pieces[0].__dict__})
+
+    def dense(self, s):
+        """The exact evaluation of ``s`` at the verification rate, streamed in chunks:
+        ``(DenseCheck, sub-points to refine, dense work)``. The last one is kept: the
+        refinement check and the final verification see the same plan."""
+        if self._dense is not None and self._dense[0] is s:
+            return self._dense[1]
+        ctx = self.ctx
+        opts = ctx.options
+        interp = interpolate(ctx.samples.t, s.phi, s.phi_dot, opts.scheme)
+        if opts.problem == 'margin':
+            force = ctx.given_force
+        else:
+            def force(t):
+                return mask_force(ctx.contour, t, np.interp(t, ctx.samples.t, s.f))
+        limit = REFINE_AT * opts.max_violation_fraction
+        flagged = set()
+        work = dict.fromkeys(('actuators_J', 'cutting_J', 'spindle_motor_J'), 0.0)
+
+        def gather(ev):
+            flagged.update(self.sub_points_at(ev.t[ev.excess_fraction() > limit]))
+            w = work_done(ctx.robot, ev.samples, State(ev.phi, ev.phi_dot, ev.phi_ddot, ev.f),
+                          ev.tau, ev.motion.q_dot, ev.motion)
+            for key in work:
+                work[key] += w[key]
+
+        check = dense_check(ctx.robot, ctx.contour, opts.verify_rate, interp, force,
+                            on_chunk=gather, cancel=ctx.check_cancel)
+        work['total_J'] = work['actuators_J'] + work['cutting_J']
+        value = (check, flagged, work)
+        self._dense = (s, value)
+        return value
+
+    def sub_points_at(self, t):
+        """``(segment, fraction)`` pairs of the times ``t``, fractions rounded to eighths,
+        without the grid points and midpoints."""
+        h, n = self.ctx.h, self.ctx.n
+        seg = np.minimum((t / h).astype(int), n - 2)
+        where = np.round((t / h - seg) * 8) / 8
+        keep = (where > 0) & (where < 1) & (where != 0.5)
+        return set(zip(seg[keep].tolist(), where[keep].tolist()))
+
+
+def work_done(robot, samples, state, tau, q_dot, motion=None):
+    """Work of the actuators, the cutting force and the spindle motor over the contour, J
+    (trapezoidal rule on the samples' grid). On a closed contour the first two add up to ~0
+    (Fig. 15): the residual is the discretisation error."""
+    if motion is None:
+        motion = robot.motion(samples, state.phi, state.phi_dot, state.phi_ddot)
+    twist = np.concatenate([samples.P_dot, motion.omega], axis=1)
+    cut = np.sum(cutting_wrench(robot.config, samples, state.f) * twist, axis=1)
+    act = np.sum(tau * q_dot, axis=1)
+    motor = spindle_motor_power(robot, motion)
+    w = {k: float(np.trapezoid(v, samples.t)) for k, v in
+         (('actuators_J', act), ('cutting_J', cut), ('spindle_motor_J', motor))}
+    w['total_J'] = w['actuators_J'] + w['cutting_J']
+    return w
