@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import ConfigError
 from ..geometry import condition_number, segment_distances
 from ..robots.base import platform_orientation
 
@@ -181,7 +182,6 @@ def check_workspace(robot, samples, reference, check=None):
     Where the reference is infeasible but another ``phi`` works, the feasible ``phi`` closest
     to the reference is returned in place of it, so a planner can start from there.
     """
-    from ..errors import ConfigError
     reference = np.array(reference, dtype=float)
     ok, why = _feasible(robot, samples, reference, check=check)
     if np.all(ok):

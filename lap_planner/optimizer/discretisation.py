@@ -20,6 +20,7 @@ Two schemes link ``phi``, ``phi_dot``, ``phi_ddot`` on ``m + 1`` grid points, st
 Boundary conditions (the paper's): ``phi_0`` given, ``phi_dot_0 = 0``, ``phi_dot_m = 0``,
 ``phi_ddot_m = 0``.
 """
+import cvxpy as cp
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline, CubicSpline
 
@@ -84,7 +85,6 @@ def initial_trajectory(reference, lower, upper, h, scheme, phi0, margin=0.05, ph
 
     Returns ``(phi, phi_dot, phi_ddot)`` or raises ``ValueError`` if no such trajectory.
     """
-    import cvxpy as cp
     n = len(reference)
     phi, phid, phidd = cp.Variable(n), cp.Variable(n), cp.Variable(n)
     width = upper - lower
