@@ -1,5 +1,7 @@
-"""The optimizer: MAP iterations (map), the LP/QP formulations (formulations), their solver
-back-ends (solverwrapper), the time discretisation (discretisation), diagnosis (explain)."""
+"""The optimizer (docs/architecture.md): ``plan`` (map) runs a problem's stages (drivers,
+stages) as MAP loops (iteration) on LP/QPs (formulations, pool, solverwrapper), scored
+exactly (evaluation), on a plan's context (context, boundary); results (results), diagnosis
+(explain), memory (memory) and cancellation (cancellation)."""
 from .boundary import Boundary  # noqa: F401
 from .cancellation import PlanCancelled  # noqa: F401
 from .map import PlanResult, plan  # noqa: F401
