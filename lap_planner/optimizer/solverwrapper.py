@@ -150,7 +150,7 @@ class CancellableClarabel(CLARABEL):
 CLARABEL_SOLVER = CancellableClarabel()
 
 # COO canonicalisation: compiling the parametrised problems is many times faster than with
-# the default backend for elementwise parameter-variable products (bench/README numbers).
+# the default backend for elementwise parameter-variable products.
 _CANON = dict(canon_backend='COO')
 BACKENDS = {
     # presolve off: HiGHS 1.16's presolve crashed the process (segfault, stack overflow) on
