@@ -196,3 +196,22 @@ def test_refined_points_map_to_the_grid_segment_they_lie_in(robots, circle):
         assert len(ctx.band[0]) == len(t)         # the band follows the new points
     finally:
         ctx.release()
+
+
+def test_cancel_during_the_iterations_is_answered_within_half_a_second(robots, circle):
+    """Cancelled 50 ms after the first iteration: inside a solve or a linearisation."""
+    flag = threading.Event()
+    fired = {}
+
+    def fire():
+        fired['t'] = time.perf_counter()
+        flag.set()
+
+    def progress(it):
+        if it.index == 1:
+            threading.Timer(0.05, fire).start()
+    res = plan(robots['stewart'], circle, PlanOptions(problem='p2', segments=600),
+               progress=progress, cancel=flag.is_set)
+    returned = time.perf_counter()
+    assert 't' in fired and res.cancelled and len(res.iterations) >= 1
+    assert returned - fired['t'] <= 0.5
