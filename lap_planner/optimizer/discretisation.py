@@ -20,6 +20,7 @@ Two schemes link ``phi``, ``phi_dot``, ``phi_ddot`` on ``m + 1`` grid points, st
 Boundary conditions (the paper's): ``phi_0`` given, ``phi_dot_0 = 0``, ``phi_dot_m = 0``,
 ``phi_ddot_m = 0``.
 """
+import cvxpy as cp
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline, CubicSpline
 
@@ -47,12 +48,6 @@ def difference_matrices(m, h, scheme):
             Ap[j, j - 1] += h * h / 3
             Ap[j, j] += h * h / 6
     return Ap, Av
-
-
-def integrate(phi0, phi_ddot, h, scheme):
-    """``phi``, ``phi_dot`` from ``phi_ddot`` (n,) with ``phi_dot_0 = 0``."""
-    Ap, Av = difference_matrices(len(phi_ddot) - 1, h, scheme)
-    return phi0 + Ap @ phi_ddot, Av @ phi_ddot
 
 
 def recursion_constraints(phi, phi_dot, phi_ddot, h, scheme):
@@ -90,7 +85,6 @@ def initial_trajectory(reference, lower, upper, h, scheme, phi0, margin=0.05, ph
 
     Returns ``(phi, phi_dot, phi_ddot)`` or raises ``ValueError`` if no such trajectory.
     """
-    import cvxpy as cp
     n = len(reference)
     phi, phid, phidd = cp.Variable(n), cp.Variable(n), cp.Variable(n)
     width = upper - lower
@@ -115,7 +109,12 @@ def initial_trajectory(reference, lower, upper, h, scheme, phi0, margin=0.05, ph
         data = run_cancellable(lambda: problem.get_problem_data(CLARABEL_SOLVER,
                                                                 canon_backend='COO'), cancel)
         del data
-        problem.solve(solver=CLARABEL_SOLVER, canon_backend='COO')
+        try:
+            problem.solve(solver=CLARABEL_SOLVER, canon_backend='COO')
+        except cp.error.SolverError as exc:
+            if cancel():          # stopped by the callback: not a solver failure
+                raise PlanCancelled('planning cancelled') from exc
+            raise ValueError(f'no smooth trajectory inside the phi band ({exc})') from exc
     if cancel():
         raise PlanCancelled('planning cancelled')
     if problem.status not in ('optimal', 'optimal_inaccurate'):
