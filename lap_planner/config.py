@@ -58,6 +58,25 @@ class RobotConfig:
     source: dict = field(default_factory=dict, repr=False, compare=False)
 
 
+# Physical ranges every configuration value must lie in (SI units). They are wide enough for
+# any machine tool and narrow enough that no product in the model overflows or underflows.
+MAX_LENGTH = 100.0                  # m: coordinates, lengths, offsets, strokes
+MASS_RANGE = (1e-6, 1e5)            # kg
+MAX_INERTIA = 1e5                   # kg m^2, each principal moment
+FORCE_LIMIT_RANGE = (1e-3, 1e8)     # N
+MAX_SPEED_COEFFICIENT = 1e8         # N s/m
+MAX_K_R = 100.0                     # radial / tangential cutting-force ratio
+MAX_SPINDLE_RPM = 1e6               # |rotor speed|, rev/min
+MAX_CONDITION = 1e8                 # singularity.max_condition
+MAX_NAME_LENGTH = 100               # characters
+
+
+def _shown(value, limit=40):
+    """A short repr of a user's value for an error message (never a whole file's worth)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + '...'
+
+
 def _get(data, key, where):
     if not isinstance(data, dict):
         raise ConfigError(where or 'robot', 'must be a mapping')
@@ -66,11 +85,37 @@ def _get(data, key, where):
     return data[key]
 
 
+def _real_numbers(value):
+    """Whether ``value`` is a real number or (nested) list of them: ints and floats (or a
+    numeric numpy array), never strings or booleans, which YAML users write by mistake
+    (``mass: "2.0"``, ``mass: yes``)."""
+    if isinstance(value, np.ndarray):
+        return value.dtype.kind in 'iuf'
+    stack = [value]
+    while stack:
+        item = stack.pop()
+        if isinstance(item, (list, tuple)):
+            stack.extend(item)
+        elif isinstance(item, np.ndarray):
+            if item.dtype.kind not in 'iuf':
+                return False
+        elif isinstance(item, (bool, np.bool_)) or not isinstance(item, (int, float,
+                                                                            np.integer,
+                                                                            np.floating)):
+            return False
+    return True
+
+
 def _array(value, name, shape=None):
+    """``value`` as a finite float array of ``shape``; strings, booleans, NaN, inf refused."""
+    if not _real_numbers(value):
+        raise ConfigError(name, 'must be numeric (real numbers, not strings or booleans)')
     try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ConfigError(name, 'must be numeric') from None
+        with np.errstate(over='raise'):
+            arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError, OverflowError, FloatingPointError):
+        raise ConfigError(name, 'must be numeric (a number or a regular list of numbers)') \
+            from None
     if shape is not None and arr.shape != shape:
         raise ConfigError(name, f'must have shape {shape}, got {arr.shape}')
     if not np.all(np.isfinite(arr)):
@@ -78,16 +123,30 @@ def _array(value, name, shape=None):
     return arr
 
 
-def _positive(value, name, allow_zero=False):
+def _in_range(arr, name, lo, hi, unit):
+    """Refuse values outside ``[lo, hi]`` (a documented physical range)."""
+    if np.any(arr < lo) or np.any(arr > hi):
+        raise ConfigError(name, f'must lie in [{lo:g}, {hi:g}] {unit}'.rstrip())
+    return arr
+
+
+def _length(value, name, shape=None):
+    """Finite coordinates or lengths, at most MAX_LENGTH in magnitude."""
+    return _in_range(_array(value, name, shape), name, -MAX_LENGTH, MAX_LENGTH, 'm')
+
+
+def _positive(value, name, allow_zero=False, upper=None, unit=''):
     arr = _array(value, name)
     if arr.ndim != 0:
         raise ConfigError(name, 'must be a single number')
     if arr < 0 or (arr == 0 and not allow_zero):
         raise ConfigError(name, 'must be ' + ('non-negative' if allow_zero else 'positive'))
+    if upper is not None and arr > upper:
+        raise ConfigError(name, f'must be at most {upper:g} {unit}'.rstrip())
     return float(arr)
 
 
-def _per_leg(value, name, allow_zero=False):
+def _per_leg(value, name, allow_zero=False, bounds=None, unit=''):
     arr = _array(value, name)
     if arr.ndim == 0:
         arr = np.full(6, float(arr))
@@ -95,6 +154,8 @@ def _per_leg(value, name, allow_zero=False):
         raise ConfigError(name, f'must be one number or six, got shape {arr.shape}')
     if np.any(arr < 0) or (not allow_zero and np.any(arr == 0)):
         raise ConfigError(name, 'must be ' + ('non-negative' if allow_zero else 'positive'))
+    if bounds is not None:
+        _in_range(arr, name, bounds[0], bounds[1], unit)
     return arr
 
 
@@ -109,8 +170,11 @@ def unit_vectors(value, name, shape):
     return arr / lengths[..., None]
 
 
-def inertia_matrix(value, name, axisymmetric=False):
-    """A 3x3 inertia from a 3-list (principal moments) or a 3x3 list; must be physical."""
+def inertia_matrix(value, name, axisymmetric=False, definite=True):
+    """A 3x3 inertia from a 3-list (principal moments) or a 3x3 list; must be physical:
+    symmetric, positive definite (``definite``; semi-definite for the links, whose axial
+    moment a thin rod may leave zero), moments at most MAX_INERTIA, and each principal moment
+    at most the sum of the other two (the triangle inequality of a real body)."""
     arr = _array(value, name)
     if arr.shape == (3,):
         arr = np.diag(arr)
@@ -118,9 +182,14 @@ def inertia_matrix(value, name, axisymmetric=False):
         raise ConfigError(name, f'must be 3 principal moments or a 3x3 matrix, got {arr.shape}')
     if not np.allclose(arr, arr.T, atol=1e-12, rtol=1e-9):
         raise ConfigError(name, 'must be symmetric')
+    if np.any(np.abs(arr) > MAX_INERTIA):
+        raise ConfigError(name, f'moments must be at most {MAX_INERTIA:g} kg m^2')
     eig = np.linalg.eigvalsh(arr)
-    if np.any(eig < -1e-12):
+    if np.any(eig < -1e-12 * max(1.0, float(np.max(np.abs(arr))))):
         raise ConfigError(name, 'must be positive semi-definite (a moment is negative)')
+    if definite and not np.all(eig > 0):
+        raise ConfigError(name, 'must be positive definite (every principal moment > 0 '
+                          'kg m^2)')
     pairs = eig[[0, 0, 1]] + eig[[1, 2, 2]]
     if np.any(np.diag(arr) > 0) and np.any(pairs < eig[[2, 1, 0]] - 1e-9):
         raise ConfigError(name, 'violates the triangle inequality of principal moments')
@@ -135,14 +204,18 @@ def _body(data, name, offset_per_leg, axisymmetric):
     if not isinstance(block, dict):
         raise ConfigError(name, 'must be a mapping with mass, offset, inertia')
     mass = _positive(_get(block, 'mass', name), f'{name}.mass')
+    _in_range(mass, f'{name}.mass', *MASS_RANGE, 'kg')
     if offset_per_leg:
-        offset = _per_leg(block.get('offset', 0.0), f'{name}.offset', allow_zero=True)
+        offset = _per_leg(block.get('offset', 0.0), f'{name}.offset', allow_zero=True,
+                          bounds=(0.0, MAX_LENGTH), unit='m')
         raw = block.get('inertia', [0.0, 0.0, 0.0])
         arr = _array(raw, f'{name}.inertia')
         items = list(arr) if arr.ndim == 2 and arr.shape[0] == 6 else [arr] * 6
-        inertia = np.stack([inertia_matrix(v, f'{name}.inertia', axisymmetric) for v in items])
+        inertia = np.stack([inertia_matrix(v, f'{name}.inertia', axisymmetric, False)
+                            for v in items])
     else:
-        offset = np.asarray(_positive(block.get('offset', 0.0), f'{name}.offset', True))
+        offset = np.asarray(_positive(block.get('offset', 0.0), f'{name}.offset', True,
+                                      MAX_LENGTH, 'm'))
         inertia = inertia_matrix(_get(block, 'inertia', name), f'{name}.inertia')
     return Body(mass=mass, offset=offset, inertia=inertia)
 
@@ -157,18 +230,24 @@ def parse_robot(data, name=''):
         raise ConfigError('robot', 'file must contain a YAML mapping')
     kind = _get(data, 'type', '')
     if kind not in ROBOT_TYPES:
-        raise ConfigError('type', f'must be one of {", ".join(ROBOT_TYPES)}, got {kind!r}')
-    base = _array(_get(data, 'base_joints', ''), 'base_joints', (6, 3))
-    plat = _array(_get(data, 'platform_joints', ''), 'platform_joints', (6, 3))
+        raise ConfigError('type', f'must be one of {", ".join(ROBOT_TYPES)}, got '
+                          f'{_shown(kind)}')
+    own_name = data.get('name', kind)
+    if not isinstance(own_name, str) or not 0 < len(own_name) <= MAX_NAME_LENGTH:
+        raise ConfigError('name', f'must be a string of 1 to {MAX_NAME_LENGTH} characters')
+    name = name or own_name
+    base = _length(_get(data, 'base_joints', ''), 'base_joints', (6, 3))
+    plat = _length(_get(data, 'platform_joints', ''), 'platform_joints', (6, 3))
     platform = _body(data, 'platform', False, False)
     spindle = _body(data, 'spindle', False, False)
     spin = _array(_get(_get(data, 'spindle', ''), 'speed_rpm', 'spindle'), 'spindle.speed_rpm')
     if spin.ndim != 0:
         raise ConfigError('spindle.speed_rpm', 'must be a single number')
+    _in_range(spin, 'spindle.speed_rpm', -MAX_SPINDLE_RPM, MAX_SPINDLE_RPM, 'rev/min')
     tool = _get(data, 'tool', '')
     act = _get(data, 'actuators', '')
     limits = _get(data, 'joint_limits', '')
-    stroke = _array(_get(act, 'stroke', 'actuators'), 'actuators.stroke', (2,))
+    stroke = _length(_get(act, 'stroke', 'actuators'), 'actuators.stroke', (2,))
     if not stroke[0] < stroke[1]:
         raise ConfigError('actuators.stroke', 'must be [minimum, maximum] with minimum < maximum')
     angles = {}
@@ -183,7 +262,8 @@ def parse_robot(data, name=''):
     if kind == 'hexaglide':
         extra['rail_directions'] = unit_vectors(_get(data, 'rail_directions', ''),
                                                 'rail_directions', (6, 3))
-        extra['rod_lengths'] = _per_leg(_get(data, 'rod_lengths', ''), 'rod_lengths')
+        extra['rod_lengths'] = _per_leg(_get(data, 'rod_lengths', ''), 'rod_lengths',
+                                        bounds=(0.0, MAX_LENGTH), unit='m')
         mode = _array(data.get('assembly_mode', [1] * 6), 'assembly_mode', (6,))
         if not np.all(np.isin(mode, (-1.0, 1.0))):
             raise ConfigError('assembly_mode', 'must be six values of +1 or -1')
@@ -193,33 +273,40 @@ def parse_robot(data, name=''):
     singular = data.get('singularity', {})
     if not isinstance(singular, dict):
         raise ConfigError('singularity', 'must be a mapping with max_condition')
-    max_cond = _positive(singular.get('max_condition', 100.0), 'singularity.max_condition')
+    max_cond = _positive(singular.get('max_condition', 100.0), 'singularity.max_condition',
+                         upper=MAX_CONDITION)
     if max_cond <= 1:
         raise ConfigError('singularity.max_condition', 'must be greater than 1')
     axisym = kind == 'stewart'
+    if not isinstance(limits, dict):
+        raise ConfigError('joint_limits', 'must be a mapping')
     axes = {}
-    for key, default in (('base_joint_axes', 'base'), ('platform_joint_axes', 'platform')):
-        raw = limits.get(key) if isinstance(limits, dict) else None
+    for key in ('base_joint_axes', 'platform_joint_axes'):
+        raw = limits.get(key)
         axes[key] = (np.tile([0.0, 0.0, 1.0], (6, 1)) if raw is None
                      else unit_vectors(raw, f'joint_limits.{key}', (6, 3)))
     return RobotConfig(
         type=kind, base_joints=base, platform_joints=plat, platform=platform, spindle=spindle,
         spindle_speed=float(spin) * 2.0 * np.pi / 60.0,
-        tool_length=_positive(_get(tool, 'length', 'tool'), 'tool.length', True),
-        tool_radius=_positive(_get(tool, 'radius', 'tool'), 'tool.radius', True),
-        k_r=float(_array(_get(tool, 'k_r', 'tool'), 'tool.k_r')),
+        tool_length=_positive(_get(tool, 'length', 'tool'), 'tool.length', True, MAX_LENGTH,
+                              'm'),
+        tool_radius=_positive(_get(tool, 'radius', 'tool'), 'tool.radius', True, MAX_LENGTH,
+                              'm'),
+        k_r=_positive(_get(tool, 'k_r', 'tool'), 'tool.k_r', True, MAX_K_R),
         link1=_body(data, 'link1', True, axisym), link2=_body(data, 'link2', True, axisym),
-        force_limit=_per_leg(_get(act, 'force_limit', 'actuators'), 'actuators.force_limit'),
+        force_limit=_per_leg(_get(act, 'force_limit', 'actuators'), 'actuators.force_limit',
+                             bounds=FORCE_LIMIT_RANGE, unit='N'),
         speed_coefficient=_per_leg(_get(act, 'speed_coefficient', 'actuators'),
-                                   'actuators.speed_coefficient', allow_zero=True),
+                                   'actuators.speed_coefficient', allow_zero=True,
+                                   bounds=(0.0, MAX_SPEED_COEFFICIENT), unit='N s/m'),
         stroke=stroke, base_max_angle=angles['base_max_angle'],
         platform_max_angle=angles['platform_max_angle'],
         min_link_distance=_positive(_get(limits, 'min_link_distance', 'joint_limits'),
-                                    'joint_limits.min_link_distance', True),
+                                    'joint_limits.min_link_distance', True, MAX_LENGTH, 'm'),
         max_condition=max_cond, **axes,
-        home_position=_array(_get(home, 'position', 'home'), 'home.position', (3,)),
+        home_position=_length(_get(home, 'position', 'home'), 'home.position', (3,)),
         home_axis=unit_vectors(_get(home, 'axis', 'home'), 'home.axis', (3,)),
-        name=name or str(data.get('name', kind)), source=data, **extra)
+        name=name, source=data, **extra)
 
 
 def read_yaml(path, field_name, max_bytes=None, roots=None):

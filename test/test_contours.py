@@ -114,3 +114,20 @@ def test_the_paper_circles_minus_theta_is_its_home_aligned_rotation(circle):
     np.testing.assert_allclose(np.angle(np.exp(1j * (phi - g))), 0.0, atol=1e-9)
     np.testing.assert_allclose(phi_dot, g_dot, atol=1e-9)
     np.testing.assert_allclose(phi_ddot, g_ddot, atol=1e-8)
+
+
+def test_paper_circle_file_states_the_tilt_its_comment_gives():
+    """The file's tilt_angle agrees with the formula in its own comment (it was 2.8e-4 rad
+    off), and with the code's default, to 1e-9 rad."""
+    import math
+    import re
+
+    from conftest import CIRCLE
+    from lap_planner.contours import PaperCircle
+    line = next(ln for ln in CIRCLE.read_text().splitlines() if ln.startswith('tilt_angle:'))
+    match = re.fullmatch(r'tilt_angle:\s*([-+0-9.eE]+)\s*#.*atan2\(\s*([-+0-9.eE]+)\s*,'
+                         r'\s*([-+0-9.eE]+)\s*\).*', line)
+    assert match, line
+    value, y, x = map(float, match.groups())
+    assert abs(value - math.atan2(y, x)) < 1e-9
+    assert abs(load_contour(CIRCLE).tilt_angle - PaperCircle().tilt_angle) < 1e-9

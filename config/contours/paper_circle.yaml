@@ -6,4 +6,4 @@ reference: platform
 radius: 0.10          # m
 centre: [0.0, 0.0, 0.15]
 duration: 10.0        # s
-tilt_angle: 0.588001  # rad, atan2(0.555, 0.832)
+tilt_angle: 0.5882799191  # rad, atan2(0.555, 0.832)
