@@ -1,16 +1,31 @@
 """Command-line interface ``lap-planner``: a thin layer over the plain-Python core.
 
-Every error the user can cause ends in one line on stderr and exit status 2.
+Every error ends in one line on stderr, ``lap-planner: error: <field>: <problem>``, and exit
+status 2 (a plan that ran but failed verification: status 1). Nothing the user can pass
+reaches a traceback: :func:`main` catches everything at the top level.
 """
 import argparse
 import json
+import math
+import os
 import sys
+import textwrap
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
-from .errors import LapPlannerError
+from .errors import ConfigError, LapPlannerError
 from . import paths
 from .summary import json_safe
+
+PREFIX = 'lap-planner: error: '
+MAX_MODEL_SEGMENTS = 20000       # the model summary's grid (as PlanOptions.segments)
+MAX_ITERATIONS = 10000           # iterations per MAP loop (as the node's parameter)
+MAX_CLOSURE_PLANS = 8            # segment counts in one --closure list
+MAX_FORCE = 1e8                  # N, --force / --f (as a contour's force)
+GRID_PER_VERIFICATION = 2        # verification samples per optimisation segment, at least
+SUBCOMMANDS_ELSEWHERE = ('node', 'replay', 'report')
 
 
 class UsageError(LapPlannerError):
@@ -18,8 +33,10 @@ class UsageError(LapPlannerError):
 
 
 class _Parser(argparse.ArgumentParser):
+    """argparse with its errors raised (one line via :func:`main`), not printed with usage."""
+
     def error(self, message):
-        raise UsageError(f'{self.prog}: {message}')
+        raise UsageError(f'{message} (see {self.prog} --help)')
 
 
 def _load(args):
@@ -32,6 +49,9 @@ def _load(args):
 
 def cmd_model(args):
     from .summary import format_summary, model_summary
+    if not 4 <= args.segments <= MAX_MODEL_SEGMENTS:
+        raise UsageError(f'--segments: must be an integer in [4, {MAX_MODEL_SEGMENTS}], got '
+                         f'{args.segments}')
     robot, contour = _load(args)
     summary = model_summary(robot, contour, args.segments)
     print(json.dumps(summary) if args.json else format_summary(summary))
@@ -44,8 +64,11 @@ def cmd_dynamics(args):
     if not 0.0 <= args.t <= contour.duration:
         raise UsageError(f'--t: must lie in [0, {contour.duration:g}] s, got {args.t:g}')
     for name in ('phi', 'phi_dot', 'phi_ddot', 'f', 't'):
-        if not np.isfinite(getattr(args, name)):
-            raise UsageError(f'--{name.replace("_", "-")}: must be finite')
+        if not np.isfinite(getattr(args, name)) or abs(getattr(args, name)) > MAX_FORCE:
+            raise UsageError(f'--{name.replace("_", "-")}: must be finite (magnitude at most '
+                             f'{MAX_FORCE:g})')
+    if args.f < 0:
+        raise UsageError('--f: the cutting force must be non-negative')
     s = contour.sample(np.array([args.t]), robot.config.tool_length)
     phi, pd, pdd, f = (np.array([getattr(args, k)]) for k in ('phi', 'phi_dot', 'phi_ddot', 'f'))
     if not np.all(robot.reachable(s.P, platform_orientation(s.R0, phi))):
@@ -75,16 +98,76 @@ def _progress(it):
           file=sys.stderr, flush=True)
 
 
+def output_directory(path, flag):
+    """Create (if needed) and check a directory the CLI will write to, before any planning:
+    an error after minutes of planning loses the plan."""
+    p = Path(path)
+    if str(path) == '' or '\x00' in str(path):
+        raise ConfigError(flag, 'must be a directory path')
+    if p.exists() and not p.is_dir():
+        raise ConfigError(flag, f'{path} exists and is not a directory')
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(flag, f'cannot create directory {path}: '
+                          f'{exc.strerror or exc}') from None
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise ConfigError(flag, f'directory {path} is not writable')
+    return p
+
+
+def check_plan_request(options, contour, closure=()):
+    """Bounds the CLI adds to PlanOptions' own, so that no request runs for ever: finite
+    tolerances, at most MAX_ITERATIONS iterations, and an optimisation grid no finer than
+    GRID_PER_VERIFICATION samples of the verification grid per segment (a finer grid only
+    costs time: m = 3000 plans in ~27 s, m = 20000 in > 300 s)."""
+    for name in ('tolerance', 'force_step', 'force_tolerance', 'trust_region'):
+        value = getattr(options, name, None)
+        if name != 'trust_region' and value is not None and not math.isfinite(value):
+            raise ConfigError(name, f'must be a finite positive number, got {value!r}')
+    if options.max_iterations > MAX_ITERATIONS:
+        raise ConfigError('max_iterations', f'must be at most {MAX_ITERATIONS}, got '
+                          f'{options.max_iterations}')
+    if options.force is not None and options.force > MAX_FORCE:
+        raise ConfigError('force', f'must be at most {MAX_FORCE:g} N')
+    finest = max(4, int(contour.duration * options.verify_rate / GRID_PER_VERIFICATION))
+    for m in (options.segments, *closure):
+        if m > finest:
+            raise ConfigError('segments', f'{m} segments are finer than the '
+                              f'{options.verify_rate:g} Hz verification grid allows on this '
+                              f'{contour.duration:g} s contour (at most {finest})')
+    if len(closure) > MAX_CLOSURE_PLANS:
+        raise ConfigError('closure', f'at most {MAX_CLOSURE_PLANS} segment counts')
+
+
+def _closure(robot, contour, options, segments, progress):
+    """:func:`energy_closure`'s plans, one progress line per plan (and per iteration)."""
+    from .optimizer import plan
+    out = []
+    for i, m in enumerate(segments, 1):
+        if progress:
+            print(f'[energy closure] plan {i} of {len(segments)}: {m} segments',
+                  file=sys.stderr, flush=True)
+        res = plan(robot, contour, replace(options, segments=int(m)), progress=progress)
+        if res.work is not None:
+            out.append((int(m), res.work['total_J'], res.work['dense_total_J']))
+    return out
+
+
 def cmd_plan(args):
     from .optimizer import plan
-    from .optimizer.map import energy_closure
     robot, contour = _load(args)
     options = _options(args)
-    result = plan(robot, contour, options, progress=None if args.quiet else _progress)
+    check_plan_request(options, contour, args.closure or ())
+    for flag in ('out', 'bag'):
+        if getattr(args, flag):
+            output_directory(getattr(args, flag), f'--{flag}')
+    progress = None if args.quiet else _progress
+    result = plan(robot, contour, options, progress=progress)
     data = result.to_json()
     closure = None
     if args.closure:
-        closure = energy_closure(robot, contour, options, args.closure)
+        closure = _closure(robot, contour, options, args.closure, progress)
         data['energy_closure'] = [{'segments': m, 'total_J': w, 'dense_total_J': d}
                                   for m, w, d in closure]
     if args.bag:
@@ -135,8 +218,8 @@ def _segments_list(text):
         values = [int(v) for v in text.split(',') if v.strip()]
     except ValueError:
         raise argparse.ArgumentTypeError(f'expected comma-separated integers, got {text!r}')
-    if not values or min(values) < 4:
-        raise argparse.ArgumentTypeError('segment counts must be at least 4')
+    if not values or min(values) < 4 or max(values) > 20000:
+        raise argparse.ArgumentTypeError('segment counts must lie in [4, 20000]')
     return values
 
 
@@ -149,10 +232,33 @@ def _common(p):
                    help='override whether contour positions are the tool tip or platform centre')
 
 
+NODE_HELP = """Run the ROS 2 planning node (the same as ``ros2 run lap_planner planner``).
+
+Everything after ``node`` is passed to ROS, e.g.
+  lap-planner node --ros-args --params-file config/planner.yaml -r __ns:=/cell2
+Services ~/plan and ~/cancel; topics ~/contour (in), ~/joint_trajectory, ~/result, ~/status
+(out); see the README. Parameters (-p name:=value):"""
+
+
+def _node_help():
+    """The node's usage and parameters (from the node's own table when ROS is installed)."""
+    lines = ['usage: lap-planner node [--ros-args ...]', '', NODE_HELP]
+    try:
+        from .ros import node
+        for name, (default, descriptor) in getattr(node, 'PARAMETERS', {}).items():
+            text = getattr(descriptor, 'description', '') or ''
+            lines.append(textwrap.fill(f'{name} (default {default!r}): {text}', width=99,
+                                       initial_indent='  ', subsequent_indent='      '))
+    except Exception as exc:    # noqa: BLE001 - help must print whatever ROS does
+        lines.append(f'  (parameters unavailable: ROS 2 is not importable: {exc})')
+    return '\n'.join(lines)
+
+
 def build_parser():
     parser = _Parser(prog='lap-planner', description='Dynamic trajectory planning of the '
                      'redundant spindle rotation of a linearly actuated platform.')
-    sub = parser.add_subparsers(dest='command', required=True, parser_class=_Parser)
+    sub = parser.add_subparsers(dest='command', required=True, parser_class=_Parser,
+                                metavar='{model,dynamics,plan,node,replay,report}')
     p = sub.add_parser('model', help='model summary of a robot on a contour')
     _common(p)
     p.add_argument('--segments', type=int, default=200)
@@ -182,31 +288,66 @@ def build_parser():
     p.add_argument('--json', action='store_true', help='print one JSON object')
     p.add_argument('--quiet', action='store_true', help='no progress on stderr')
     p.set_defaults(func=cmd_plan)
+    # parsed by the ROS wing (lap_planner.ros): listed here so --help shows every subcommand
+    sub.add_parser('node', help='run the ROS 2 planning node (lap-planner node --help)',
+                   add_help=False)
+    sub.add_parser('replay', help="republish a bag's outputs with their timing", add_help=False)
+    sub.add_parser('report', help='plots and summary from a bag alone', add_help=False)
     return parser
 
 
-def main(argv=None):
-    argv = sys.argv[1:] if argv is None else list(argv)
+def one_line(exc):
+    """An exception as one line: its message's lines joined, at most 500 characters."""
+    text = ' '.join(str(exc).split()) or type(exc).__name__
+    return text if len(text) <= 500 else text[:497] + '...'
+
+
+def _run(argv):
     if argv[:1] == ['node']:
+        if any(a in ('-h', '--help') for a in argv[1:argv.index('--ros-args')
+                                                 if '--ros-args' in argv else None]):
+            print(_node_help())
+            return 0
         from .ros.node import main as node_main
         return node_main(['lap-planner-node'] + argv[1:])
     if argv[:1] in (['replay'], ['report']):
         from .ros import replay
         try:
+            return replay.main(argv, parser_class=_Parser)
+        except TypeError as exc:    # a replay.main without parser_class (older ROS wing)
+            if 'parser_class' not in str(exc):
+                raise
             return replay.main(argv)
-        except LapPlannerError as exc:
-            print(f'lap-planner: error: {exc}', file=sys.stderr)
-            return 2
+    args = build_parser().parse_args(argv)
+    return args.func(args) or 0
+
+
+def main(argv=None):
+    """Run the CLI; every error is one line on stderr and status 2 (see the module doc)."""
+    argv = sys.argv[1:] if argv is None else [str(a) for a in argv]
     try:
-        args = build_parser().parse_args(argv)
-        if getattr(args, 'segments', 2) is not None and getattr(args, 'segments', 2) < 2:
-            raise UsageError('--segments: must be at least 2')
-        return args.func(args) or 0
+        return _run(argv)
     except LapPlannerError as exc:
-        print(f'lap-planner: error: {exc}', file=sys.stderr)
+        print(PREFIX + one_line(exc), file=sys.stderr, flush=True)
         return 2
     except KeyboardInterrupt:
         return 130
+    except SystemExit as exc:      # argparse's --help, or a wing's own exit
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
+    except BrokenPipeError:        # stdout closed early (| head): nothing left to say
+        return 0
+    except MemoryError:
+        print(PREFIX + 'out of memory (the input asks for more than this machine has; '
+              'reduce --segments or the contour)', file=sys.stderr, flush=True)
+        return 2
+    except RecursionError:
+        print(PREFIX + 'input nested too deeply', file=sys.stderr, flush=True)
+        return 2
+    except Exception as exc:       # noqa: BLE001 - the promise: one line, never a traceback
+        print(f'{PREFIX}unexpected {type(exc).__name__}: {one_line(exc)} (this is a bug in '
+              'lap_planner; please report it with the command line)', file=sys.stderr,
+              flush=True)
+        return 2
 
 
 if __name__ == '__main__':

@@ -14,11 +14,16 @@ from scipy.integrate import solve_ivp
 from scipy.interpolate import make_interp_spline
 
 from . import inputs
-from .config import _array, read_yaml
+from .config import MAX_LENGTH, _array, _length, _shown, read_yaml
 from .errors import ConfigError
 from .geometry import dot, skew
 
 REFERENCES = ('tool_tip', 'platform')
+MAX_CONTOUR_POINTS = 100_000      # cutter-location points (building the splines: ~3 s)
+MAX_DURATION = 3600.0             # s, a contour's duration (the 1 kHz verification grid)
+MIN_TIME_STEP = 1e-6              # s between consecutive cutter-location points
+MAX_FORCE = 1e8                   # N, a given cutting force
+CSV_COLUMNS = ('t', 'x', 'y', 'z', 'wx', 'wy', 'wz')
 
 
 @dataclass
@@ -213,14 +218,25 @@ class CutterLocationContour(Contour):
 
     def __init__(self, t, positions, axes, reference='tool_tip', force=None):
         t = _array(t, 'contour.t')
-        if t.ndim != 1 or len(t) < 2:
-            raise ConfigError('contour.t', 'must be a list of at least 2 times')
+        if t.ndim != 1 or len(t) < 6:
+            raise ConfigError('contour.t', 'must be a list of at least 6 times (a '
+                              'rest-to-rest quintic)')
+        if len(t) > MAX_CONTOUR_POINTS:
+            raise ConfigError('contour.t', f'{len(t)} points, more than the limit of '
+                              f'{MAX_CONTOUR_POINTS}')
         if np.any(np.diff(t) <= 0):
             bad = int(np.argmax(np.diff(t) <= 0)) + 1
             raise ConfigError('contour.t', f'times must increase strictly (point {bad}: '
                               f'{t[bad]} s after {t[bad - 1]} s)')
+        if np.any(np.diff(t) < MIN_TIME_STEP):
+            bad = int(np.argmax(np.diff(t) < MIN_TIME_STEP)) + 1
+            raise ConfigError('contour.t', f'points {bad - 1} and {bad} are less than '
+                              f'{MIN_TIME_STEP:g} s apart')
+        if not t[-1] - t[0] <= MAX_DURATION or abs(t[0]) > 1e9:
+            raise ConfigError('contour.t', f'must span at most {MAX_DURATION:g} s from a start '
+                              f'within 1e9 s (got {t[0]:g} .. {t[-1]:g} s)')
         n = len(t)
-        positions = _array(positions, 'contour.positions', (n, 3))
+        positions = _length(positions, 'contour.positions', (n, 3))
         axes = _array(axes, 'contour.axes', (n, 3))
         lengths = np.linalg.norm(axes, axis=1)
         if np.any(lengths < 1e-9):
@@ -232,16 +248,13 @@ class CutterLocationContour(Contour):
         axes = axes / lengths[:, None]
         if np.any(np.einsum('ij,ij->i', axes[1:], axes[:-1]) <= 0.0):
             raise ConfigError('contour.axes', 'axis turns by 90 degrees or more between points')
-        if reference not in REFERENCES:
+        if not isinstance(reference, str) or reference not in REFERENCES:
             raise ConfigError('contour.reference', f'must be one of {", ".join(REFERENCES)}, '
-                              f'got {reference!r}')
+                              f'got {_shown(reference)}')
         self.reference = reference
         self.t0 = float(t[0])
         self.duration = float(t[-1] - t[0])
         self.times = t - t[0]
-        k = min(5, n - 1) if n >= 6 else None
-        if k is None:
-            raise ConfigError('contour.t', 'needs at least 6 points for a rest-to-rest quintic')
         bc = ([(1, np.zeros(3)), (2, np.zeros(3))], [(1, np.zeros(3)), (2, np.zeros(3))])
         self._position = make_interp_spline(self.times, positions, k=5, bc_type=bc)
         self._axis = make_interp_spline(self.times, axes, k=5, bc_type=bc)
@@ -309,6 +322,8 @@ def _force_profile(value, times):
     if value is None:
         return None
     arr = _array(value, 'contour.force')
+    if np.any(arr > MAX_FORCE):
+        raise ConfigError('contour.force', f'must be at most {MAX_FORCE:g} N')
     if arr.ndim == 0:
         if arr < 0:
             raise ConfigError('contour.force', 'must be non-negative')
@@ -328,30 +343,35 @@ def parse_contour(data):
     kind = data.get('type', 'cutter_location')
     if kind == 'paper_circle':
         args = {}
-        for key in ('radius', 'duration'):
+        for key, top, unit in (('radius', MAX_LENGTH, 'm'), ('duration', MAX_DURATION, 's')):
             if key in data:
                 val = _array(data[key], f'contour.{key}')
-                if val.ndim != 0 or val <= 0:
-                    raise ConfigError(f'contour.{key}', 'must be a positive number')
+                if val.ndim != 0 or not 0 < val <= top:
+                    raise ConfigError(f'contour.{key}', f'must be a number in (0, {top:g}] '
+                                      f'{unit}')
                 args[key] = float(val)
         if 'centre' in data:
-            args['centre'] = _array(data['centre'], 'contour.centre', (3,))
+            args['centre'] = _length(data['centre'], 'contour.centre', (3,))
         if 'tilt_angle' in data:
-            args['tilt_angle'] = float(_array(data['tilt_angle'], 'contour.tilt_angle'))
+            tilt = _array(data['tilt_angle'], 'contour.tilt_angle')
+            if tilt.ndim != 0 or not abs(tilt) < np.pi / 2:
+                raise ConfigError('contour.tilt_angle', 'must be one angle in (-pi/2, pi/2) '
+                                  'rad')
+            args['tilt_angle'] = float(tilt)
         if data.get('reference', 'platform') != 'platform':
             raise ConfigError('contour.reference', 'the paper circle is traced by the platform')
         contour = PaperCircle(**args)
         contour.force_profile = _force_profile(data.get('force'), None)
         return contour
     if kind != 'cutter_location':
-        raise ConfigError('contour.type', f'must be paper_circle or cutter_location, got {kind!r}')
+        raise ConfigError('contour.type', 'must be paper_circle or cutter_location, got '
+                          f'{_shown(kind)}')
     for key in ('t', 'positions', 'axes'):
         if key not in data:
             raise ConfigError(f'contour.{key}', 'is missing')
-    t = _array(data['t'], 'contour.t')
     contour = CutterLocationContour(data['t'], data['positions'], data['axes'],
                                     data.get('reference', 'tool_tip'))
-    contour.force_profile = _force_profile(data.get('force'), t - t[0] if t.ndim == 1 else None)
+    contour.force_profile = _force_profile(data.get('force'), contour.times)
     return contour
 
 
@@ -364,23 +384,45 @@ def load_contour(path, reference=None, roots=None):
     path = Path(path)
     if path.suffix.lower() == '.csv':
         text = inputs.read_text(path, 'contour', inputs.MAX_CONTOUR_BYTES, roots)
-        try:
-            table = np.genfromtxt(io.StringIO(text), delimiter=',', names=True)
-        except (OSError, ValueError) as exc:
-            raise ConfigError('contour', f'cannot read CSV {path}: {exc}') from None
-        names = table.dtype.names or ()
-        need = ('t', 'x', 'y', 'z', 'wx', 'wy', 'wz')
-        missing = [n for n in need if n not in names]
-        if missing:
-            raise ConfigError('contour', f'CSV {path} lacks columns {", ".join(missing)}')
-        data = {'type': 'cutter_location', 't': table['t'],
-                'positions': np.stack([table[c] for c in 'xyz'], axis=1),
-                'axes': np.stack([table[c] for c in ('wx', 'wy', 'wz')], axis=1),
-                'reference': reference or 'tool_tip'}
-        if 'force' in names:
-            data['force'] = table['force']
+        data = dict(parse_csv(text, path), reference=reference or 'tool_tip')
     else:
-        data = read_yaml(path, 'contour', inputs.MAX_CONTOUR_BYTES, roots)
+        data = read_yaml(path, 'contour', inputs.MAX_YAML_CONTOUR_BYTES, roots)
         if reference is not None and isinstance(data, dict):
             data = dict(data, reference=reference)
     return parse_contour(data)
+
+
+def parse_csv(text, path='input'):
+    """A cutter-location mapping from CSV text: a header naming at least the columns
+    ``t,x,y,z,wx,wy,wz`` (any order; ``force`` optional; ``#`` starts a comment line), then
+    one row of numbers per point (at most MAX_CONTOUR_POINTS)."""
+    lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith('#')]
+    if not lines:
+        raise ConfigError('contour', f'CSV {path} is empty (expected a header '
+                          f'{",".join(CSV_COLUMNS)} and rows)')
+    names = [n.strip() for n in lines[0].split(',')]
+    missing = [n for n in CSV_COLUMNS if n not in names]
+    if missing:
+        raise ConfigError('contour', f'CSV {path} lacks columns {", ".join(missing)} in its '
+                          'header line')
+    if len(set(names)) != len(names):
+        raise ConfigError('contour', f'CSV {path} names a column twice in its header')
+    rows = len(lines) - 1
+    if rows < 6 or rows > MAX_CONTOUR_POINTS:
+        raise ConfigError('contour', f'CSV {path} has {rows} rows; a contour needs 6 to '
+                          f'{MAX_CONTOUR_POINTS}')
+    try:
+        table = np.loadtxt(io.StringIO('\n'.join(lines[1:])), delimiter=',', ndmin=2,
+                           dtype=float)
+    except ValueError as exc:
+        first = str(exc).splitlines()[0] if str(exc) else 'not numbers'
+        raise ConfigError('contour', f'CSV {path}: {first}') from None
+    if table.shape != (rows, len(names)):
+        raise ConfigError('contour', f'CSV {path}: every row must have {len(names)} values')
+    col = {n: table[:, i] for i, n in enumerate(names)}
+    data = {'type': 'cutter_location', 't': col['t'],
+            'positions': np.stack([col[c] for c in 'xyz'], axis=1),
+            'axes': np.stack([col[c] for c in ('wx', 'wy', 'wz')], axis=1)}
+    if 'force' in col:
+        data['force'] = col['force']
+    return data

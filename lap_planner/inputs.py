@@ -12,14 +12,23 @@ import stat
 from pathlib import Path
 
 import yaml
+from yaml.composer import Composer
+from yaml.constructor import SafeConstructor
+from yaml.resolver import Resolver
 
 from .errors import ConfigError
 
+try:
+    from yaml.cyaml import CParser
+except ImportError:      # PyYAML built without libyaml: the pure-Python parser (~8x slower)
+    CParser = None
+
 MAX_CONFIG_BYTES = 1 << 20        # robot configuration / job file: 1 MiB
 MAX_CONTOUR_BYTES = 64 << 20      # contour tables and part programs: 64 MiB
+MAX_YAML_CONTOUR_BYTES = 4 << 20  # a YAML contour: 4 MiB (larger tables: CSV)
 MAX_YAML_DEPTH = 32
 MAX_YAML_ALIASES = 100
-MAX_YAML_NODES = 2_000_000
+MAX_YAML_NODES = 250_000          # ~2.5 s of composing; a 25 000-point contour
 
 
 def resolve_inside(path, roots, field):
@@ -76,13 +85,13 @@ def read_text(path, field, max_bytes=MAX_CONFIG_BYTES, roots=None):
         raise ConfigError(field, f'{path} is not UTF-8 text (byte {exc.start})') from None
 
 
-class _BoundedLoader(yaml.SafeLoader):
-    """SafeLoader that refuses duplicate keys and bounds aliases, depth and node count."""
+class _Bounds:
+    """Composer and constructor hooks that refuse duplicate keys and bound aliases, depth
+    and node count (the composer is PyYAML's Python one, so the bounds hold whichever
+    parser produces the events)."""
 
-    def __init__(self, stream):
-        super().__init__(stream)
-        self._aliases = 0
-        self._nodes = 0
+    _aliases = 0
+    _nodes = 0
 
     def compose_node(self, parent, index):
         if self.check_event(yaml.AliasEvent):
@@ -117,6 +126,25 @@ class _BoundedLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep)
 
 
+class _BoundedLoader(_Bounds, yaml.SafeLoader):
+    """Pure-Python SafeLoader with the bounds of :class:`_Bounds`."""
+
+
+if CParser is not None:
+    class _FastBoundedLoader(_Bounds, Composer, CParser, SafeConstructor, Resolver):
+        """libyaml's parser (events in C, ~9x faster than the Python scanner: 1.3 MB of
+        numbers in 1.0 s instead of 9 s) under the Python composer and safe constructor,
+        so the bounds of :class:`_Bounds` apply unchanged."""
+
+        def __init__(self, stream):
+            CParser.__init__(self, stream)
+            Composer.__init__(self)
+            SafeConstructor.__init__(self)
+            Resolver.__init__(self)
+else:       # pragma: no cover
+    _FastBoundedLoader = _BoundedLoader
+
+
 def _check_expanded_size(data):
     """Aliases share objects, so a few of them can stand for billions of values once a
     consumer walks the data (the "billion laughs"): count the values as walked."""
@@ -137,7 +165,7 @@ def _check_expanded_size(data):
 def parse_yaml(text, field, name='input'):
     """Parse YAML text with :class:`_BoundedLoader`; every problem a ConfigError."""
     try:
-        loader = _BoundedLoader(text)
+        loader = _FastBoundedLoader(text)
         try:
             data = loader.get_single_data()
         finally:

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import KinematicsError
 from ..geometry import condition_number, segment_distances
 from ..robots.base import platform_orientation
 
@@ -72,8 +73,9 @@ class PhiBounds:
         return np.all((phi >= self.lower - tol) & (phi <= self.upper + tol))
 
 
-class InfeasibleReference(Exception):
-    """The reference trajectory itself violates a kinematic limit (carries where and which)."""
+class InfeasibleReference(KinematicsError):
+    """The reference trajectory itself violates a kinematic limit (carries where and which);
+    a :class:`LapPlannerError`, so the CLI and the node answer it as a user's error."""
 
     def __init__(self, index, limit):
         self.index, self.limit = index, limit

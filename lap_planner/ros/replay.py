@@ -104,9 +104,19 @@ def bag_result(bag):
     return json.loads(deserialize_message(results[-1][2], String).data)
 
 
-def main(argv):
-    parser = argparse.ArgumentParser(prog='lap-planner')
-    sub = parser.add_subparsers(dest='command', required=True)
+def _rounded(value, digits=2):
+    """A number for the report line: rounded to ``digits`` decimals; 'none' when absent."""
+    if value is None:
+        return 'none'
+    try:
+        return f'{float(value):.{digits}f}'
+    except (TypeError, ValueError):
+        return str(value)
+
+
+def main(argv, parser_class=argparse.ArgumentParser):
+    parser = parser_class(prog='lap-planner')
+    sub = parser.add_subparsers(dest='command', required=True, parser_class=parser_class)
     p = sub.add_parser('replay', help='republish a bag\'s outputs with their timing')
     p.add_argument('bag')
     p.add_argument('--rate', type=float, default=1.0)
@@ -131,8 +141,9 @@ def main(argv):
     data = bag_result(args.bag)
     files = plot_plan(data, args.out)
     print(f"{data['robot']} {data['problem'].upper()} ({data['method']}): "
-          f"{'OK' if data['success'] else 'FAILED'}; f_min {data['f_min']}, f_const "
-          f"{data['f_const']}, max violation {data['max_violation_N']} N; "
+          f"{'OK' if data['success'] else 'FAILED'}; f_min {_rounded(data['f_min'])} N, "
+          f"f_const {_rounded(data['f_const'])} N, max violation "
+          f"{_rounded(data['max_violation_N'], 3)} N; "
           f"error: {data['error'] or 'none'}")
     print('plots: ' + ', '.join(files))
     return 0
