@@ -160,7 +160,7 @@ def cmd_plan(args):
     options = _options(args)
     check_plan_request(options, contour, args.closure or ())
     for flag in ('out', 'bag'):
-        if getattr(args, flag):
+        if getattr(args, flag) is not None:
             output_directory(getattr(args, flag), f'--{flag}')
     progress = None if args.quiet else _progress
     result = plan(robot, contour, options, progress=progress)
@@ -170,10 +170,10 @@ def cmd_plan(args):
         closure = _closure(robot, contour, options, args.closure, progress)
         data['energy_closure'] = [{'segments': m, 'total_J': w, 'dense_total_J': d}
                                   for m, w, d in closure]
-    if args.bag:
+    if args.bag is not None:
         from .ros.recording import record_offline_plan
         data['bag'] = str(record_offline_plan(args.bag, robot, contour, options, result))
-    if args.out:
+    if args.out is not None:
         from .plots import plot_plan
         files = plot_plan(data, args.out, closure)
         if not args.json:
@@ -304,8 +304,8 @@ def one_line(exc):
 
 def _run(argv):
     if argv[:1] == ['node']:
-        if any(a in ('-h', '--help') for a in argv[1:argv.index('--ros-args')
-                                                 if '--ros-args' in argv else None]):
+        own = argv[1:argv.index('--ros-args')] if '--ros-args' in argv else argv[1:]
+        if '-h' in own or '--help' in own:
             print(_node_help())
             return 0
         from .ros.node import main as node_main

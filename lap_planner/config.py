@@ -85,6 +85,9 @@ def _get(data, key, where):
     return data[key]
 
 
+REAL_TYPES = (int, float, np.integer, np.floating)
+
+
 def _real_numbers(value):
     """Whether ``value`` is a real number or (nested) list of them: ints and floats (or a
     numeric numpy array), never strings or booleans, which YAML users write by mistake
@@ -99,9 +102,7 @@ def _real_numbers(value):
         elif isinstance(item, np.ndarray):
             if item.dtype.kind not in 'iuf':
                 return False
-        elif isinstance(item, (bool, np.bool_)) or not isinstance(item, (int, float,
-                                                                            np.integer,
-                                                                            np.floating)):
+        elif isinstance(item, (bool, np.bool_)) or not isinstance(item, REAL_TYPES):
             return False
     return True
 

@@ -383,7 +383,7 @@ def load_contour(path, reference=None, roots=None):
     """
     path = Path(path)
     if path.suffix.lower() == '.csv':
-        text = inputs.read_text(path, 'contour', inputs.MAX_CONTOUR_BYTES, roots)
+        text = inputs.read_text(path, 'contour', inputs.MAX_CSV_CONTOUR_BYTES, roots)
         data = dict(parse_csv(text, path), reference=reference or 'tool_tip')
     else:
         data = read_yaml(path, 'contour', inputs.MAX_YAML_CONTOUR_BYTES, roots)

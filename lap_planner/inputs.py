@@ -24,11 +24,12 @@ except ImportError:      # PyYAML built without libyaml: the pure-Python parser 
     CParser = None
 
 MAX_CONFIG_BYTES = 1 << 20        # robot configuration / job file: 1 MiB
-MAX_CONTOUR_BYTES = 64 << 20      # contour tables and part programs: 64 MiB
-MAX_YAML_CONTOUR_BYTES = 4 << 20  # a YAML contour: 4 MiB (larger tables: CSV)
+MAX_CONTOUR_BYTES = 64 << 20      # part programs: 64 MiB
+MAX_CSV_CONTOUR_BYTES = 16 << 20  # a CSV contour: 16 MiB (100 000 rows of 7 numbers)
+MAX_YAML_CONTOUR_BYTES = 2 << 20  # a YAML contour: 2 MiB, 50 000 values (larger: CSV)
 MAX_YAML_DEPTH = 32
 MAX_YAML_ALIASES = 100
-MAX_YAML_NODES = 250_000          # ~2.5 s of composing; a 25 000-point contour
+MAX_YAML_NODES = 50_000           # ~0.5-1 s of composing; a 5 000-point YAML contour
 
 
 def resolve_inside(path, roots, field):
@@ -100,7 +101,7 @@ class _Bounds:
                 raise yaml.YAMLError(f'more than {MAX_YAML_ALIASES} aliases')
         self._nodes += 1
         if self._nodes > MAX_YAML_NODES:
-            raise yaml.YAMLError(f'more than {MAX_YAML_NODES} nodes')
+            raise yaml.YAMLError(f'more than {MAX_YAML_NODES} values (large tables: CSV)')
         depth = getattr(self, '_depth', 0) + 1
         if depth > MAX_YAML_DEPTH:
             raise yaml.YAMLError(f'nested deeper than {MAX_YAML_DEPTH} levels')
