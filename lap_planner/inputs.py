@@ -114,6 +114,8 @@ class _Bounds:
     def construct_mapping(self, node, deep=False):
         seen = set()
         for key_node, _ in node.value:
+            if key_node.tag == 'tag:yaml.org,2002:merge':
+                continue        # '<<': merged keys may be overridden (flatten_mapping)
             key = self.construct_object(key_node, deep=True)
             try:
                 duplicate = key in seen

@@ -1,7 +1,9 @@
 """The command line: summaries, dynamics JSON, one-line errors with exit status 2."""
 import json
+import re
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -74,5 +76,70 @@ def test_plan_json_plots_and_bag_then_report_from_the_bag(tmp_path):
     report = run('report', data['bag'], '--out', tmp_path / 'report')
     assert report.returncode == 0, report.stderr
     assert 'OK' in report.stdout and (tmp_path / 'report' / 'phi.png').is_file()
+    summary = report.stdout.splitlines()[0]
+    assert re.search(r'f_min \d+\.\d\d N', summary) and not re.search(r'\d\.\d{4}', summary), \
+        summary
     from lap_planner.ros.replay import bag_result
     assert bag_result(data['bag'])['f_min'] == pytest.approx(data['f_min'])
+
+
+def _main(capsys, *args):
+    from lap_planner.cli import main
+    status = main([str(a) for a in args])
+    out = capsys.readouterr()
+    return status, out.out, out.err
+
+
+def test_help_lists_every_subcommand_and_node_help_does_not_start_a_node(capsys):
+    status, out, _ = _main(capsys, '--help')
+    assert status == 0
+    for name in ('model', 'dynamics', 'plan', 'node', 'replay', 'report'):
+        assert f'\n    {name} ' in out, out
+    start = time.perf_counter()
+    status, out, err = _main(capsys, 'node', '--help')
+    assert status == 0 and 'usage: lap-planner node' in out and 'robot_config' in out, err
+    assert time.perf_counter() - start < 10.0
+    status, out, _ = _main(capsys, 'report', '--help')
+    assert status == 0 and '--out' in out
+
+
+@pytest.mark.parametrize('args,words', [
+    (('plan', '--segments', 'x'), "argument --segments: invalid int value: 'x'"),
+    (('report',), 'the following arguments are required'),
+    (('replay', '/nonexistent.mcap'), 'bag: file not found'),
+    (('model', '--contour', 'out_of_workspace'), 'contour: leaves the workspace'),
+])
+def test_every_error_line_has_one_prefix(capsys, tmp_path, args, words):
+    far = tmp_path / 'far.yaml'
+    far.write_text('type: paper_circle\nradius: 1.0\n')
+    args = [far if a == 'out_of_workspace' else a for a in args]
+    status, _, err = _main(capsys, *args)
+    assert status == 2 and err.count('\n') == 1 and words in err, err
+    assert err.startswith('lap-planner: error: ') and err.count('lap-planner') == 1 + (
+        'see lap-planner' in err), err
+
+
+def test_output_directories_are_checked_before_planning(capsys, tmp_path):
+    a_file = tmp_path / 'plots'
+    a_file.write_text('not a directory')
+    for flag in ('--out', '--bag'):
+        start = time.perf_counter()
+        status, _, err = _main(capsys, 'plan', '--segments', 200, flag, a_file)
+        assert status == 2 and f'{flag}: ' in err and 'not a directory' in err, err
+        assert 'iteration' not in err and time.perf_counter() - start < 5.0
+
+
+def test_a_grid_finer_than_the_verification_is_refused_at_once(capsys):
+    start = time.perf_counter()
+    status, _, err = _main(capsys, 'plan', '--segments', 20000)
+    assert status == 2 and 'segments: 20000 segments are finer' in err, err
+    assert time.perf_counter() - start < 5.0
+
+
+def test_closure_shows_progress(capsys):
+    status, out, err = _main(capsys, 'plan', '--problem', 'p1', '--segments', 40,
+                             '--closure', '30,40')
+    assert status == 0, err
+    assert '[energy closure] plan 1 of 2: 30 segments' in err
+    assert '[energy closure] plan 2 of 2: 40 segments' in err
+    assert err.count('iteration') > 3 and 'energy closure (grid / dense): m=30' in out
