@@ -2,7 +2,7 @@
 import numpy as np
 
 from .constraints.actuator_forces import force_bounds, pointwise_max_force
-from .constraints.phi_bounds import InfeasibleReference, phi_bounds
+from .constraints.phi_bounds import InfeasibleReference, check_workspace, phi_bounds
 from .dynamics import actuator_forces, cutting_force_coefficient
 from .errors import ConfigError
 
@@ -14,12 +14,14 @@ def model_summary(robot, contour, segments=200):
     samples = contour.grid(segments, cfg.tool_length)
     phi, phi_dot, phi_ddot = contour.reference_phi(samples.t, robot.home_rotation())
     motion = robot.motion(samples, phi, phi_dot, phi_ddot)
+    check_workspace(robot, samples, phi)      # ConfigError where no phi meets the limits
     try:
         bounds = phi_bounds(robot, samples, phi)
     except InfeasibleReference as exc:
-        raise ConfigError('contour', f'leaves the workspace: along the reference phi the '
-                          f'{exc.limit} limit is violated at t = {samples.t[exc.index]:.4g} s '
-                          f'(grid point {exc.index} of {len(samples) - 1})') from None
+        raise ConfigError('contour', f'along the reference phi the {exc.limit} limit fails at '
+                          f't = {samples.t[exc.index]:.4g} s (grid point {exc.index} of '
+                          f'{len(samples) - 1}); a plan starts from the nearest feasible phi '
+                          'instead') from None
     tau0 = actuator_forces(robot, samples, phi, phi_dot, phi_ddot, 0.0, motion=motion)
     lower, upper = force_bounds(cfg, motion.q_dot)
     fmax = pointwise_max_force(tau0, cutting_force_coefficient(robot, samples, motion.R),

@@ -107,7 +107,7 @@ def test_help_lists_every_subcommand_and_node_help_does_not_start_a_node(capsys)
     (('plan', '--segments', 'x'), "argument --segments: invalid int value: 'x'"),
     (('report',), 'the following arguments are required'),
     (('replay', '/nonexistent.mcap'), 'bag: file not found'),
-    (('model', '--contour', 'out_of_workspace'), 'contour: leaves the workspace'),
+    (('model', '--contour', 'out_of_workspace'), 'contour: outside the workspace'),
 ])
 def test_every_error_line_has_one_prefix(capsys, tmp_path, args, words):
     far = tmp_path / 'far.yaml'

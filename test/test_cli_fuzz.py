@@ -312,7 +312,7 @@ def build_cases(d):
         f = _write(d / f'circle_{i}.yaml', dict(circle, **{key: value}))
         cases.append(('contour file (YAML)', f'circle {key} = {value!r:.40}',
                       ['model', '--contour', f, *SEGMENTS],
-                      ' contour: leaves the workspace' if (key, value) == ('radius', 1.0)
+                      ' contour: outside the workspace' if (key, value) == ('radius', 1.0)
                       else f' contour.{key}: '))
     for i, (name, data) in enumerate(_cl_edits()):
         f = _write(d / f'cl_{i}.yaml', data)
