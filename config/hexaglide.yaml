@@ -1,4 +1,5 @@
-# Hexaglide (6-PUS) for the paper's example: the project's reconstruction (method.md section 7).
+# Hexaglide (6-PUS) for the paper's example: the project's reconstruction
+# (docs/method.md section 7).
 # The paper's Table 2 lost its signs and rail directions. This layout keeps its magnitudes
 # (rails at |Y| = 0.15 m and 0, platform joints on a 0.10 m circle, rods 0.60 m and 0.40 m,
 # slider travel of the same size) with rails parallel to X in a base plane 0.324 m below the

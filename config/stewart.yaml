@@ -1,4 +1,4 @@
-# Stewart platform of Oen & Wang (2007), Table 1, in SI units (method.md section 7).
+# Stewart platform of Oen & Wang (2007), Table 1, in SI units (docs/method.md section 7).
 # Mass data are the project's defaults (the paper's are in a thesis it cites).
 type: stewart
 name: stewart

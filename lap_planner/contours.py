@@ -2,7 +2,7 @@
 
 A contour gives, at any time ``t``, the platform centre ``P`` and its derivatives, a reference
 orientation ``R0 = [u|v|w]`` (``w`` the spindle axis) with angular velocity ``omega0`` and
-acceleration ``alpha0``, and the cutting direction ``u_t`` (method.md §2, §4). The redundant
+acceleration ``alpha0``, and the cutting direction ``u_t`` (docs/method.md §2, §4). The redundant
 rotation ``phi`` about ``w`` is measured from ``R0``.
 """
 import io
@@ -149,7 +149,7 @@ def _quintic_blend(s):
 
 
 class PaperCircle(Contour):
-    """The paper's example (method.md §7): ``P`` on a circle, ``R0 = Rot(k, theta) R_tilt``.
+    """The paper's example (docs/method.md §7): ``P`` on a circle, ``R0 = Rot(k, theta) R_tilt``.
 
     The paper's tilt matrix ``[[0.832, 0, 0.555], [0, 1, 0], [-0.555, 0, 0.832]]`` is not
     quite orthogonal; the exact rotation about Y by ``atan2(0.555, 0.832)`` is used.

@@ -1,4 +1,4 @@
-r"""Task-space inverse dynamics (generalised D'Alembert, method.md §4).
+r"""Task-space inverse dynamics (generalised D'Alembert, docs/method.md §4).
 
 .. math::
 
@@ -181,7 +181,7 @@ def energy(robot, motion):
 def spindle_motor_power(robot, motion):
     """Power of the motor holding the rotor's spin constant: ``c spin (alpha . w)`` (N,).
 
-    ``c`` is the rotor's axial moment of inertia (method.md §6).
+    ``c`` is the rotor's axial moment of inertia (docs/method.md §9).
     """
     cfg = robot.config
     return cfg.spindle.inertia[2, 2] * cfg.spindle_speed * dot(motion.alpha, motion.R[..., :, 2])

@@ -453,6 +453,15 @@ def classify(status, stderr, seconds, escaped=None):
     return 'crash'
 
 
+def _warm_up():
+    """Import what the commands import on first use (cvxpy alone takes 1-3 s on a loaded
+    machine): the limit measures how an input is handled, not the first import."""
+    import lap_planner.optimizer  # noqa: F401
+    import lap_planner.ros.replay  # noqa: F401
+    import lap_planner.summary  # noqa: F401
+
+
+_warm_up()
 _DIR = Path(tempfile.mkdtemp(prefix='lap_planner_cli_fuzz_'))
 atexit.register(shutil.rmtree, _DIR, ignore_errors=True)
 CASES = build_cases(_DIR)

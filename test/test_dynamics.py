@@ -78,7 +78,7 @@ def _power_balance(robot, circle, f):
 
 
 def test_power_balance_closes_with_all_fourteen_bodies(robot, circle):
-    """tau.q_dot + F_f.[P_dot; omega] + c spin (alpha.w) = dE/dt (method.md §6)."""
+    """tau.q_dot + F_f.[P_dot; omega] + c spin (alpha.w) = dE/dt (docs/method.md §9)."""
     dE, actuators, cutting, motor = _power_balance(robot, circle, 150.0)
     scale = np.abs(actuators).max()
     assert scale > 1.0 and np.abs(cutting).max() > 1.0

@@ -94,8 +94,8 @@ def test_roots_confine_reading_and_never_echo_the_contents(tmp_path):
 
 
 def test_csv_contours_parse_any_column_order_and_refuse_short_tables():
-    rows = ['wz,t,x,y,z,wx,wy,force'] + [f'1,{i * 0.5},{0.1 + 0.001 * i},0,0.05,0,0,{i}'
-                                          for i in range(8)]
+    rows = ['wz,t,x,y,z,wx,wy,force']
+    rows += [f'1,{i * 0.5},{0.1 + 0.001 * i},0,0.05,0,0,{i}' for i in range(8)]
     data = parse_csv('\n'.join(rows))
     np.testing.assert_allclose(data['t'], np.arange(8) * 0.5)
     np.testing.assert_allclose(data['axes'], np.tile([0, 0, 1.0], (8, 1)))

@@ -1,4 +1,4 @@
-# The paper's machining contour (method.md section 7): P traces a 0.10 m circle parallel to
+# The paper's machining contour (docs/method.md section 7): P traces a 0.10 m circle parallel to
 # the XY plane centred at (0, 0, 0.15) m in 10 s, the spindle axis tilted by atan2(0.555, 0.832)
 # about Y and turned with the circle: R0 = Rot(Z, theta(t)) R_tilt.
 type: paper_circle

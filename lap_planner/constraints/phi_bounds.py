@@ -1,4 +1,4 @@
-r"""Bounds on the redundant rotation (Eq. 27) from the kinematic limits (method.md §5).
+r"""Bounds on the redundant rotation (Eq. 27) from the kinematic limits (docs/method.md §5).
 
 .. math::  \varphi_l(t) \le \varphi(t) \le \varphi_u(t)
 

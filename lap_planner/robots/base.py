@@ -1,6 +1,6 @@
 """What the Stewart platform and the Hexaglide share: the platform, the spindle, the legs' API.
 
-Conventions (method.md §2-3): ``X = [P; Psi]`` is the platform's pose (mass centre and a
+Conventions (docs/method.md §2-3): ``X = [P; Psi]`` is the platform's pose (mass centre and a
 virtual rotation), ``R = R0 Rot(e_z, phi)`` (Eq. 17), ``omega = omega0 + phi_dot w`` (Eq. 18),
 ``alpha = alpha0 + phi_dot (omega0 x w) + phi_ddot w`` (Eq. 19). Each body's Jacobian ``J_b``
 (6x6) maps ``dX`` to the displacement of its mass centre and its rotation.

@@ -6,7 +6,7 @@ from .base import LegGeometry, Robot, leg_body
 
 
 class Hexaglide(Robot):
-    """Slider ``i`` at ``S_i = B0_i + q_i e_i``; ``|p_i - S_i| = l_i`` (method.md §3).
+    """Slider ``i`` at ``S_i = B0_i + q_i e_i``; ``|p_i - S_i| = l_i`` (docs/method.md §3).
 
     ``q_i = d.e + mode sqrt((d.e)^2 - |d|^2 + l_i^2)``, ``d = p_i - B0_i``; the assembly mode
     (+1: the slider beyond the joint's foot along ``e_i``) picks the root. Link 1 is the

@@ -6,7 +6,7 @@ from .base import LegGeometry, Robot, leg_body
 
 
 class StewartPlatform(Robot):
-    """Leg ``i``: ``L_i = p_i - B_i``, ``q_i = |L_i|``, ``l_i = L_i / q_i`` (method.md §3).
+    """Leg ``i``: ``L_i = p_i - B_i``, ``q_i = |L_i|``, ``l_i = L_i / q_i`` (docs/method.md §3).
 
     Link 1 is the cylinder (mass centre ``rho1`` from ``B_i``), link 2 the piston (``rho2``
     from ``p_i`` back along the leg); both turn with the leg, spin about its axis neglected.
