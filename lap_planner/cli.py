@@ -302,16 +302,26 @@ def one_line(exc):
     return text if len(text) <= 500 else text[:497] + '...'
 
 
+def _ros(command, module):
+    """``lap_planner.ros.<module>``; without ROS 2 installed, one line saying so."""
+    import importlib
+    try:
+        return importlib.import_module(f'.ros.{module}', __package__)
+    except ImportError as exc:
+        raise UsageError(f'{command}: needs ROS 2 (rclpy, rosbags/mcap), which is not '
+                         f'importable here ({exc}); source /opt/ros/jazzy/setup.bash') from None
+
+
 def _run(argv):
     if argv[:1] == ['node']:
         own = argv[1:argv.index('--ros-args')] if '--ros-args' in argv else argv[1:]
         if '-h' in own or '--help' in own:
             print(_node_help())
             return 0
-        from .ros.node import main as node_main
+        node_main = _ros(argv[0], 'node').main
         return node_main(['lap-planner-node'] + argv[1:])
     if argv[:1] in (['replay'], ['report']):
-        from .ros import replay
+        replay = _ros(argv[0], 'replay')
         try:
             return replay.main(argv, parser_class=_Parser)
         except TypeError as exc:    # a replay.main without parser_class (older ROS wing)
