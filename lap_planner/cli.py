@@ -5,6 +5,7 @@ status 2 (a plan that ran but failed verification: status 1). Nothing the user c
 reaches a traceback: :func:`main` catches everything at the top level.
 """
 import argparse
+import importlib
 import json
 import math
 import os
@@ -257,8 +258,7 @@ def _node_help():
 def build_parser():
     parser = _Parser(prog='lap-planner', description='Dynamic trajectory planning of the '
                      'redundant spindle rotation of a linearly actuated platform.')
-    sub = parser.add_subparsers(dest='command', required=True, parser_class=_Parser,
-                                metavar='{model,dynamics,plan,node,replay,report}')
+    sub = parser.add_subparsers(dest='command', required=True, parser_class=_Parser)
     p = sub.add_parser('model', help='model summary of a robot on a contour')
     _common(p)
     p.add_argument('--segments', type=int, default=200)
@@ -304,7 +304,6 @@ def one_line(exc):
 
 def _ros(command, module):
     """``lap_planner.ros.<module>``; without ROS 2 installed, one line saying so."""
-    import importlib
     try:
         return importlib.import_module(f'.ros.{module}', __package__)
     except ImportError as exc:
