@@ -5,6 +5,7 @@ status 2 (a plan that ran but failed verification: status 1). Nothing the user c
 reaches a traceback: :func:`main` catches everything at the top level.
 """
 import argparse
+import contextlib
 import importlib
 import json
 import math
@@ -155,6 +156,12 @@ def _closure(robot, contour, options, segments, progress):
     return out
 
 
+def _progress_to(quiet, session):
+    """The progress callback: stderr unless quiet, and the session's bag if recording."""
+    sinks = ([] if quiet else [_progress]) + ([session.progress] if session else [])
+    return (lambda it: [sink(it) for sink in sinks]) if sinks else None
+
+
 def cmd_plan(args):
     from .optimizer import plan
     robot, contour = _load(args)
@@ -163,17 +170,23 @@ def cmd_plan(args):
     for flag in ('out', 'bag'):
         if getattr(args, flag) is not None:
             output_directory(getattr(args, flag), f'--{flag}')
+    session = None
+    if args.bag is not None:    # recorded as it runs: a killed plan leaves request, progress
+        from .ros.recording import OfflineSession
+        session = OfflineSession(args.bag, robot, contour, options)
     progress = None if args.quiet else _progress
-    result = plan(robot, contour, options, progress=progress)
+    with session or contextlib.nullcontext():
+        result = plan(robot, contour, options, progress=_progress_to(args.quiet, session))
+        if session is not None:
+            bag = str(session.finish(result))
     data = result.to_json()
     closure = None
     if args.closure:
         closure = _closure(robot, contour, options, args.closure, progress)
         data['energy_closure'] = [{'segments': m, 'total_J': w, 'dense_total_J': d}
                                   for m, w, d in closure]
-    if args.bag is not None:
-        from .ros.recording import record_offline_plan
-        data['bag'] = str(record_offline_plan(args.bag, robot, contour, options, result))
+    if session is not None:
+        data['bag'] = bag
     if args.out is not None:
         from .plots import plot_plan
         files = plot_plan(data, args.out, closure)

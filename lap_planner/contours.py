@@ -396,6 +396,10 @@ def parse_csv(text, path='input'):
     """A cutter-location mapping from CSV text: a header naming at least the columns
     ``t,x,y,z,wx,wy,wz`` (any order; ``force`` optional; ``#`` starts a comment line), then
     one row of numbers per point (at most MAX_CONTOUR_POINTS)."""
+    newlines = text.count('\n')
+    if newlines > 2 * MAX_CONTOUR_POINTS + 100:       # refused before splitting (~1 s saved)
+        raise ConfigError('contour', f'CSV {path} has {newlines} lines; a contour has at most '
+                          f'{MAX_CONTOUR_POINTS} rows')
     lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith('#')]
     if not lines:
         raise ConfigError('contour', f'CSV {path} is empty (expected a header '

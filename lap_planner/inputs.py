@@ -165,9 +165,42 @@ def _check_expanded_size(data):
             stack.extend(item)
 
 
-def parse_yaml(text, field, name='input'):
-    """Parse YAML text with :class:`_BoundedLoader`; every problem a ConfigError."""
+def _prescan(text):
+    """Count nodes, aliases and depth from libyaml's events alone before anything is composed
+    in Python: refusing a document of too many values then costs ~8 us per value in C
+    instead of ~50 us in the composer (300 000 values: 0.4 s instead of 2.4 s, measured)."""
+    if CParser is None:     # pragma: no cover - the bounded composer checks the same
+        return
+    parser = CParser(text)
+    nodes = aliases = depth = 0
     try:
+        while parser.check_event():
+            event = parser.get_event()
+            if isinstance(event, (yaml.ScalarEvent, yaml.AliasEvent, yaml.SequenceStartEvent,
+                                  yaml.MappingStartEvent)):
+                nodes += 1
+                if nodes > MAX_YAML_NODES:
+                    raise yaml.YAMLError(f'more than {MAX_YAML_NODES} values (large tables: '
+                                         'CSV)')
+            if isinstance(event, yaml.AliasEvent):
+                aliases += 1
+                if aliases > MAX_YAML_ALIASES:
+                    raise yaml.YAMLError(f'more than {MAX_YAML_ALIASES} aliases')
+            elif isinstance(event, (yaml.SequenceStartEvent, yaml.MappingStartEvent)):
+                depth += 1
+                if depth > MAX_YAML_DEPTH:
+                    raise yaml.YAMLError(f'nested deeper than {MAX_YAML_DEPTH} levels')
+            elif isinstance(event, (yaml.SequenceEndEvent, yaml.MappingEndEvent)):
+                depth -= 1
+    finally:
+        parser.dispose()
+
+
+def parse_yaml(text, field, name='input'):
+    """Parse YAML text with :class:`_FastBoundedLoader` (after :func:`_prescan`); every
+    problem a ConfigError."""
+    try:
+        _prescan(text)
         loader = _FastBoundedLoader(text)
         try:
             data = loader.get_single_data()

@@ -22,6 +22,7 @@ import io
 import os
 import shutil
 import signal
+import struct
 import subprocess
 import sys
 import tempfile
@@ -337,7 +338,7 @@ def build_cases(d):
     if not rows.exists():
         rows.write_bytes(CSV_HEADER.encode() + b'\n' + b'1,1,1,1,1,1,1\n' * 1_000_000)
     cases.append(('contour file (CSV)', '1e6 short rows (over the 1e5-point limit)',
-                  ['model', '--contour', rows], '1000000 rows'))
+                  ['model', '--contour', rows], 'at most 100000 rows'))
     wide = d / 'contour_60mb.csv'
     if not wide.exists():
         row = ','.join(['0.100000'] * 7).encode() + b'\n'
@@ -385,6 +386,25 @@ def _flag_cases(d):
     return out
 
 
+def _cdr_string(text):
+    """A std_msgs/String in CDR (little endian): header, length with the NUL, bytes, NUL."""
+    data = text.encode()
+    return b'\x00\x01\x00\x00' + struct.pack('<I', len(data) + 1) + data + b'\x00'
+
+
+def _crafted_bag(path, topic, schema, text):
+    """A well-formed MCAP file (written by the mcap library) with one crafted message."""
+    from mcap.writer import Writer
+    with open(path, 'wb') as f:
+        w = Writer(f)
+        w.start(profile='ros2', library='crafted')
+        sid = w.register_schema(name=schema, encoding='ros2msg', data=b'string data')
+        cid = w.register_channel(topic=topic, message_encoding='cdr', schema_id=sid)
+        w.add_message(cid, log_time=1000, data=_cdr_string(text), publish_time=1000)
+        w.finish()
+    return path
+
+
 def _bag_cases(d):
     empty = _write(d / 'empty.mcap', b'')
     text = _write(d / 'text.mcap', 'not a bag\n')
@@ -404,6 +424,18 @@ def _bag_cases(d):
     cases += [(f'replay --rate {r}', ['replay', str(empty), '--rate', r])
               for r in ('0', '-1', 'nan', 'x')]
     cases += [('replay: unknown flag', ['replay', str(empty), '--frobnicate'])]
+    out_dir = ['--out', str(out)]
+    for i, text in enumerate(('{}', 'not json', '[]', '{"robot": "stewart"}', '1e999',
+                              '{"t": "x", "phi": {}}')):
+        bag = _crafted_bag(d / f'result_{i}.mcap', '/lap_planner/result',
+                           'std_msgs/msg/String', text)
+        cases.append((f'report: result {text!r}', ['report', str(bag), *out_dir]))
+    for name, schema in (('import this', 'this/msg/String'), ('os module', 'os/msg/system'),
+                         ('no package', 'String'), ('dotted', 'std_msgs.msg/x/String')):
+        bag = _crafted_bag(d / f'schema_{len(cases)}.mcap', '/lap_planner/joint_trajectory',
+                           schema, 'x')
+        cases.append((f'replay: schema {name}', ['replay', str(bag)]))
+        cases.append((f'report: schema {name}', ['report', str(bag), *out_dir]))
     return cases
 
 
@@ -418,7 +450,9 @@ def _alarm(signum, frame):
 
 
 def run_in_process(argv, limit=LIMIT_S):
-    """``(status, stderr, seconds, escaped)`` of ``cli.main(argv)`` with output captured."""
+    """``(status, stderr, seconds, escaped)`` of ``cli.main(argv)`` with output captured;
+    ``escaped`` also reports a module imported by a name taken from a file (``import this``
+    prints the Zen of Python)."""
     from lap_planner import cli
     err, out = io.StringIO(), io.StringIO()
     old = signal.signal(signal.SIGALRM, _alarm)
@@ -435,6 +469,8 @@ def run_in_process(argv, limit=LIMIT_S):
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, old)
+    if 'The Zen of Python' in out.getvalue() or 'this' in sys.modules:
+        escaped = 'imported a module named in a file (import this)'
     return status, err.getvalue(), time.perf_counter() - start, escaped
 
 
@@ -459,6 +495,11 @@ def _warm_up():
     import lap_planner.optimizer  # noqa: F401
     import lap_planner.ros.replay  # noqa: F401
     import lap_planner.summary  # noqa: F401
+    try:
+        import rclpy  # noqa: F401
+        import rclpy.serialization  # noqa: F401
+    except ImportError:
+        pass
 
 
 _warm_up()
