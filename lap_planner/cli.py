@@ -27,6 +27,7 @@ MAX_ITERATIONS = 10000           # iterations per MAP loop (as the node's parame
 MAX_CLOSURE_PLANS = 8            # segment counts in one --closure list
 MAX_FORCE = 1e8                  # N, --force / --f (as a contour's force)
 GRID_PER_VERIFICATION = 2        # verification samples per optimisation segment, at least
+PAPER_MAX_SEGMENTS = 1000        # the paper's condensed method: dense rows, memory ~ m^2
 SUBCOMMANDS_ELSEWHERE = ('node', 'replay', 'report')
 
 
@@ -122,7 +123,8 @@ def check_plan_request(options, contour, closure=()):
     """Bounds the CLI adds to PlanOptions' own, so that no request runs for ever: finite
     tolerances, at most MAX_ITERATIONS iterations, and an optimisation grid no finer than
     GRID_PER_VERIFICATION samples of the verification grid per segment (a finer grid only
-    costs time: m = 3000 plans in ~27 s, m = 20000 in > 300 s)."""
+    costs time: m = 3000 plans in ~27 s, m = 20000 in > 300 s), and for the paper's
+    condensed method at most PAPER_MAX_SEGMENTS (its P2 took 284 s at m = 100)."""
     for name in ('tolerance', 'force_step', 'force_tolerance', 'trust_region'):
         value = getattr(options, name, None)
         if name != 'trust_region' and value is not None and not math.isfinite(value):
@@ -138,6 +140,12 @@ def check_plan_request(options, contour, closure=()):
             raise ConfigError('segments', f'{m} segments are finer than the '
                               f'{options.verify_rate:g} Hz verification grid allows on this '
                               f'{contour.duration:g} s contour (at most {finest})')
+    if options.method == 'paper':
+        for m in (options.segments, *closure):
+            if m > PAPER_MAX_SEGMENTS:
+                raise ConfigError('segments', f'the paper method condenses the problem into '
+                                  f'dense rows (memory ~ m^2, time per iteration ~ m^1.8): at '
+                                  f'most {PAPER_MAX_SEGMENTS} segments, got {m}')
     if len(closure) > MAX_CLOSURE_PLANS:
         raise ConfigError('closure', f'at most {MAX_CLOSURE_PLANS} segment counts')
 

@@ -76,7 +76,7 @@ def test_plan_json_plots_and_bag_then_report_from_the_bag(tmp_path):
     report = run('report', data['bag'], '--out', tmp_path / 'report')
     assert report.returncode == 0, report.stderr
     assert 'OK' in report.stdout and (tmp_path / 'report' / 'phi.png').is_file()
-    summary = report.stdout.splitlines()[0]
+    summary = next(line for line in report.stdout.splitlines() if 'f_min' in line)
     assert re.search(r'f_min \d+\.\d\d N', summary) and not re.search(r'\d\.\d{4}', summary), \
         summary
     from lap_planner.ros.replay import bag_result

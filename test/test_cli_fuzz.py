@@ -359,6 +359,8 @@ def _flag_cases(d):
     out += [['model', '--segments', v]
             for v in ('0', '-5', '3', 'x', '1e9', '1000000000', '2.5', '')]
     out += [['plan', '--segments', v, '--quiet'] for v in ('20000', '3', 'inf', '5001')]
+    out += [['plan', '--method', 'paper', '--segments', '4000', '--quiet'],
+            ['plan', '--method', 'paper', '--closure', '100,2000', '--quiet']]
     out += [['plan', '--problem', 'p3'], ['plan', '--method', 'fast'],
             ['plan', '--p2-search', 'linear'], ['plan', '--contour-reference', 'middle']]
     out += [['plan', '--tolerance', v] for v in ('inf', 'nan', '-1', '0', 'x')]
