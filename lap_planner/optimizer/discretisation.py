@@ -79,7 +79,7 @@ def initial_trajectory(reference, lower, upper, h, scheme, phi0, margin=0.05, ph
     """The initial guess: the discrete trajectory closest to ``reference`` that satisfies the
     difference equations and boundary conditions and stays inside the phi band (shrunk by
     ``margin`` of its width), ending at ``phi_end`` if given. A small QP; the paper's
-    Appendix B is lost (docs/method.md §8).
+    Appendix B is lost (method.md §6).
 
     Returns ``(phi, phi_dot, phi_ddot)`` or raises ``ValueError`` if no such trajectory.
     """
