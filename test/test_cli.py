@@ -137,9 +137,9 @@ def test_a_grid_finer_than_the_verification_is_refused_at_once(capsys):
 
 
 def test_closure_shows_progress(capsys):
-    status, out, err = _main(capsys, 'plan', '--problem', 'p1', '--segments', 40,
-                             '--closure', '30,40')
+    status, out, err = _main(capsys, 'plan', '--problem', 'margin', '--force', 50,
+                             '--segments', 20, '--closure', '12,20')
     assert status == 0, err
-    assert '[energy closure] plan 1 of 2: 30 segments' in err
-    assert '[energy closure] plan 2 of 2: 40 segments' in err
-    assert err.count('iteration') > 3 and 'energy closure (grid / dense): m=30' in out
+    assert '[energy closure] plan 1 of 2: 12 segments' in err
+    assert '[energy closure] plan 2 of 2: 20 segments' in err
+    assert err.count('iteration') > 3 and 'energy closure (grid / dense): m=12' in out
