@@ -4,6 +4,7 @@ A configuration is a YAML mapping in SI units (metres, kilograms, seconds, radia
 the keys are documented in the README. Every problem is reported as a :class:`ConfigError`
 naming the field, so a user can fix the file without reading code.
 """
+import difflib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -75,6 +76,34 @@ def _shown(value, limit=40):
     """A short repr of a user's value for an error message (never a whole file's worth)."""
     text = repr(value)
     return text if len(text) <= limit else text[:limit - 3] + '...'
+
+
+KEYS = {       # every key a configuration may have: a misspelt optional key is refused, not
+    '': ('type', 'name', 'base_joints', 'platform_joints', 'platform', 'spindle', 'tool',
+         'link1', 'link2', 'actuators', 'joint_limits', 'singularity', 'home',
+         'rail_directions', 'rod_lengths', 'assembly_mode'),       # silently defaulted
+    'platform': ('mass', 'offset', 'inertia'),
+    'spindle': ('mass', 'offset', 'inertia', 'speed_rpm'),
+    'tool': ('length', 'radius', 'k_r'),
+    'link1': ('mass', 'offset', 'inertia'),
+    'link2': ('mass', 'offset', 'inertia'),
+    'actuators': ('force_limit', 'speed_coefficient', 'stroke'),
+    'joint_limits': ('base_max_angle', 'platform_max_angle', 'min_link_distance',
+                     'base_joint_axes', 'platform_joint_axes'),
+    'singularity': ('max_condition',),
+    'home': ('position', 'axis'),
+}
+
+
+def known_keys(data, where, keys):
+    """Refuse keys of the mapping ``data`` not in ``keys`` (a typo would otherwise leave an
+    optional value at its default without a word), suggesting the nearest known key."""
+    for key in data:
+        if key not in keys:
+            near = difflib.get_close_matches(str(key), keys, n=1)
+            hint = f"; did you mean '{near[0]}'?" if near else f' (known: {", ".join(keys)})'
+            label = str(key)[:40]
+            raise ConfigError(f'{where}.{label}' if where else label, 'unknown key' + hint)
 
 
 def _get(data, key, where):
@@ -229,6 +258,10 @@ def parse_robot(data, name=''):
     """
     if not isinstance(data, dict):
         raise ConfigError('robot', 'file must contain a YAML mapping')
+    known_keys(data, '', KEYS[''])
+    for section, keys in KEYS.items():
+        if section and isinstance(data.get(section), dict):
+            known_keys(data[section], section, keys)
     kind = _get(data, 'type', '')
     if kind not in ROBOT_TYPES:
         raise ConfigError('type', f'must be one of {", ".join(ROBOT_TYPES)}, got '

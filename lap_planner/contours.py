@@ -14,7 +14,7 @@ from scipy.integrate import solve_ivp
 from scipy.interpolate import make_interp_spline
 
 from . import inputs
-from .config import MAX_LENGTH, _array, _length, _shown, read_yaml
+from .config import MAX_LENGTH, _array, _length, _shown, known_keys, read_yaml
 from .errors import ConfigError
 from .geometry import dot, skew
 
@@ -24,6 +24,8 @@ MAX_DURATION = 3600.0             # s, a contour's duration (the 1 kHz verificat
 MIN_TIME_STEP = 1e-6              # s between consecutive cutter-location points
 MAX_FORCE = 1e8                   # N, a given cutting force
 CSV_COLUMNS = ('t', 'x', 'y', 'z', 'wx', 'wy', 'wz')
+CIRCLE_KEYS = ('type', 'reference', 'radius', 'centre', 'duration', 'tilt_angle', 'force')
+CUTTER_LOCATION_KEYS = ('type', 'reference', 't', 'positions', 'axes', 'force')
 
 
 @dataclass
@@ -342,6 +344,7 @@ def parse_contour(data):
         raise ConfigError('contour', 'must be a mapping')
     kind = data.get('type', 'cutter_location')
     if kind == 'paper_circle':
+        known_keys(data, 'contour', CIRCLE_KEYS)
         args = {}
         for key, top, unit in (('radius', MAX_LENGTH, 'm'), ('duration', MAX_DURATION, 's')):
             if key in data:
@@ -366,6 +369,7 @@ def parse_contour(data):
     if kind != 'cutter_location':
         raise ConfigError('contour.type', 'must be paper_circle or cutter_location, got '
                           f'{_shown(kind)}')
+    known_keys(data, 'contour', CUTTER_LOCATION_KEYS)
     for key in ('t', 'positions', 'axes'):
         if key not in data:
             raise ConfigError(f'contour.{key}', 'is missing')

@@ -99,6 +99,8 @@ ROBOT_EDITS = (
     + [('home', v) for v in ('up', [0, 0, 1])]
     + [('type', v) for v in ('delta', 123, None, ['stewart'], KeyError)]
     + [('name', v) for v in (123, 'x' * 1000, [], '')]
+    + [(k, 1.0) for k in ('hom', 'singularty', 'platform.mas', 'tool.kr', 'joint_limits.axes',
+                          'rail_direction', 'Type')]
     + [(k, KeyError) for k in ('platform', 'spindle', 'tool', 'actuators', 'joint_limits',
                                'link1', 'base_joints', 'platform.mass', 'tool.k_r')]
     + [(k, v) for k, v in (('platform', 5), ('tool', []), ('actuators', 'x'),
@@ -120,6 +122,7 @@ CIRCLE_EDITS = (
     + [('centre', v) for v in ([0.0, 0.0], [1e300, 0.0, 0.0], 'middle')]
     + [('tilt_angle', v) for v in (2.0, 'x', INF)]
     + [('reference', 'tool_tip'), ('type', 'spiral'), ('type', 5), ('type', ['paper_circle'])]
+    + [('radius_m', 0.1), ('center', [0.0, 0.0, 0.15]), ('tilt', 0.5)]
     + [('force', v) for v in (-1.0, 1e300, [1.0, 2.0], 'x', NAN)]
 )
 
@@ -168,6 +171,8 @@ def _cl_edits():
         ('force a string', dict(base, force='strong')),
         ('out of the workspace', dict(base, positions=[[5.0, 0, 0.05]] * len(t))),
         ('not a mapping', [base]),
+        ('misspelt force', dict(base, forces=[1.0] * len(t))),
+        ('misspelt reference', dict(base, refrence='platform')),
     ]
 
 

@@ -127,3 +127,19 @@ def test_unknown_contour_type_and_reference_are_refused(tmp_path):
     with pytest.raises(ConfigError, match='contour.radius'):
         parse_contour({'type': 'paper_circle', 'radius': -1})
     assert load_contour(CIRCLE).duration == 10.0
+
+
+@pytest.mark.parametrize('path,field,hint', [
+    ('singularty', 'singularty', "did you mean 'singularity'"),
+    ('home.positon', 'home.positon', "did you mean 'position'"),
+    ('tool.kr', 'tool.kr', "did you mean 'k_r'"),
+    ('colour', 'colour', 'known: type, name'),
+])
+def test_a_misspelt_key_is_refused_not_silently_defaulted(path, field, hint):
+    """An optional key with a typo would leave its value at the default without a word."""
+    _refused(_edit(_raw(), path, 1.0), field, hint)
+
+
+def test_a_misspelt_contour_key_is_refused():
+    with pytest.raises(ConfigError, match="contour.center: unknown key; did you mean 'centre'"):
+        parse_contour({'type': 'paper_circle', 'center': [0, 0, 0.15]})
