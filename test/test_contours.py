@@ -129,3 +129,20 @@ def test_cutting_direction_takes_the_nearest_defined_tangent_inside_a_dwell():
     np.testing.assert_allclose(u[2], [-1, 0, 0])     # nearest: point 1
     np.testing.assert_allclose(u[4], [0, -1, 0])     # nearest: point 5
     np.testing.assert_allclose(u[3], [-1, 0, 0])     # a tie goes to the earlier point
+
+
+def test_paper_circle_file_states_the_tilt_its_comment_gives():
+    """The file's tilt_angle agrees with the formula in its own comment (it was 2.8e-4 rad
+    off), and with the code's default, to 1e-9 rad."""
+    import math
+    import re
+
+    from conftest import CIRCLE
+    from lap_planner.contours import PaperCircle
+    line = next(ln for ln in CIRCLE.read_text().splitlines() if ln.startswith('tilt_angle:'))
+    match = re.fullmatch(r'tilt_angle:\s*([-+0-9.eE]+)\s*#.*atan2\(\s*([-+0-9.eE]+)\s*,'
+                         r'\s*([-+0-9.eE]+)\s*\).*', line)
+    assert match, line
+    value, y, x = map(float, match.groups())
+    assert abs(value - math.atan2(y, x)) < 1e-9
+    assert abs(load_contour(CIRCLE).tilt_angle - PaperCircle().tilt_angle) < 1e-9

@@ -529,9 +529,9 @@ def report(path, out):
     return 0
 
 
-def main(argv):
-    parser = argparse.ArgumentParser(prog='lap-planner')
-    sub = parser.add_subparsers(dest='command', required=True)
+def main(argv, parser_class=argparse.ArgumentParser):
+    parser = parser_class(prog='lap-planner')
+    sub = parser.add_subparsers(dest='command', required=True, parser_class=parser_class)
     p = sub.add_parser('replay', help='republish a bag\'s outputs with their timing')
     p.add_argument('bag')
     p.add_argument('--rate', type=float, default=1.0)
