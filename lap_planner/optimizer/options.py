@@ -1,17 +1,90 @@
-"""Options of a planning run, validated with field names (they come from users)."""
+"""Options of a planning run: one typed object, validated with field names (they come from
+users, over the CLI and over DDS).
+
+Each field of :class:`PlanOptions` carries its metadata (:class:`Spec`: type, range, allowed
+values, unit, help). The CLI's ``plan`` flags (:func:`add_arguments`, :func:`from_arguments`)
+and the node's parameters and descriptors (``lap_planner.ros.node``) are generated from it,
+so the two front ends cannot drift, and :meth:`PlanOptions.validate` checks the same table.
+"""
+import argparse
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields
 
 from ..errors import ConfigError
 from .solverwrapper import BACKENDS
 
 PROBLEMS = ('p1', 'p2', 'margin')
 METHODS = ('default', 'paper')
+P2_SEARCHES = ('direct', 'bisection')
+SOLVERS = tuple(sorted(BACKENDS))
+MAX_SEGMENTS = 20000
+MAX_ITERATIONS = 10000
+
+
+@dataclass(frozen=True)
+class Spec:
+    """What one option accepts. ``kind``: int | float | str; ``optional``: None means
+    "automatic" (the help says what that is); ``lo``/``hi``: inclusive bounds unless
+    ``lo_open``; ``choices``: the allowed strings; ``allow_inf``: +inf is a legal value."""
+
+    kind: type
+    help: str
+    unit: str = ''
+    lo: float = None
+    hi: float = None
+    lo_open: bool = False
+    choices: tuple = None
+    optional: bool = False
+    allow_inf: bool = False
+
+    def describe(self):
+        """The allowed values in words (descriptor constraints, refusals, --help)."""
+        if self.choices:
+            text = 'one of ' + ', '.join(self.choices)
+        elif self.lo is not None or self.hi is not None:
+            left = '(' if self.lo_open else '['
+            hi = 'inf' if self.allow_inf else f'{self.hi:g}'
+            text = f'{"an integer" if self.kind is int else "a number"} in {left}{self.lo:g}, ' \
+                   f'{hi}]'
+        else:
+            text = 'an integer' if self.kind is int else 'a number'
+        return text + (' (or unset: automatic)' if self.optional else '')
+
+    def check(self, name, value):
+        """Refuse ``value`` with a ConfigError naming ``name`` unless it is allowed."""
+        if value is None:
+            if self.optional:
+                return
+            raise ConfigError(name, f'must be {self.describe()}, got None')
+        if self.kind is str:
+            ok = isinstance(value, str) and value in self.choices
+        elif self.kind is int:
+            ok = (isinstance(value, int) and not isinstance(value, bool)
+                  and self.lo <= value <= self.hi)
+        else:
+            ok = (isinstance(value, (int, float)) and not isinstance(value, bool)
+                  and not math.isnan(value)
+                  and (math.isfinite(value) or (self.allow_inf and value == math.inf)))
+            if ok and self.lo is not None:
+                ok = value > self.lo if self.lo_open else value >= self.lo
+            if ok and self.hi is not None and math.isfinite(value):
+                ok = value <= self.hi
+        if not ok:
+            raise ConfigError(name, f'must be {self.describe()}, got {_short(value)}')
+
+
+def _short(value):
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + '...'
+
+
+def _opt(default, spec):
+    return field(default=default, metadata={'spec': spec})
 
 
 @dataclass
 class PlanOptions:
-    """What to plan and how.
+    """What to plan and how (see each field's :class:`Spec` for its range and meaning).
 
     ``problem``: ``p1`` (maximise the cutting force along the contour), ``p2`` (largest
     constant force, then the actuator forces nearest their mid-bounds), ``margin`` (given
@@ -21,59 +94,58 @@ class PlanOptions:
     bounds, trust region, P2 by a direct LP).
     """
 
-    problem: str = 'p2'
-    method: str = 'default'
-    segments: int = 200
-    tolerance: float = 1e-4          # rad/s^2, on max |delta phi_ddot| (the paper's epsilon)
-    max_iterations: int = 50
-    force: float = None              # N, the given force of 'margin' (else the contour's)
-    force_rate: float = None         # N/s, bound on |d tau/dt| (margin, p2 distribution)
-    phi0: float = None               # rad, phi(0); default: the contour's reference
-    p2_search: str = None            # 'direct' | 'bisection'; default by method
-    force_step: float = 50.0         # N, the bisection's initial step
-    force_tolerance: float = 0.01    # N, the bisection's bracket
-    verify_rate: float = 1000.0      # Hz, the dense verification grid
-    max_violation_fraction: float = 0.005
-    lp_solver: str = None            # default: 'clarabel' (default method), 'highs' (paper)
-    qp_solver: str = 'clarabel'
-    trust_region: float = math.inf   # rad/s^2, the initial trust radius (default method)
-    step_penalty: float = 1e-3       # price of mean |delta phi_ddot| in the LPs, relative
+    problem: str = _opt('p2', Spec(str, 'p1 (max cutting force), p2 (max constant force, '
+                                   'then mid-bound actuator forces) or margin (given force, '
+                                   'max force margin)', choices=PROBLEMS))
+    method: str = _opt('default', Spec(str, "default or paper (the paper's Algorithms 1 and "
+                                       "2)", choices=METHODS))
+    segments: int = _opt(200, Spec(int, 'time segments m of the optimisation grid', lo=4,
+                                   hi=MAX_SEGMENTS))
+    tolerance: float = _opt(1e-4, Spec(float, "convergence tolerance on max |delta phi_ddot| "
+                                       "(the paper's epsilon)", 'rad/s^2', lo=1e-12, hi=1.0))
+    max_iterations: int = _opt(50, Spec(int, 'iterations per MAP loop', lo=1,
+                                        hi=MAX_ITERATIONS))
+    force: float = _opt(None, Spec(float, "given cutting force of problem margin; unset: the "
+                                   "contour's force profile", 'N', lo=0.0, hi=1e6,
+                                   optional=True))
+    force_rate: float = _opt(None, Spec(float, 'bound on |d tau/dt| (margin, p2 '
+                                        'distribution); unset: none', 'N/s', lo=0.0, hi=1e9,
+                                        lo_open=True, optional=True))
+    phi0: float = _opt(None, Spec(float, "phi(0); unset: the contour's reference", 'rad',
+                                  lo=-100.0, hi=100.0, optional=True))
+    p2_search: str = _opt(None, Spec(str, 'how P2 finds its force; unset: bisection for '
+                                     'method paper, direct otherwise', choices=P2_SEARCHES,
+                                     optional=True))
+    force_step: float = _opt(50.0, Spec(float, "the bisection's initial step", 'N', lo=0.0,
+                                        hi=1e6, lo_open=True))
+    force_tolerance: float = _opt(0.01, Spec(float, "the bisection's bracket", 'N', lo=1e-9,
+                                             hi=1e3))
+    verify_rate: float = _opt(1000.0, Spec(float, 'rate of the dense nonlinear verification',
+                                           'Hz', lo=1.0, hi=1e5))
+    max_violation_fraction: float = _opt(0.005, Spec(
+        float, 'largest verified force violation accepted, as a fraction of the force range',
+        lo=0.0, hi=1.0, lo_open=True))
+    lp_solver: str = _opt(None, Spec(str, 'LP solver; unset: clarabel (method default), '
+                                     'highs (paper)', choices=SOLVERS, optional=True))
+    qp_solver: str = _opt('clarabel', Spec(str, 'QP solver', choices=SOLVERS))
+    trust_region: float = _opt(math.inf, Spec(float, 'initial trust radius of the default '
+                                              'method (inf: none)', 'rad/s^2', lo=0.0,
+                                              hi=1e9, lo_open=True, allow_inf=True))
+    step_penalty: float = _opt(1e-3, Spec(float, 'price of mean |delta phi_ddot| in the LPs, '
+                                          'relative', lo=0.0, hi=1e3))
+    workers: int = _opt(None, Spec(int, 'worker processes of a long program; unset: all '
+                                   'cores', lo=1, hi=1024, optional=True))
+    window: float = _opt(None, Spec(float, 'planning window of a long program; unset: '
+                                    'automatic', 's', lo=0.0, hi=14400.0, lo_open=True,
+                                    optional=True))
 
     def __post_init__(self):
         self.validate()
 
     def validate(self):
-        def need(ok, field, problem):
-            if not ok:
-                raise ConfigError(field, problem)
-
-        need(self.problem in PROBLEMS, 'problem', f'must be one of {", ".join(PROBLEMS)}, '
-             f'got {self.problem!r}')
-        need(self.method in METHODS, 'method', f'must be one of {", ".join(METHODS)}, got '
-             f'{self.method!r}')
-        need(isinstance(self.segments, int) and 4 <= self.segments <= 20000, 'segments',
-             f'must be an integer in [4, 20000], got {self.segments!r}')
-        need(isinstance(self.max_iterations, int) and self.max_iterations >= 1,
-             'max_iterations', 'must be a positive integer')
-        for name in ('tolerance', 'force_step', 'force_tolerance', 'verify_rate',
-                     'max_violation_fraction', 'trust_region'):
-            value = getattr(self, name)
-            need(isinstance(value, (int, float)) and value > 0 and not math.isnan(value), name,
-                 f'must be a positive number, got {value!r}')
-        for name in ('force', 'force_rate', 'phi0'):
-            value = getattr(self, name)
-            need(value is None or (isinstance(value, (int, float)) and math.isfinite(value)),
-                 name, f'must be a finite number, got {value!r}')
-        need(isinstance(self.step_penalty, (int, float)) and math.isfinite(self.step_penalty)
-             and self.step_penalty >= 0, 'step_penalty',
-             f'must be a non-negative number, got {self.step_penalty!r}')
-        need(self.force is None or self.force >= 0, 'force', 'must be non-negative')
-        need(self.force_rate is None or self.force_rate > 0, 'force_rate', 'must be positive')
-        need(self.p2_search in (None, 'direct', 'bisection'), 'p2_search',
-             f'must be direct or bisection, got {self.p2_search!r}')
-        need(self.lp_solver is None or self.lp_solver in BACKENDS, 'lp_solver',
-             f'must be one of {sorted(BACKENDS)}')
-        need(self.qp_solver in BACKENDS, 'qp_solver', f'must be one of {sorted(BACKENDS)}')
+        """Every field against its :class:`Spec`; a ConfigError names the first bad one."""
+        for name, spec in specs().items():
+            spec.check(name, getattr(self, name))
 
     @property
     def scheme(self):
@@ -97,6 +169,53 @@ class PlanOptions:
         out['trust_region'] = None if math.isinf(self.trust_region) else self.trust_region
         return out
 
-    @classmethod
-    def names(cls):
-        return [f.name for f in fields(cls)]
+
+def specs():
+    """``{name: Spec}`` of every option, in declaration order."""
+    return {f.name: f.metadata['spec'] for f in fields(PlanOptions)}
+
+
+def defaults():
+    """``{name: default}`` of every option."""
+    return {f.name: f.default for f in fields(PlanOptions)}
+
+
+# -- the CLI's flags -----------------------------------------------------------------------
+
+def _argument_type(name, spec):
+    def parse(text):
+        try:
+            value = int(text, 10) if spec.kind is int else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f'must be {spec.describe()}, got {text!r}') \
+                from None
+        try:
+            spec.check(name, value)
+        except ConfigError as exc:
+            raise argparse.ArgumentTypeError(exc.problem) from None
+        return value
+    parse.__name__ = spec.kind.__name__
+    return parse
+
+
+def add_arguments(parser):
+    """Add one ``--flag`` per option to an argparse parser (default: unset, so the options'
+    own defaults apply); :func:`from_arguments` turns the parsed namespace into options."""
+    for name, spec in specs().items():
+        flag = '--' + name.replace('_', '-')
+        default = defaults()[name]
+        shown = 'unset' if default is None else ('inf' if default == math.inf else default)
+        text = f'{spec.help}' + (f', {spec.unit}' if spec.unit else '') + \
+            f'; {spec.describe()} (default: {shown})'
+        if spec.kind is str:
+            parser.add_argument(flag, dest=name, choices=spec.choices, default=None,
+                                help=text)
+        else:
+            parser.add_argument(flag, dest=name, type=_argument_type(name, spec),
+                                default=None, help=text, metavar=name.upper())
+
+
+def from_arguments(args):
+    """:class:`PlanOptions` from an argparse namespace built by :func:`add_arguments`."""
+    return PlanOptions(**{name: getattr(args, name) for name in specs()
+                          if getattr(args, name, None) is not None})

@@ -3,6 +3,7 @@
 Only common_interfaces types are used (nav_msgs, trajectory_msgs, geometry_msgs, std_msgs,
 diagnostic_msgs), so any ROS 2 Jazzy system can talk to the node.
 """
+import hashlib
 import os
 import re
 import sys
@@ -13,6 +14,7 @@ from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Pose, PoseStamped, Quaternion, Transform, Twist, Vector3
 from nav_msgs.msg import Path as PathMsg
+from rclpy.serialization import serialize_message
 from trajectory_msgs.msg import (JointTrajectory, JointTrajectoryPoint,
                                  MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint)
 from scipy.spatial.transform import Rotation
@@ -37,29 +39,70 @@ def to_time(seconds):
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
+MAX_POSES = 200_000          # poses of one ~/contour Path
+MAX_DURATION_S = 4 * 3600.0  # s, the time span of one contour
+MAX_COORDINATE_M = 100.0     # m, |x|, |y|, |z| of a cutter-location point
+
+
 def path_to_contour(path, reference='tool_tip'):
     """A ``nav_msgs/Path`` of cutter-location points as a contour.
 
     Time along the contour is ``pose.header.stamp - path.header.stamp``; the orientation's
     Z axis is the spindle axis (its rotation about Z is ignored: it is the redundant DOF).
+    Bounded: at most :data:`MAX_POSES` poses over at most :data:`MAX_DURATION_S`, finite
+    coordinates within :data:`MAX_COORDINATE_M`, quaternions of any finite scale.
     """
-    if len(path.poses) == 0:
+    n = len(path.poses)
+    if n == 0:
         raise ConfigError('contour', 'the path has no poses')
+    if n > MAX_POSES:
+        raise ConfigError('contour', f'the path has {n} poses, more than the limit of '
+                          f'{MAX_POSES}')
     t0 = stamp_seconds(path.header.stamp)
-    t = np.array([stamp_seconds(p.header.stamp) - t0 for p in path.poses])
+    t = np.array([stamp_seconds(p.header.stamp) for p in path.poses]) - t0
+    if np.any(t < 0.0):
+        raise ConfigError('contour.t', f'pose {int(np.argmax(t < 0))} is stamped before the '
+                          'path header')
+    if t[-1] > MAX_DURATION_S:
+        raise ConfigError('contour.t', f'the path spans {t[-1]:.6g} s, more than the limit of '
+                          f'{MAX_DURATION_S:g} s')
     pos = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z]
                     for p in path.poses])
+    if not np.all(np.isfinite(pos)) or np.any(np.abs(pos) > MAX_COORDINATE_M):
+        bad = int(np.argmax(~np.isfinite(pos).all(axis=1) |
+                            (np.abs(np.nan_to_num(pos, nan=np.inf)) > MAX_COORDINATE_M).any(
+                                axis=1)))
+        raise ConfigError('contour.positions', f'pose {bad} is not finite or lies beyond '
+                          f'{MAX_COORDINATE_M:g} m')
     quat = np.array([[p.pose.orientation.x, p.pose.orientation.y, p.pose.orientation.z,
                       p.pose.orientation.w] for p in path.poses])
-    qn = np.linalg.norm(quat, axis=1)
     if not np.all(np.isfinite(quat)):
-        raise ConfigError('contour.axes', 'an orientation is not finite')
-    if np.any(qn < 1e-9):
-        bad = int(np.argmin(qn))
+        bad = int(np.argmax(~np.isfinite(quat).all(axis=1)))
+        raise ConfigError('contour.axes', f'the orientation of pose {bad} is not finite')
+    # scale by the largest component first: the norm of (1e200, 0, 0, 1) overflows
+    scale = np.max(np.abs(quat), axis=1)
+    if np.any(scale < 1e-150):
+        bad = int(np.argmin(scale))
         raise ConfigError('contour.axes', f'the orientation of pose {bad} is a zero quaternion '
                           f'(no spindle axis)')
-    axes = Rotation.from_quat(quat / qn[:, None]).as_matrix()[:, :, 2]
+    quat = quat / scale[:, None]
+    quat /= np.linalg.norm(quat, axis=1)[:, None]
+    axes = Rotation.from_quat(quat).as_matrix()[:, :, 2]
     return CutterLocationContour(t, pos, axes, reference=reference)
+
+
+def contour_identity(path, topic):
+    """What a supervisor needs to check the plan is for the contour it sent: source topic,
+    the Path's header stamp and frame, pose count, duration and the SHA-256 of its CDR
+    serialisation (``hashlib.sha256(rclpy.serialization.serialize_message(path))``)."""
+    n = len(path.poses)
+    duration = (stamp_seconds(path.poses[-1].header.stamp) - stamp_seconds(path.header.stamp)
+                if n else 0.0)
+    return {'source': 'topic', 'topic': topic,
+            'stamp': {'sec': int(path.header.stamp.sec),
+                      'nanosec': int(path.header.stamp.nanosec)},
+            'frame_id': path.header.frame_id, 'poses': n, 'duration_s': duration,
+            'sha256': hashlib.sha256(serialize_message(path)).hexdigest()}
 
 
 def contour_to_path(t, positions, axes, frame_id='base', start=0.0):
@@ -104,14 +147,25 @@ def trajectory_samples(robot, contour, result, rate):
             'omega': motion.omega, 'alpha': motion.alpha}
 
 
-def plan_messages(robot, contour, result, rate):
-    """The three output trajectories of a successful plan (``{}`` for a failed one)."""
+TRAJECTORY_FORMS = ('combined', 'split')
+
+
+def plan_messages(robot, contour, result, rate, form='combined'):
+    """The output trajectories of a successful plan (``{}`` for a failed one).
+
+    ``form`` ``combined``: ``joint_trajectory`` carries positions, velocities,
+    accelerations and efforts (an effort-interface controller); ``split``: it carries no
+    efforts (what joint_trajectory_controller with position/velocity command interfaces
+    accepts) and ``feedforward`` carries the actuator forces on the same time base."""
     if not result.success:
         return {}
     samples = trajectory_samples(robot, contour, result, rate)
-    return {'joint_trajectory': joint_trajectory(samples),
-            'phi_trajectory': phi_trajectory(samples),
-            'platform_trajectory': platform_trajectory(samples)}
+    out = {'joint_trajectory': joint_trajectory(samples, effort=form == 'combined'),
+           'phi_trajectory': phi_trajectory(samples),
+           'platform_trajectory': platform_trajectory(samples)}
+    if form == 'split':
+        out['feedforward'] = feedforward_trajectory(samples)
+    return out
 
 
 def _point(pos, vel, acc, eff, t):
@@ -121,14 +175,27 @@ def _point(pos, vel, acc, eff, t):
                                 effort=[float(v) for v in eff], time_from_start=to_duration(t))
 
 
-def joint_trajectory(samples, frame_id='base'):
-    """``~/joint_trajectory``: actuator displacement, speed, acceleration, force."""
+def joint_trajectory(samples, frame_id='base', effort=True):
+    """``~/joint_trajectory``: actuator displacement, speed, acceleration (and force)."""
     msg = JointTrajectory(joint_names=list(ACTUATOR_JOINTS))
     msg.header.frame_id = frame_id
     q_dot = samples['q_dot'].copy()
     q_dot[-1] = 0.0      # at rest at the end (exactly, not to rounding)
+    tau = samples['tau'] if effort else np.zeros((len(samples['t']), 0))
     msg.points = [_point(q, v, a, e, t) for q, v, a, e, t in
-                  zip(samples['q'], q_dot, samples['q_ddot'], samples['tau'], samples['t'])]
+                  zip(samples['q'], q_dot, samples['q_ddot'], tau, samples['t'])]
+    return msg
+
+
+def feedforward_trajectory(samples, frame_id='base'):
+    """``~/feedforward``: the actuator forces alone (N), as a JointTrajectory whose points
+    carry only ``effort``: the same joint names and ``time_from_start`` as
+    ``~/joint_trajectory``, so a drive's torque feed-forward is sampled on its time base."""
+    msg = JointTrajectory(joint_names=list(ACTUATOR_JOINTS))
+    msg.header.frame_id = frame_id
+    msg.points = [JointTrajectoryPoint(effort=[float(v) for v in e],
+                                       time_from_start=to_duration(t))
+                  for e, t in zip(samples['tau'], samples['t'])]
     return msg
 
 
@@ -167,13 +234,13 @@ def platform_trajectory(samples, frame_id='base'):
     return msg
 
 
-def status_message(name, level, message, values, stamp):
+def status_message(name, level, message, values, stamp, hardware_id='lap_planner'):
     """A one-status ``diagnostic_msgs/DiagnosticArray``."""
     if isinstance(level, int):
         level = bytes([level])
     arr = DiagnosticArray()
     arr.header.stamp = stamp
-    st = DiagnosticStatus(level=level, name=name, message=message, hardware_id='lap_planner')
+    st = DiagnosticStatus(level=level, name=name, message=message, hardware_id=hardware_id)
     st.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
     arr.status = [st]
     return arr
