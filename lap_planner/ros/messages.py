@@ -14,7 +14,6 @@ from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Pose, PoseStamped, Quaternion, Transform, Twist, Vector3
 from nav_msgs.msg import Path as PathMsg
-from rclpy.serialization import serialize_message
 from trajectory_msgs.msg import (JointTrajectory, JointTrajectoryPoint,
                                  MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint)
 from scipy.spatial.transform import Rotation
@@ -91,10 +90,27 @@ def path_to_contour(path, reference='tool_tip'):
     return CutterLocationContour(t, pos, axes, reference=reference)
 
 
+def path_digest(path):
+    """SHA-256 of a Path's content, independent of serialisation (CDR padding bytes are not
+    deterministic): UTF-8 header frame_id, NUL, then little-endian int64 (sec, nanosec) of
+    the header and of every pose, the poses' frame_ids each followed by NUL, float64
+    positions (x, y, z) and orientations (x, y, z, w) of every pose."""
+    h = hashlib.sha256()
+    h.update(path.header.frame_id.encode() + b'\0')
+    stamps = [(path.header.stamp.sec, path.header.stamp.nanosec)]
+    stamps += [(p.header.stamp.sec, p.header.stamp.nanosec) for p in path.poses]
+    h.update(np.array(stamps, dtype='<i8').tobytes())
+    h.update(b''.join(p.header.frame_id.encode() + b'\0' for p in path.poses))
+    h.update(np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z]
+                       for p in path.poses], dtype='<f8').tobytes())
+    h.update(np.array([[p.pose.orientation.x, p.pose.orientation.y, p.pose.orientation.z,
+                        p.pose.orientation.w] for p in path.poses], dtype='<f8').tobytes())
+    return h.hexdigest()
+
+
 def contour_identity(path, topic):
     """What a supervisor needs to check the plan is for the contour it sent: source topic,
-    the Path's header stamp and frame, pose count, duration and the SHA-256 of its CDR
-    serialisation (``hashlib.sha256(rclpy.serialization.serialize_message(path))``)."""
+    the Path's header stamp and frame, pose count, duration and :func:`path_digest`."""
     n = len(path.poses)
     duration = (stamp_seconds(path.poses[-1].header.stamp) - stamp_seconds(path.header.stamp)
                 if n else 0.0)
@@ -102,7 +118,7 @@ def contour_identity(path, topic):
             'stamp': {'sec': int(path.header.stamp.sec),
                       'nanosec': int(path.header.stamp.nanosec)},
             'frame_id': path.header.frame_id, 'poses': n, 'duration_s': duration,
-            'sha256': hashlib.sha256(serialize_message(path)).hexdigest()}
+            'sha256': path_digest(path)}
 
 
 def contour_to_path(t, positions, axes, frame_id='base', start=0.0):
