@@ -112,8 +112,8 @@ class Supervisor:
                                  ('platform', 'platform_trajectory', MultiDOFJointTrajectory),
                                  ('result', 'result', String)):
             n.create_subscription(kind, f'{prefix}/{topic}', self.received[key].append, LATCHED)
-        n.create_subscription(DiagnosticArray, f'{prefix}/status',
-                              self.received['status'].append,
+        self._by_name = {}
+        n.create_subscription(DiagnosticArray, f'{prefix}/status', self._on_status,
                               QoSProfile(depth=500, reliability=ReliabilityPolicy.RELIABLE))
         self.contour_pub = n.create_publisher(PathMsg, f'{prefix}/contour', LATCHED)
         self.plan_client = n.create_client(Trigger, f'{prefix}/plan')
@@ -124,6 +124,11 @@ class Supervisor:
                                                f'{prefix}/describe_parameters')
         self._thread = threading.Thread(target=self.executor.spin, daemon=True)
         self._thread.start()
+
+    def _on_status(self, msg):
+        self.received['status'].append(msg)
+        for s in msg.status:
+            self._by_name.setdefault(s.name, []).append(s)
 
     def ready(self, timeout=60):
         return (self.plan_client.wait_for_service(timeout_sec=timeout)
@@ -155,8 +160,8 @@ class Supervisor:
                 for n, v in zip(names, resp.values)}
 
     def statuses(self, name):
-        return [s for msg in list(self.received['status']) for s in msg.status
-                if s.name.endswith(name)]
+        found = [v for k, v in list(self._by_name.items()) if k.endswith(name)]
+        return found[0] if len(found) == 1 else [s for v in found for s in v]
 
     def wait_for(self, predicate, timeout=30.0):
         end = time.monotonic() + timeout

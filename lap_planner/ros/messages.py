@@ -122,18 +122,21 @@ def contour_identity(path, topic):
 
 
 def contour_to_path(t, positions, axes, frame_id='base', start=0.0):
-    """The inverse of :func:`path_to_contour`, for supervisors and tests."""
+    """The inverse of :func:`path_to_contour`, for supervisors and tests: each pose's
+    orientation is the shortest rotation taking Z to the spindle axis."""
     msg = PathMsg()
     msg.header.frame_id = frame_id
     msg.header.stamp = to_time(start)
-    z = np.array([0.0, 0.0, 1.0])
-    for ti, p, w in zip(t, positions, axes):
-        w = np.asarray(w, float) / np.linalg.norm(w)
-        axis = np.cross(z, w)
-        s = np.linalg.norm(axis)
-        rot = (Rotation.from_rotvec(axis / s * np.arctan2(s, w @ z)) if s > 1e-12 else
-               Rotation.identity() if w[2] > 0 else Rotation.from_rotvec([np.pi, 0, 0]))
-        q = rot.as_quat()
+    w = np.asarray(axes, float)
+    w = w / np.linalg.norm(w, axis=1)[:, None]
+    axis = np.cross([0.0, 0.0, 1.0], w)
+    s = np.linalg.norm(axis, axis=1)
+    angle = np.arctan2(s, w[:, 2])
+    rotvec = np.where(s[:, None] > 1e-12, axis / np.maximum(s, 1e-300)[:, None] *
+                      angle[:, None], 0.0)
+    rotvec[(s <= 1e-12) & (w[:, 2] < 0)] = [np.pi, 0.0, 0.0]
+    quats = Rotation.from_rotvec(rotvec).as_quat()
+    for ti, p, q in zip(t, np.asarray(positions, float), quats):
         ps = PoseStamped()
         ps.header.frame_id = frame_id
         ps.header.stamp = to_time(start + float(ti))
