@@ -421,7 +421,7 @@ def test_infeasible_force_is_explained_and_the_node_keeps_serving(own_node):
 
 def test_a_plan_beyond_the_memory_budget_is_refused_before_it_starts(own_node):
     _, sup = own_node(memory_budget_mb=256)
-    assert sup.set(verify_rate=1e5)[0].successful
+    assert sup.set(segments=4000)[0].successful
     t0 = time.monotonic()
     ok, report = sup.plan()
     assert not ok and 'memory_budget_mb' in report['error'], report
@@ -446,6 +446,7 @@ def test_second_plan_while_one_runs_is_busy_and_cancel_stops_it(own_node):
 @pytest.mark.parametrize('sig', [signal.SIGTERM, signal.SIGINT])
 def test_a_signal_mid_plan_answers_cancelled_closes_the_bag_and_exits_0_within_2_s(own_node,
                                                                                    sig):
+    from mcap.reader import make_reader
     from lap_planner.ros.replay import read_bag
     node, sup = own_node(segments=400)
     call = sup.plan_client.call_async(Trigger.Request())
@@ -457,6 +458,10 @@ def test_a_signal_mid_plan_answers_cancelled_closes_the_bag_and_exits_0_within_2
     assert not resp.success and report['cancelled'] and 'shutting down' in report['error']
     topics = [r[0] for r in read_bag(report['bag'])]
     assert f'{NODE}/request' in topics and f'{NODE}/result' in topics
+    with open(report['bag'], 'rb') as f:
+        closed = [m.metadata for m in make_reader(f).iter_metadata()
+                  if m.name == 'lap_planner.closed']
+    assert closed and closed[0]['reason'] == 'shutdown'
 
 
 def test_cli_and_node_give_the_same_plan_for_a_contour_with_a_force_profile(own_node, tmp_path,

@@ -43,16 +43,11 @@ from . import messages as rm
 from ..constraints.phi_bounds import check_workspace
 from ..contours import load_contour
 from ..errors import ConfigError, LapPlannerError
-from ..optimizer import plan
+from ..optimizer import memory_estimate, plan
 from ..optimizer.options import PlanOptions, specs as option_specs
-from .recording import BagRecorder, new_plan_id, qos_yaml, request_text
+from .recording import BagRecorder, RecordingError, new_plan_id, qos_yaml, request_text
 from ..robots import load_robot
 from ..summary import json_safe
-
-try:        # h4-optimizer's estimate of a plan's peak memory, where present
-    from ..optimizer import memory_estimate as _core_memory_estimate
-except ImportError:         # pragma: no cover - older core
-    _core_memory_estimate = None
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -66,19 +61,14 @@ OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.E
 OUTPUTS = ('joint_trajectory', 'phi_trajectory', 'platform_trajectory', 'feedforward')
 CONTOUR_REFERENCES = ('tool_tip', 'platform')
 DIAGNOSTICS_PERIOD_S = 1.0
-SHUTDOWN_GRACE_S = 1.5        # a running plan gets this long to answer 'cancelled'
+SHUTDOWN_GRACE_S = 1.2        # a running plan gets this long to answer 'cancelled'
 DRAIN_WAIT_S = 5.0            # longest wait for a contour callback already under way
 MAX_PENDING_CONTOURS = 100    # drained per ~/plan at most (then the newest wins anyway)
 
 
 def _memory_estimate_mb(contour, options):
-    """Peak memory of a plan, MB: the core's estimate where present, else a fit measured
-    on the paper circle (peak RSS over start: ~9.5 kB per dense verification point, ~0.1 MB
-    per segment incl. the compiled LP/QPs, ~110 MB of interpreter and libraries)."""
-    if _core_memory_estimate is not None:
-        return float(_core_memory_estimate(contour, options)) / 2 ** 20
-    dense = contour.duration * options.verify_rate + 1
-    return 110.0 + 0.0095 * dense + 0.1 * options.segments
+    """Peak memory of a plan, MB (``optimizer.memory_estimate``, fitted to measured RSS)."""
+    return memory_estimate(contour, options) / 2 ** 20
 
 
 # -- parameters ------------------------------------------------------------------------------
@@ -553,14 +543,14 @@ class PlannerNode(Node):
                 recorder.write(self.topics['request'], String(data=request_text(
                     robot, contour_id, options, {'plan_id': plan_id, 'robot': robot.identity,
                                                  'parameters': p})), LATCHED_YAML)
-                if hasattr(recorder, 'flush'):
-                    recorder.flush()        # the request is on disk before planning
+                recorder.flush()        # the request and the contour are on disk before planning
             self._status('plan', OK, f'planning {plan_id}', {'plan_id': plan_id})
             try:
                 result = plan(robot, contour, options, progress=self._progress,
                               cancel=self._cancel.is_set)
             except LapPlannerError as exc:
-                report['error'] = reason = str(exc)
+                report['error'] = str(exc)
+                reason = 'failed'
                 self._status('plan', ERROR, f'plan {plan_id} failed: {exc}',
                              {'plan_id': plan_id})
                 return report
@@ -573,6 +563,7 @@ class PlannerNode(Node):
             if self._cancel.is_set() and not result.success:
                 report['cancelled'] = True
                 report['error'] = f'cancelled: {self._cancel_reason} ({result.error})'
+                reason = 'shutdown' if self.shutting_down.is_set() else 'cancelled'
             if result.explanation:
                 report['explanation'] = result.explanation
             msgs = rm.plan_messages(robot, contour, result, p['output_rate'],
@@ -590,14 +581,20 @@ class PlannerNode(Node):
                     self.pub[key].publish(msg)
             self.pub['result'].publish(result_msg)
             level = OK if result.success else ERROR
-            reason = '' if result.success else report['error']
+            reason = reason or ('completed' if result.success else 'failed')
             self._status('plan', level, f'plan {plan_id} ' + (
                 'succeeded' if result.success else f'failed: {report["error"]}'),
                 {k: v for k, v in report.items()
                  if k not in ('explanation', 'robot', 'contour')})
             return report
+        except RecordingError as exc:
+            report['error'] = f'recording failed: {exc}'
+            reason = 'failed: recording'
+            self._status('plan', ERROR, f'plan {plan_id}: {report["error"]}',
+                         {'plan_id': plan_id})
+            return report
         except Exception as exc:
-            reason = f'internal error: {type(exc).__name__}'
+            reason = f'failed: internal error: {type(exc).__name__}'
             raise
         finally:
             self._recorder = None
@@ -617,10 +614,7 @@ class PlannerNode(Node):
 
 
 def _close(recorder, reason):
-    try:
-        recorder.close(reason=reason)
-    except TypeError:           # a recorder without close reasons
-        recorder.close()
+    recorder.close(reason=reason or 'failed')
 
 
 SPIN_SLICE = 0.1    # s
@@ -656,15 +650,19 @@ def main(args=None):
         end = time.monotonic() + SHUTDOWN_GRACE_S
         while node._plan_lock.locked() and time.monotonic() < end:
             executor.spin_once(timeout_sec=0.02)
-        linger = time.monotonic() + 0.2       # let the reply leave
+        linger = time.monotonic() + 0.15      # let the reply leave
         while time.monotonic() < linger:
             executor.spin_once(timeout_sec=0.02)
         if node._plan_lock.locked():
-            node.close_recording('node shut down before the plan stopped')
-            node.get_logger().warning('plan still running at shutdown; exiting')
-            sys.stdout.flush()
-            os._exit(0)
-        executor.shutdown(timeout_sec=0.5)
+            node.get_logger().warning('plan still running at shutdown; its bag is closed')
+            node.close_recording('shutdown')
+        # every file is closed: skip the interpreter's teardown of numpy/scipy/cvxpy and the
+        # executor's thread joins (together ~1 s under load), which would break the 2 s
+        node.destroy_node()
+        rclpy.try_shutdown()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(0)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

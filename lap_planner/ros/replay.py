@@ -41,7 +41,8 @@ MAX_SCHEMA_BYTES = 1 * 2**20      # one message definition
 MAX_MESSAGES = 1_000_000
 MAGIC = b'\x89MCAP0\r\n'
 
-OUTPUTS = ('joint_trajectory', 'phi_trajectory', 'platform_trajectory', 'result', 'status')
+OUTPUTS = ('joint_trajectory', 'phi_trajectory', 'platform_trajectory', 'feedforward', 'result',
+           'status')
 # The only packages replay builds messages from: common_interfaces, what the node records.
 MESSAGE_MODULES = {pkg: f'{pkg}.msg' for pkg in (
     'std_msgs', 'nav_msgs', 'trajectory_msgs', 'diagnostic_msgs', 'geometry_msgs',
