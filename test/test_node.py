@@ -131,8 +131,12 @@ class Supervisor:
             self._by_name.setdefault(s.name, []).append(s)
 
     def ready(self, timeout=60):
+        """The node's services are up and its ~/contour subscription is matched (a Path
+        published before discovery would reach it late, whatever the node does)."""
         return (self.plan_client.wait_for_service(timeout_sec=timeout)
-                and self.param_client.wait_for_service(timeout_sec=timeout))
+                and self.param_client.wait_for_service(timeout_sec=timeout)
+                and self.wait_for(lambda: self.contour_pub.get_subscription_count() > 0,
+                                  timeout))
 
     def wait(self, future, timeout=120.0):
         end = time.monotonic() + timeout
@@ -402,11 +406,17 @@ def test_a_path_beyond_the_limits_is_refused_before_it_is_modelled(supervisor):
     assert 'more than the limit' in status.message
 
 
-def test_infeasible_force_is_explained_and_the_node_keeps_serving(own_node):
+def test_memory_budget_and_infeasible_force_are_answered_and_the_node_keeps_serving(own_node):
     from lap_planner.ros.replay import read_bag
     from rclpy.serialization import deserialize_message
-    _, sup = own_node(robot_config=str(ROBOT_FILES['hexaglide']))
-    assert sup.set(problem='margin', force=5000.0)[0].successful
+    _, sup = own_node(robot_config=str(ROBOT_FILES['hexaglide']), memory_budget_mb=256)
+    # beyond the memory budget: refused before it starts, without a bag
+    assert sup.set(segments=4000)[0].successful
+    t0 = time.monotonic()
+    ok, report = sup.plan()
+    assert not ok and 'memory_budget_mb' in report['error'], report
+    assert time.monotonic() - t0 < 5.0 and report['bag'] is None
+    assert sup.set(segments=40, problem='margin', force=5000.0)[0].successful
     ok, report = sup.plan()
     assert not ok and report['error']
     assert 'explanation' in report and report['explanation']['actuator'] in range(1, 7)
@@ -417,15 +427,6 @@ def test_infeasible_force_is_explained_and_the_node_keeps_serving(own_node):
     assert sup.set(problem='p2', force=0.0)[0].successful
     ok, report = sup.plan()
     assert ok, report
-
-
-def test_a_plan_beyond_the_memory_budget_is_refused_before_it_starts(own_node):
-    _, sup = own_node(memory_budget_mb=256)
-    assert sup.set(segments=4000)[0].successful
-    t0 = time.monotonic()
-    ok, report = sup.plan()
-    assert not ok and 'memory_budget_mb' in report['error'], report
-    assert time.monotonic() - t0 < 5.0 and report['bag'] is None
 
 
 def test_second_plan_while_one_runs_is_busy_and_cancel_stops_it(own_node):

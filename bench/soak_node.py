@@ -1,0 +1,72 @@
+"""Soak the node: N plans of random sizes over DDS, reporting the node's resident memory.
+
+    .venv/bin/python bench/soak_node.py [--plans 200] [--seed 1] [--max-segments 300]
+
+Each case sets a random ``segments`` (20 .. max) and problem, publishes a random small
+circle (2 .. 12 s, 20 .. 200 poses) and calls ``~/plan``; the node's VmRSS (from
+/proc/<pid>/status) is sampled after every plan. Prints the RSS after the first plan, the
+largest, the last, and the growth over the second half (a leak shows as a steady slope).
+"""
+import argparse
+import random
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))
+
+from test_node import NodeProcess, Supervisor, small_circle  # noqa: E402
+from lap_planner.ros import messages as rm  # noqa: E402
+
+
+def rss_mb(pid):
+    for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+        if line.startswith('VmRSS:'):
+            return int(line.split()[1]) / 1024
+    return float('nan')
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--plans', type=int, default=200)
+    ap.add_argument('--seed', type=int, default=1)
+    ap.add_argument('--max-segments', type=int, default=300)
+    args = ap.parse_args()
+    rng = random.Random(args.seed)
+    tmp = tempfile.mkdtemp(prefix='lap_planner_soak_')
+    node = NodeProcess(tmp, record=False)
+    sup = Supervisor(node.domain, 'soak')
+    try:
+        assert sup.ready(), 'planner did not come up'
+        rss, failures, t0 = [], 0, time.monotonic()
+        for k in range(args.plans):
+            res = sup.set(segments=rng.randrange(20, args.max_segments + 1),
+                          problem=rng.choice(['p1', 'p2', 'margin']))
+            assert all(r.successful for r in res), [r.reason for r in res]
+            duration = rng.uniform(2.0, 12.0)
+            msg = rm.contour_to_path(*small_circle(radius=rng.uniform(0.005, 0.04),
+                                                   n=rng.randrange(20, 201),
+                                                   duration=duration), start=10.0 * k)
+            sup.contour_pub.publish(msg)
+            ok, report = sup.plan(timeout=600)
+            failures += not ok
+            assert report['contour']['sha256'] == rm.path_digest(msg), report['contour']
+            rss.append(rss_mb(node.proc.pid))
+            if k % 20 == 19:
+                print(f'{k + 1:4d} plans: RSS {rss[-1]:.0f} MB (max {max(rss):.0f} MB), '
+                      f'{time.monotonic() - t0:.0f} s', flush=True)
+        half = rss[len(rss) // 2:]
+        print(f'node RSS over {args.plans} plans (segments 20..{args.max_segments}, '
+              f'p1/p2/margin, 2-12 s contours): first {rss[0]:.0f} MB, max {max(rss):.0f} MB, '
+              f'last {rss[-1]:.0f} MB, second-half growth {half[-1] - half[0]:+.0f} MB; '
+              f'{failures} plans unsuccessful (answered), {time.monotonic() - t0:.0f} s')
+    finally:
+        sup.close()
+        node.stop()
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+if __name__ == '__main__':
+    main()
