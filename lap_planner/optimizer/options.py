@@ -37,7 +37,7 @@ class Spec:
     optional: bool = False
     allow_inf: bool = False
 
-    def describe(self):
+    def describe(self, unset=True):
         """The allowed values in words (descriptor constraints, refusals, --help)."""
         if self.choices:
             text = 'one of ' + ', '.join(self.choices)
@@ -48,7 +48,7 @@ class Spec:
                    f'{hi}]'
         else:
             text = 'an integer' if self.kind is int else 'a number'
-        return text + (' (or unset: automatic)' if self.optional else '')
+        return text + (' (or unset: automatic)' if self.optional and unset else '')
 
     def check(self, name, value):
         """Refuse ``value`` with a ConfigError naming ``name`` unless it is allowed."""
@@ -206,7 +206,7 @@ def add_arguments(parser):
         default = defaults()[name]
         shown = 'unset' if default is None else ('inf' if default == math.inf else default)
         text = f'{spec.help}' + (f', {spec.unit}' if spec.unit else '') + \
-            f'; {spec.describe()} (default: {shown})'
+            f'; {spec.describe(unset=False)} (default: {shown})'
         if spec.kind is str:
             parser.add_argument(flag, dest=name, choices=spec.choices, default=None,
                                 help=text)
