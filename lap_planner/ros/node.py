@@ -61,7 +61,7 @@ OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.E
 OUTPUTS = ('joint_trajectory', 'phi_trajectory', 'platform_trajectory', 'feedforward')
 CONTOUR_REFERENCES = ('tool_tip', 'platform')
 DIAGNOSTICS_PERIOD_S = 1.0
-SHUTDOWN_GRACE_S = 1.2        # a running plan gets this long to answer 'cancelled'
+SHUTDOWN_GRACE_S = 1.4        # s after the signal: a running plan's time to answer
 DRAIN_WAIT_S = 5.0            # longest wait for a contour callback already under way
 MAX_PENDING_CONTOURS = 100    # drained per ~/plan at most (then the newest wins anyway)
 
@@ -627,7 +627,10 @@ def main(args=None):
     node = None
     stop = threading.Event()
 
+    signalled = []
+
     def on_signal(signum, frame):
+        signalled.append(time.monotonic())
         stop.set()
         if node is not None:
             node.shutting_down.set()
@@ -647,15 +650,18 @@ def main(args=None):
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=SPIN_SLICE)
         # the running plan sees the cancel at its next check and answers its caller
-        end = time.monotonic() + SHUTDOWN_GRACE_S
+        t_stop = signalled[0] if signalled else time.monotonic()
+        end = t_stop + SHUTDOWN_GRACE_S
         while node._plan_lock.locked() and time.monotonic() < end:
             executor.spin_once(timeout_sec=0.02)
-        linger = time.monotonic() + 0.15      # let the reply leave
+        linger = min(time.monotonic() + 0.15, end + 0.15)      # let the reply leave
         while time.monotonic() < linger:
             executor.spin_once(timeout_sec=0.02)
         if node._plan_lock.locked():
             node.get_logger().warning('plan still running at shutdown; its bag is closed')
             node.close_recording('shutdown')
+        node.get_logger().info(f'shutting down: plan answered after '
+                               f'{time.monotonic() - t_stop:.2f} s')
         # every file is closed: skip the interpreter's teardown of numpy/scipy/cvxpy and the
         # executor's thread joins (together ~1 s under load), which would break the 2 s
         node.destroy_node()
