@@ -127,12 +127,20 @@ def _alive(node, sup, counts):
 
 
 def _plan(sup, counts):
+    """A real plan of a known small contour (a fuzzed contour may be valid but hours long,
+    which plans correctly, in minutes)."""
+    msg = rm.contour_to_path(*small_circle(), start=time.time())
+    before = len(sup.statuses('contour'))
+    sup.contour_pub.publish(msg)
     try:
         ok, report = sup.plan(timeout=120)
     except TimeoutError:
         counts.hangs += 1
         raise
     assert ok or report['error'], report
+    assert sup.wait_for(lambda: len(sup.statuses('contour')) > before, ANSWER_S)
+    if ok:
+        assert report['contour']['sha256'] == rm.path_digest(msg), report['contour']
     return ok, report
 
 
