@@ -43,7 +43,8 @@ def main():
         rss, failures, t0 = [], 0, time.monotonic()
         for k in range(args.plans):
             res = sup.set(segments=rng.randrange(20, args.max_segments + 1),
-                          problem=rng.choice(['p1', 'p2', 'margin']))
+                          problem=rng.choice(['p1', 'p2', 'margin']),
+                          force=rng.uniform(0.0, 30.0))       # N, margin's given force
             assert all(r.successful for r in res), [r.reason for r in res]
             duration = rng.uniform(2.0, 12.0)
             msg = rm.contour_to_path(*small_circle(radius=rng.uniform(0.005, 0.04),
