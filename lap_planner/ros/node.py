@@ -164,6 +164,9 @@ def node_parameters():
     return own
 
 
+# the table at import (``lap-planner node --help`` lists it); a node builds its own at start-up
+PARAMETERS = node_parameters()
+
 STRING_CHOICES = {'contour_reference': CONTOUR_REFERENCES,
                   'trajectory_form': rm.TRAJECTORY_FORMS}
 
