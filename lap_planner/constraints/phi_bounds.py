@@ -1,4 +1,4 @@
-r"""Bounds on the redundant rotation (Eq. 27) from the kinematic limits (method.md §5).
+r"""Bounds on the redundant rotation (Eq. 27) from the kinematic limits (docs/method.md §5).
 
 .. math::  \varphi_l(t) \le \varphi(t) \le \varphi_u(t)
 
@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import ConfigError, KinematicsError
 from ..geometry import condition_number, segment_distances
 from ..robots.base import platform_orientation
 
@@ -76,8 +77,9 @@ class PhiBounds:
         return np.all((phi >= self.lower - tol) & (phi <= self.upper + tol))
 
 
-class InfeasibleReference(Exception):
-    """The reference trajectory itself violates a kinematic limit (carries where and which)."""
+class InfeasibleReference(KinematicsError):
+    """The reference trajectory itself violates a kinematic limit (carries where and which);
+    a :class:`LapPlannerError`, so the CLI and the node answer it as a user's error."""
 
     def __init__(self, index, limit):
         self.index, self.limit = index, limit
@@ -181,7 +183,6 @@ def check_workspace(robot, samples, reference, check=None):
     Where the reference is infeasible but another ``phi`` works, the feasible ``phi`` closest
     to the reference is returned in place of it, so a planner can start from there.
     """
-    from ..errors import ConfigError
     reference = np.array(reference, dtype=float)
     ok, why = _feasible(robot, samples, reference, check=check)
     if np.all(ok):

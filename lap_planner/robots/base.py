@@ -1,6 +1,6 @@
 """What the Stewart platform and the Hexaglide share: the platform, the spindle, the legs' API.
 
-Conventions (method.md §2-3): ``X = [P; Psi]`` is the platform's pose (mass centre and a
+Conventions (docs/method.md §2-3): ``X = [P; Psi]`` is the platform's pose (mass centre and a
 virtual rotation), ``R = R0 Rot(e_z, phi)`` (Eq. 17), ``omega = omega0 + phi_dot w`` (Eq. 18),
 ``alpha = alpha0 + phi_dot (omega0 x w) + phi_ddot w`` (Eq. 19). Each body's Jacobian ``J_b``
 (6x6) maps ``dX`` to the displacement of its mass centre and its rotation.
@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import KinematicsError
-from ..geometry import axis_angle, dot, rot_z, skew, vee_log
+from ..geometry import axis_angle, dot, rot_z, skew
 
 
 @dataclass
@@ -258,8 +258,3 @@ class Robot:
             raise ConfigError('actuators.stroke', f'home pose needs q = '
                               f'{np.round(geo.q, 4).tolist()} m, outside [{lo}, {hi}]')
         return geo
-
-
-def rotation_difference(R_a, R_b):
-    """Rotation vector taking ``R_b`` to ``R_a`` (fixed frame)."""
-    return vee_log(R_a @ np.swapaxes(R_b, -1, -2))
