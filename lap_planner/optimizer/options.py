@@ -184,11 +184,8 @@ def defaults():
 
 def _argument_type(name, spec):
     def parse(text):
-        try:
-            value = int(text, 10) if spec.kind is int else float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f'must be {spec.describe()}, got {text!r}') \
-                from None
+        # not a number: ValueError, so argparse says "invalid int value: 'x'"
+        value = int(text, 10) if spec.kind is int else float(text)
         try:
             spec.check(name, value)
         except ConfigError as exc:
