@@ -163,6 +163,16 @@ class Supervisor:
         return {n: Parameter.from_parameter_msg(ParameterMsg(name=n, value=v)).value
                 for n, v in zip(names, resp.values)}
 
+    def result_of(self, plan_id, timeout=30.0):
+        """The ~/result JSON of ``plan_id`` (it may arrive after the service's reply)."""
+        def find():
+            for msg in reversed(list(self.received['result'])):
+                data = json.loads(msg.data)
+                if data.get('plan_id') == plan_id:
+                    return data
+        assert self.wait_for(lambda: find() is not None, timeout), plan_id
+        return find()
+
     def statuses(self, name):
         found = [v for k, v in list(self._by_name.items()) if k.endswith(name)]
         return found[0] if len(found) == 1 else [s for v in found for s in v]
@@ -258,8 +268,8 @@ def test_a_contour_published_just_before_plan_is_the_one_planned(supervisor, hex
     assert report['robot']['name'] == 'hexaglide'
     assert report['robot']['sha256'] == hashlib.sha256(
         ROBOT_FILES['hexaglide'].read_bytes()).hexdigest()
-    result = json.loads(supervisor.received['result'][-1].data)
-    assert result['contour'] == report['contour'] and result['plan_id'] == report['plan_id']
+    result = supervisor.result_of(report['plan_id'])
+    assert result['contour'] == report['contour']
     # again, twice in a row with different contours and no pause at all
     for radius in (0.02, 0.025):
         again = rm.contour_to_path(*small_circle(radius=radius), start=2000.0 + radius)
@@ -480,7 +490,7 @@ def test_cli_and_node_give_the_same_plan_for_a_contour_with_a_force_profile(own_
     assert ok, report
     assert report['contour']['source'] == 'file' and report['contour']['sha256'] == \
         hashlib.sha256(path.read_bytes()).hexdigest()
-    node_result = json.loads(sup.received['result'][-1].data)
+    node_result = sup.result_of(report['plan_id'])
     argv = ['plan', '--contour', str(path), '--json', '--quiet']
     for k, v in flags.items():
         argv += [f'--{k.replace("_", "-")}', str(v)]
