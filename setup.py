@@ -36,7 +36,10 @@ setup(
             'ros-jazzy-common-interfaces==5.3.6',
             'ros-jazzy-rmw-fastrtps-cpp==8.4.3',
         ],
-        'test': ['pytest>=7', 'rosbags>=0.10'],
+        # casadi (bundles IPOPT): the peer benchmark of bench/peer_ipopt.py, and its model
+        # test (test/test_peer_model.py) in CI
+        'test': ['pytest>=7', 'rosbags>=0.10', 'casadi>=3.6'],
+        'bench': ['casadi>=3.6'],
     },
     zip_safe=True,
     maintainer='lap_planner maintainers',
