@@ -167,12 +167,14 @@ def _hexaglide_legs(cfg, pt, arms, joints, p_dot, p_ddot):
 _LEGS = {'stewart': _stewart_legs, 'hexaglide': _hexaglide_legs}
 
 
-def point_function(robot, implicit=False):
+def point_function(robot, implicit=False, jit=False):
     """CasADi function of one collocation point: ``(x, data) -> (tau, q_dot)``, each (6,),
     with ``x = [phi, phi_dot, phi_ddot, f]`` and ``data`` (``DATA``,) its given motion.
 
     ``tau`` solves ``J_p^T tau = -(F_p + J_s^T F_s + sum_k J_k^T F_k + F_f)`` (Eq. 16) by a
-    symbolic 6x6 solve. With ``implicit`` the function takes ``tau`` as a third input and
+    symbolic 6x6 solve. With ``jit`` the function and the derivatives CasADi derives from it
+    (first and second order) are compiled to C (CasADi's code generation, gcc -O1) instead of
+    run in CasADi's virtual machine. With ``implicit`` the function takes ``tau`` as a third input and
     returns the residual ``J_p^T tau + generalised force`` instead of ``tau`` (for an NLP with
     ``tau`` as variables and Eq. 16 as equality constraints).
     """
@@ -188,12 +190,24 @@ def point_function(robot, implicit=False):
               for a in arms]
     _, q_dot, jac, legs = _LEGS[robot.kind](cfg, pt, arms, joints, p_dot, p_ddot)
     gen = _cutting(cfg, pt, f) + _platform_and_spindle(cfg, pt) + legs
+    opts = _jit_options(3) if jit else {}
     if implicit:
         tau = ca.SX.sym('tau', 6)
         return ca.Function('residual', [x, data, tau], [ca.mtimes(jac.T, tau) + gen, q_dot],
-                           ['x', 'data', 'tau'], ['residual', 'q_dot'])
+                           ['x', 'data', 'tau'], ['residual', 'q_dot'], opts)
     tau = -ca.solve(jac.T, gen)
-    return ca.Function('point', [x, data], [tau, q_dot], ['x', 'data'], ['tau', 'q_dot'])
+    return ca.Function('point', [x, data], [tau, q_dot], ['x', 'data'], ['tau', 'q_dot'], opts)
+
+
+def _jit_options(depth):
+    """Function options: compile to C, and so the derivatives ``depth`` levels down."""
+    opts = {'jit': True, 'compiler': 'shell', 'jit_cleanup': True,
+            'jit_options': {'flags': ['-O1'], 'verbose': False}}
+    if depth > 1:
+        inner = _jit_options(depth - 1)
+        opts.update(der_options=inner, forward_options=inner, reverse_options=inner,
+                    jacobian_options=inner)
+    return opts
 
 
 def evaluate(robot, samples, phi, phi_dot, phi_ddot, f, function=None):

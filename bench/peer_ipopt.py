@@ -1,0 +1,410 @@
+"""Peer benchmark (issue 11): the planner against CasADi + IPOPT on the same discretised problem.
+
+    taskset -c 1 .venv/bin/python bench/peer_ipopt.py [--segments 50,100,200,400]
+        [--others 200] [--repeats 3] [--profile] [--json FILE]
+
+The peer is what a robotics engineer without ``lap_planner`` would write: a direct-collocation
+NLP of the paper's P2 (the largest constant cutting force; P1: the largest mean force) in
+CasADi, solved by IPOPT (MUMPS, exact Hessian by AD, or ``limited-memory``). It is the same
+discretised problem as our default method:
+
+- the cubic scheme: ``phi, phi_dot, phi_ddot`` on the grid linked by the difference equations
+  (``optimizer.discretisation.recursion_constraints``), values between grid points from
+  ``formulations.collocation_maps``;
+- the actuator force-speed bounds (Eq. 26) at every grid point and segment midpoint (P1: at a
+  midpoint with the force of either end), with ``tau`` from Eq. 16 written in CasADi
+  (``bench/casadi_model.py``, tested against ``dynamics.actuator_forces``);
+- the same phi band (``constraints.phi_bounds`` and the optimizer's band margin,
+  ``map._band``), the same boundary conditions (``phi_0``, ``phi_dot_0 = phi_dot_m =
+  phi_ddot_m = 0``, ``phi_m`` = the reference's winding on the closed circle) and the same
+  initial trajectory (``discretisation.initial_trajectory``, ``f = 0``).
+
+The peer's plan is verified like ours (``lap_planner.verification`` at 1 kHz). Our plans
+run in the same process, first and repeat; their time is split by wrapping the optimizer's
+functions with timers from here (the optimizer is not edited): setup (workspace check, phi
+band, initial guess), LP/QP solves (cvxpy's parameter update, its problem-data round trip
+and the solver's own time), model evaluations (linearisation, exact scoring) and
+verification. Absolute times on the shared 2-core VM are noisy; compare the ratios of one
+run.
+"""
+import argparse
+import cProfile
+import io
+import json
+import os
+import pstats
+import sys
+import time
+from contextlib import contextmanager
+from pathlib import Path
+from types import SimpleNamespace
+
+os.environ.setdefault('OMP_NUM_THREADS', '1')
+os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import casadi as ca  # noqa: E402
+import numpy as np  # noqa: E402
+import scipy.sparse as sp  # noqa: E402
+
+import casadi_model  # noqa: E402
+from lap_planner.constraints.phi_bounds import check_workspace, phi_bounds  # noqa: E402
+from lap_planner.contours import MotionSamples, load_contour  # noqa: E402
+from lap_planner.dynamics import actuator_forces  # noqa: E402
+from lap_planner.optimizer import PlanOptions, formulations, map as map_module, plan  # noqa
+from lap_planner.optimizer.discretisation import (  # noqa: E402
+    initial_trajectory, interpolate, recursion_constraints)
+from lap_planner.optimizer.formulations import collocation_maps, subpoints  # noqa: E402
+from lap_planner.paths import config_dir  # noqa: E402
+from lap_planner.robots import load_robot  # noqa: E402
+from lap_planner.verification import dense_times, evaluate_dense, verify  # noqa: E402
+
+_ = recursion_constraints      # the NLP's difference equations are the same rows, see below
+
+
+def _dm(matrix):
+    """A scipy sparse matrix as a CasADi sparse DM (compressed columns, as CasADi stores)."""
+    csc = sp.csc_matrix(matrix)
+    csc.sort_indices()
+    return ca.DM(ca.Sparsity(csc.shape[0], csc.shape[1], csc.indptr.tolist(),
+                             csc.indices.tolist()), csc.data)
+
+
+def difference_rows(n, h):
+    """The cubic scheme's difference equations (``recursion_constraints``) as a sparse
+    ``(2 (n - 1), 3 n)`` matrix on ``z = [phi; phi_dot; phi_ddot]``: rows ``= 0``."""
+    eye = sp.identity(n - 1, format='csr')
+    zero = sp.csr_matrix((n - 1, 1))
+    nxt = sp.hstack([zero, eye])          # x_{j+1}
+    cur = sp.hstack([eye, zero])          # x_j
+    Z = sp.csr_matrix((n - 1, n))
+    vel = sp.hstack([Z, nxt - cur, -(h / 2) * (cur + nxt)])
+    pos = sp.hstack([nxt - cur, -h * cur, -(h * h / 6) * (2 * cur + nxt)])
+    return sp.vstack([vel, pos], format='csr')
+
+
+class Peer:
+    """The direct-collocation NLP of P1/P2 on the planner's own discretisation."""
+
+    def __init__(self, robot, contour, m, problem='p2', hessian='exact', expand=False,
+                 implicit=False, point=None):
+        start = time.perf_counter()
+        cfg = robot.config
+        self.robot, self.contour, self.m, self.problem = robot, contour, m, problem
+        s = self.samples = contour.grid(m, cfg.tool_length)
+        n = self.n = m + 1
+        h = self.h = contour.duration / m
+        reference = check_workspace(robot, s, contour.reference_phi(s.t, robot.home_rotation())[0])
+        self.bounds = phi_bounds(robot, s, reference)
+        self.phi0 = reference[0]
+        self.phi_end = (self.phi0 + reference[-1] - reference[0]
+                        if contour.is_closed(cfg.tool_length) else None)
+        seg, frac = subpoints(n)
+        ctx = SimpleNamespace(bounds=self.bounds, midpoints=True, sub_seg=seg, sub_frac=frac)
+        lower, upper = map_module._band(ctx)                 # the optimizer's band and margin
+        points = MotionSamples.concatenate([s, contour.sample(s.t[seg] + frac * h,
+                                                              cfg.tool_length)])
+        p1 = problem == 'p1'
+        Mp, Mv, Ma, Mf = collocation_maps(n, h, True, p1)
+        rows = Mp.shape[0]
+        n_points = len(points)
+        row_points = np.concatenate([np.arange(n_points), np.arange(n, n_points)])[:rows]
+        data = ca.DM(casadi_model.point_data(points)[:, row_points])
+        self.phi_init = initial_trajectory(reference, self.bounds.lower, self.bounds.upper, h,
+                                           'cubic', self.phi0, phi_end=self.phi_end)
+        nf = n if p1 else 1
+        x = ca.MX.sym('x', 3 * n + nf)
+        z, f = x[:3 * n], x[3 * n:]
+        f_rows = ca.mtimes(_dm(Mf), f) if p1 else ca.repmat(f, rows, 1)
+        X = ca.horzcat(ca.mtimes(_dm(Mp), z), ca.mtimes(_dm(Mv), z), ca.mtimes(_dm(Ma), z),
+                       f_rows).T                                      # (4, rows)
+        F = ca.DM(np.asarray(cfg.force_limit, float))
+        c = ca.DM(np.asarray(cfg.speed_coefficient, float))
+        g, lbg, ubg = [], [], []
+
+        def add(expr, lo, hi):
+            g.append(expr)
+            lbg.append(np.broadcast_to(lo, expr.shape[0]))
+            ubg.append(np.broadcast_to(hi, expr.shape[0]))
+
+        add(ca.mtimes(_dm(difference_rows(n, h)), z), 0.0, 0.0)
+        ends = [(0, self.phi0), (n, 0.0), (2 * n - 1, 0.0), (3 * n - 1, 0.0)]
+        if self.phi_end is not None:
+            ends.append((n - 1, self.phi_end))
+        add(ca.vertcat(*[z[i] for i, _ in ends]), [v for _, v in ends], [v for _, v in ends])
+        add(ca.mtimes(_dm(Mp[:n_points]), z), lower, upper)
+        point = point or casadi_model.point_function(robot, implicit=implicit)
+        if implicit:
+            tau_var = ca.MX.sym('tau', 6, rows)
+            x = ca.vertcat(x, ca.vec(tau_var))
+            res, q_dot = point.map(rows, 'serial')(X, data, tau_var)
+            add(ca.vec(res), 0.0, 0.0)
+            tau = tau_var
+        else:
+            tau, q_dot = point.map(rows, 'serial')(X, data)
+        gn = (tau + ca.repmat(c, 1, rows) * q_dot) / ca.repmat(F, 1, rows)    # Eq. 26 / 38
+        add(ca.vec(gn), -1.0, 1.0)
+        objective = -ca.sum1(f) / nf
+        self.nx = x.shape[0]
+        self.lbx = np.r_[np.full(3 * n, -np.inf), np.zeros(nf),
+                         np.full(self.nx - 3 * n - nf, -np.inf)]
+        self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
+        self.ng = len(self.lbg)
+        opts = {'ipopt.print_level': 0, 'print_time': False, 'expand': expand,
+                'ipopt.hessian_approximation': hessian, 'ipopt.max_iter': 500,
+                'ipopt.linear_solver': 'mumps'}
+        self.solver = ca.nlpsol('peer', 'ipopt', {'x': x, 'f': objective,
+                                                  'g': ca.vertcat(*g)}, opts)
+        x0 = np.r_[np.concatenate(self.phi_init), np.zeros(nf)]
+        if implicit:
+            zz = np.concatenate(self.phi_init)
+            r_phi, r_v, r_a = Mp @ zz, Mv @ zz, Ma @ zz
+            tau0 = actuator_forces(robot, points.take(row_points), r_phi, r_v, r_a, 0.0)
+            x0 = np.r_[x0, tau0.ravel()]
+        self.x0 = x0
+        self.build_s = time.perf_counter() - start
+
+    def solve(self):
+        start = time.perf_counter()
+        sol = self.solver(x0=self.x0, lbx=self.lbx, lbg=self.lbg, ubg=self.ubg)
+        self.solve_s = time.perf_counter() - start
+        self.stats = self.solver.stats()
+        x = np.asarray(sol['x']).ravel()
+        n = self.n
+        self.phi, self.phi_dot, self.phi_ddot = x[:n], x[n:2 * n], x[2 * n:3 * n]
+        f = x[3 * n:3 * n + (n if self.problem == 'p1' else 1)]
+        self.f = np.broadcast_to(f, (n,)).copy()
+        return self
+
+    @property
+    def iterations(self):
+        return int(self.stats['iter_count'])
+
+    @property
+    def success(self):
+        return bool(self.stats['success'])
+
+    def model_share(self):
+        """Share of the solve spent in CasADi's evaluations of the NLP functions and their
+        derivatives (IPOPT's own time is the rest: MUMPS and the interior-point logic)."""
+        t = sum(v for k, v in self.stats.items() if k.startswith('t_wall_nlp_'))
+        return t / max(self.stats.get('t_wall_total', self.solve_s), 1e-12)
+
+    def verify(self):
+        """The project's verification (grid and 1 kHz) of the peer's plan."""
+        robot, s = self.robot, self.samples
+        td = dense_times(self.contour.duration, 1000.0)
+        interp = interpolate(s.t, self.phi, self.phi_dot, 'cubic')
+        dense = evaluate_dense(robot, self.contour, td, interp(td, 0), interp(td, 1),
+                               interp(td, 2), np.interp(td, s.t, self.f))
+        motion = robot.motion(s, self.phi, self.phi_dot, self.phi_ddot)
+        tau = actuator_forces(robot, s, self.phi, self.phi_dot, self.phi_ddot, self.f,
+                              motion=motion)
+        return verify(robot, dense, s.t, tau, motion.q_dot)
+
+    def objective(self):
+        return float(np.mean(self.f)) if self.problem == 'p1' else float(self.f[0])
+
+
+class Timers:
+    """Wall time spent in the optimizer's functions, by category, while installed (the
+    functions are wrapped in the modules that call them, so nothing is edited)."""
+
+    TARGETS = {
+        'setup': [(map_module, 'check_workspace'), (map_module, 'phi_bounds'),
+                  (map_module, 'initial_trajectory'), (map_module, '_band')],
+        'parameter update': [(formulations.LinearisedProblem, 'set')],
+        'solves': [(map_module, 'solve')],
+        'model': [(map_module, 'linearise'), (map_module._Context, 'exact')],
+        'verification': [(map_module, 'evaluate_dense'), (map_module, 'verify'),
+                         (map_module, 'work_done')],
+    }
+
+    def __init__(self):
+        self.seconds = {}
+        self.solver_own = 0.0
+        self.solves = 0
+
+    def _wrap(self, category, fn, is_solve):
+        def timed(*args, **kw):
+            start = time.perf_counter()
+            try:
+                return fn(*args, **kw)
+            finally:
+                self.seconds[category] = (self.seconds.get(category, 0.0)
+                                          + time.perf_counter() - start)
+                if is_solve:
+                    self.solves += 1
+                    stats = args[0].solver_stats
+                    self.solver_own += (stats.solve_time or 0.0) if stats else 0.0
+        return timed
+
+    @contextmanager
+    def installed(self):
+        saved = []
+        for category, targets in self.TARGETS.items():
+            for owner, name in targets:
+                fn = getattr(owner, name)
+                saved.append((owner, name, fn))
+                setattr(owner, name, self._wrap(category, fn, name == 'solve'))
+        try:
+            yield self
+        finally:
+            for owner, name, fn in reversed(saved):
+                setattr(owner, name, fn)
+
+
+def ours(robot, contour, m, problem, repeats):
+    """Our plan: the first of this grid size in the process, then ``repeats`` repeats (the
+    compiled LP/QPs reused, what a running node sees); the fastest repeat is reported."""
+    opts = PlanOptions(problem=problem, segments=m)
+    runs = []
+    for _ in range(1 + repeats):
+        timers = Timers()
+        with timers.installed():
+            start = time.perf_counter()
+            res = plan(robot, contour, opts)
+            total = time.perf_counter() - start
+        runs.append((total, res, timers))
+    best = min(runs[1:], key=lambda r: r[0]) if repeats else runs[0]
+    return runs[0], best
+
+
+def _split(total, timers):
+    sec = dict(timers.seconds)
+    sec['solver own'] = timers.solver_own
+    sec['other'] = total - sum(v for k, v in timers.seconds.items())
+    return sec
+
+
+def profile_repeat(robot, contour, m, problem, top=25):
+    """cProfile of one repeat plan (after a first plan of the same size)."""
+    opts = PlanOptions(problem=problem, segments=m)
+    plan(robot, contour, opts)
+    prof = cProfile.Profile()
+    prof.enable()
+    plan(robot, contour, opts)
+    prof.disable()
+    out = io.StringIO()
+    pstats.Stats(prof, stream=out).sort_stats('tottime').print_stats(top)
+    out2 = io.StringIO()
+    pstats.Stats(prof, stream=out2).sort_stats('cumulative').print_stats(top + 15)
+    return out.getvalue(), out2.getvalue()
+
+
+def peer_row(robot, contour, m, problem, hessian, point):
+    peer = Peer(robot, contour, m, problem, hessian=hessian, point=point).solve()
+    return peer, peer.verify()
+
+
+def compiled_models(robots, contour, jit):
+    """One CasADi point function per robot, shared by every NLP of that robot (CasADi keeps
+    the derivatives it derives from it). With ``jit`` they and their derivatives are compiled
+    to C once per robot, here, by solving a small NLP of each kind (the compile time is
+    reported separately: it does not depend on the grid size)."""
+    out, seconds = {}, {}
+    for name, robot in robots.items():
+        start = time.perf_counter()
+        point = casadi_model.point_function(robot, jit=jit)
+        for hessian in ('exact', 'limited-memory'):
+            Peer(robot, contour, 40, 'p2', hessian=hessian, point=point).solve()
+        out[name], seconds[name] = point, time.perf_counter() - start
+    return out, seconds
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--segments', default='50,100,200,400', help='Stewart P2 grid sizes')
+    ap.add_argument('--others', default='200',
+                    help='grid sizes for Hexaglide P2 and P1 of both robots')
+    ap.add_argument('--repeats', type=int, default=3)
+    ap.add_argument('--profile', action='store_true',
+                    help='also print a cProfile of a Stewart P2 m = 200 repeat plan')
+    ap.add_argument('--json', default='', help='write every row as JSON here too')
+    ap.add_argument('--vm', action='store_true',
+                    help="run the CasADi model in CasADi's virtual machine instead of "
+                         'compiling it to C (jit, gcc -O1; the default)')
+    args = ap.parse_args()
+    contour = load_contour(config_dir() / 'contours' / 'paper_circle.yaml')
+    robots = {k: load_robot(config_dir() / f'{k}.yaml') for k in ('stewart', 'hexaglide')}
+    cases = [('stewart', 'p2', int(m)) for m in args.segments.split(',') if m]
+    for m in (int(x) for x in args.others.split(',') if x):
+        cases += [('hexaglide', 'p2', m), ('stewart', 'p1', m), ('hexaglide', 'p1', m)]
+    points, compile_s = compiled_models(robots, contour, jit=not args.vm)
+    print('CasADi model ' + ('in the virtual machine' if args.vm else 'compiled to C (jit)')
+          + ', preparation per robot (s): '
+          + ', '.join(f'{k} {v:.1f}' for k, v in compile_s.items()), flush=True)
+    print()
+    out = []
+    print('| robot | problem | m | IPOPT it. | build s | solve s | f [N] | verified | '
+          'l-BFGS it. | l-BFGS s | l-BFGS f [N] | ours first s | ours repeat s | ours f [N] '
+          '| ours verified | default / repeat | l-BFGS / repeat | Δf % |')
+    print('|' + '---|' * 18)
+    for name, problem, m in cases:
+        robot = robots[name]
+        exact, v_exact = peer_row(robot, contour, m, problem, 'exact', points[name])
+        lbfgs, v_lbfgs = peer_row(robot, contour, m, problem, 'limited-memory', points[name])
+        (t_first, r_first, tm_first), (t_rep, r_rep, tm_rep) = ours(robot, contour, m,
+                                                                      problem, args.repeats)
+        f_ours = float(np.mean(r_rep.f)) if problem == 'p1' else float(r_rep.f_const)
+        gap = 100.0 * (f_ours - exact.objective()) / exact.objective()
+        print(f'| {name} | {problem} | {m} | {exact.iterations} | {exact.build_s:.2f} | '
+              f'{exact.solve_s:.2f} | {exact.objective():.3f} | '
+              f'{"ok" if v_exact.passed else "FAILED"} {100 * v_exact.dense.fraction:.3f} % | '
+              f'{lbfgs.iterations} | {lbfgs.solve_s:.2f} | {lbfgs.objective():.3f} | '
+              f'{t_first:.2f} | {t_rep:.2f} | {f_ours:.3f} | '
+              f'{"ok" if r_rep.success else "FAILED"} '
+              f'{100 * r_rep.verification.dense.fraction:.3f} % | '
+              f'{exact.solve_s / t_rep:.1f} | {lbfgs.solve_s / t_rep:.1f} | {gap:+.3f} |',
+              flush=True)
+        out.append({
+            'jit': not args.vm, 'compile_s': compile_s[name],
+            'robot': name, 'problem': problem, 'm': m,
+            'ipopt': {'iterations': exact.iterations, 'build_s': exact.build_s,
+                      'solve_s': exact.solve_s, 'f': exact.objective(),
+                      'success': exact.success, 'model_share': exact.model_share(),
+                      'dense_violation_fraction': v_exact.dense.fraction,
+                      'verified': v_exact.passed, 'nx': exact.nx, 'ng': exact.ng},
+            'ipopt_lbfgs': {'iterations': lbfgs.iterations, 'build_s': lbfgs.build_s,
+                            'solve_s': lbfgs.solve_s, 'f': lbfgs.objective(),
+                            'success': lbfgs.success, 'model_share': lbfgs.model_share(),
+                            'dense_violation_fraction': v_lbfgs.dense.fraction,
+                            'verified': v_lbfgs.passed},
+            'ours': {'first_s': t_first, 'repeat_s': t_rep, 'f': f_ours,
+                     'iterations': len(r_rep.iterations), 'verified': r_rep.success,
+                     'dense_violation_fraction': r_rep.verification.dense.fraction,
+                     'first_split': _split(t_first, tm_first),
+                     'repeat_split': _split(t_rep, tm_rep),
+                     'solves': tm_rep.solves},
+        })
+    print()
+    print('Our plan time split (s; "solves" includes cvxpy\'s problem-data round trip, '
+          '"solver own" is the solver\'s reported time inside it):')
+    print()
+    keys = ['setup', 'parameter update', 'solves', 'solver own', 'model', 'verification',
+            'other']
+    print('| robot | problem | m | plan | LP/QPs | ' + ' | '.join(keys) + ' | total |')
+    print('|' + '---|' * (len(keys) + 6))
+    for row in out:
+        o = row['ours']
+        for label, split, total in (('first', o['first_split'], o['first_s']),
+                                    ('repeat', o['repeat_split'], o['repeat_s'])):
+            print(f'| {row["robot"]} | {row["problem"]} | {row["m"]} | {label} | {o["solves"]} | '
+                  + ' | '.join(f'{split.get(k, 0.0):.3f}' for k in keys) + f' | {total:.3f} |')
+    print()
+    print('IPOPT: share of the solve in CasADi function/derivative evaluations (exact Hessian '
+          '/ limited-memory):', ', '.join(
+              f'{r["robot"]} {r["problem"]} m={r["m"]}: {100 * r["ipopt"]["model_share"]:.0f} '
+              f'/ {100 * r["ipopt_lbfgs"]["model_share"]:.0f} %' for r in out))
+    if args.json:
+        Path(args.json).write_text(json.dumps(out, indent=1))
+    if args.profile:
+        by_tot, by_cum = profile_repeat(robots['stewart'], contour, 200, 'p2')
+        print('\ncProfile, Stewart P2 m = 200, repeat plan, by own time:\n')
+        print(by_tot)
+        print('\nby cumulative time:\n')
+        print(by_cum)
+
+
+if __name__ == '__main__':
+    main()
