@@ -65,7 +65,7 @@ def _axial(transverse, axial, axis):
 
 
 def _link(force, moment, T, W, arm):
-    """``J_b^T F_b`` of a link with ``J_b = [T; W] G(s)``: ``[y; s x y]``, ``y = T^T f + W^T n``."""
+    """``J_b^T F_b`` of a link, ``J_b = [T; W] G(s)``: ``[y; s x y]``, ``y = T^T f + W^T n``."""
     y = ca.mtimes(T.T, force) + ca.mtimes(W.T, moment)
     return ca.vertcat(y, ca.cross(arm, y))
 
@@ -174,9 +174,9 @@ def point_function(robot, implicit=False, jit=False):
     ``tau`` solves ``J_p^T tau = -(F_p + J_s^T F_s + sum_k J_k^T F_k + F_f)`` (Eq. 16) by a
     symbolic 6x6 solve. With ``jit`` the function and the derivatives CasADi derives from it
     (first and second order) are compiled to C (CasADi's code generation, gcc -O1) instead of
-    run in CasADi's virtual machine. With ``implicit`` the function takes ``tau`` as a third input and
-    returns the residual ``J_p^T tau + generalised force`` instead of ``tau`` (for an NLP with
-    ``tau`` as variables and Eq. 16 as equality constraints).
+    run in CasADi's virtual machine. With ``implicit`` the function takes ``tau`` as a third
+    input and returns the residual ``J_p^T tau + generalised force`` instead of ``tau`` (for
+    an NLP with ``tau`` as variables and Eq. 16 as equality constraints).
     """
     cfg = robot.config
     x = ca.SX.sym('x', 4)

@@ -344,8 +344,8 @@ def main():
         robot = robots[name]
         exact, v_exact = peer_row(robot, contour, m, problem, 'exact', points[name])
         lbfgs, v_lbfgs = peer_row(robot, contour, m, problem, 'limited-memory', points[name])
-        (t_first, r_first, tm_first), (t_rep, r_rep, tm_rep) = ours(robot, contour, m,
-                                                                      problem, args.repeats)
+        first, repeat = ours(robot, contour, m, problem, args.repeats)
+        (t_first, _, tm_first), (t_rep, r_rep, tm_rep) = first, repeat
         f_ours = float(np.mean(r_rep.f)) if problem == 'p1' else float(r_rep.f_const)
         gap = 100.0 * (f_ours - exact.objective()) / exact.objective()
         print(f'| {name} | {problem} | {m} | {exact.iterations} | {exact.build_s:.2f} | '
