@@ -11,6 +11,8 @@ numpy model.
 A point's given motion is a vector of ``DATA`` numbers (``P, P_dot, P_ddot``, ``R0`` row by
 row, ``omega0, alpha0, u_t``); :func:`point_data` packs a ``MotionSamples`` that way.
 """
+import tempfile
+
 import casadi as ca
 import numpy as np
 
@@ -202,7 +204,8 @@ def point_function(robot, implicit=False, jit=False):
 def _jit_options(depth):
     """Function options: compile to C, and so the derivatives ``depth`` levels down."""
     opts = {'jit': True, 'compiler': 'shell', 'jit_cleanup': True,
-            'jit_options': {'flags': ['-O1'], 'verbose': False}}
+            'jit_options': {'flags': ['-O1'], 'verbose': False,
+                            'directory': tempfile.gettempdir() + '/'}}
     if depth > 1:
         inner = _jit_options(depth - 1)
         opts.update(der_options=inner, forward_options=inner, reverse_options=inner,
