@@ -330,7 +330,9 @@ def main():
     cases = [('stewart', 'p2', int(m)) for m in args.segments.split(',') if m]
     for m in (int(x) for x in args.others.split(',') if x):
         cases += [('hexaglide', 'p2', m), ('stewart', 'p1', m), ('hexaglide', 'p1', m)]
-    points, compile_s = compiled_models(robots, contour, jit=not args.vm)
+    used = {name for name, _, _ in cases}
+    points, compile_s = compiled_models({k: v for k, v in robots.items() if k in used}, contour,
+                                        jit=not args.vm)
     print('CasADi model ' + ('in the virtual machine' if args.vm else 'compiled to C (jit)')
           + ', preparation per robot (s): '
           + ', '.join(f'{k} {v:.1f}' for k, v in compile_s.items()), flush=True)
