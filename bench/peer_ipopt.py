@@ -52,14 +52,11 @@ from lap_planner.constraints.phi_bounds import check_workspace, phi_bounds  # no
 from lap_planner.contours import MotionSamples, load_contour  # noqa: E402
 from lap_planner.dynamics import actuator_forces  # noqa: E402
 from lap_planner.optimizer import PlanOptions, formulations, map as map_module, plan  # noqa
-from lap_planner.optimizer.discretisation import (  # noqa: E402
-    initial_trajectory, interpolate, recursion_constraints)
+from lap_planner.optimizer.discretisation import initial_trajectory, interpolate  # noqa
 from lap_planner.optimizer.formulations import collocation_maps, subpoints  # noqa: E402
 from lap_planner.paths import config_dir  # noqa: E402
 from lap_planner.robots import load_robot  # noqa: E402
 from lap_planner.verification import dense_times, evaluate_dense, verify  # noqa: E402
-
-_ = recursion_constraints      # the NLP's difference equations are the same rows, see below
 
 
 def _dm(matrix):
@@ -109,6 +106,8 @@ class Peer:
         rows = Mp.shape[0]
         n_points = len(points)
         row_points = np.concatenate([np.arange(n_points), np.arange(n, n_points)])[:rows]
+        self.row_samples = points.take(row_points)
+        self.maps = (Mp, Mv, Ma, Mf)
         data = ca.DM(casadi_model.point_data(points)[:, row_points])
         self.phi_init = initial_trajectory(reference, self.bounds.lower, self.bounds.upper, h,
                                            'cubic', self.phi0, phi_end=self.phi_end)

@@ -63,3 +63,36 @@ def test_casadi_derivatives_match_the_projects_linearisation(robot, circle):
     for k, coeff in enumerate((lin.D, lin.C, lin.B, lin.E)):
         np.testing.assert_allclose(J[:, :, k].T, coeff, rtol=0,
                                    atol=1e-8 * np.abs(coeff).max() + 1e-12)
+
+
+def test_peer_nlp_is_the_planners_discretised_problem(robots, circle):
+    """The peer's difference equations are ``recursion_constraints``; at the initial
+    trajectory its rows hold (boundary conditions, band) and its force rows are the
+    project's normalised actuator forces (Eq. 26) at the grid points and midpoints."""
+    import cvxpy as cp
+    import peer_ipopt
+    from lap_planner.optimizer.discretisation import recursion_constraints
+    n, h = 9, 0.3
+    rng = np.random.default_rng(14)
+    z = rng.normal(size=3 * n)
+    phi, phid, phidd = cp.Variable(n), cp.Variable(n), cp.Variable(n)
+    phi.value, phid.value, phidd.value = z[:n], z[n:2 * n], z[2 * n:]
+    cons = recursion_constraints(phi, phid, phidd, h, 'cubic')
+    ref = np.concatenate([c.expr.value for c in cons])
+    mine = peer_ipopt.difference_rows(n, h) @ z
+    np.testing.assert_allclose(np.sort(np.abs(mine)), np.sort(np.abs(ref)), atol=1e-12)
+    assert np.abs(ref).max() > 0.1
+
+    robot = robots['stewart']
+    peer = peer_ipopt.Peer(robot, circle, 20, 'p2')
+    g = np.asarray(peer.solver.get_function('nlp_g')(peer.x0, [])).ravel()
+    assert np.all(g >= peer.lbg - 1e-9) and np.all(g <= peer.ubg + 1e-9)
+    rows = len(peer.row_samples)
+    zz = np.concatenate(peer.phi_init)
+    Mp, Mv, Ma, _ = peer.maps
+    motion = robot.motion(peer.row_samples, Mp @ zz, Mv @ zz, Ma @ zz)
+    tau = actuator_forces(robot, peer.row_samples, None, None, None, 0.0, motion=motion)
+    cfg = robot.config
+    expected = (tau + cfg.speed_coefficient * motion.q_dot) / cfg.force_limit
+    np.testing.assert_allclose(g[-6 * rows:], expected.ravel(), atol=1e-9)
+    assert peer.ng == 2 * 20 + 5 + 41 + 6 * rows      # recursion, ends, band, force rows
