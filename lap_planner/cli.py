@@ -3,6 +3,7 @@
 Every error the user can cause ends in one line on stderr and exit status 2.
 """
 import argparse
+import contextlib
 import json
 import sys
 
@@ -26,7 +27,7 @@ def _load(args):
     from .contours import load_contour
     from .robots import load_robot
     robot = load_robot(args.robot)
-    contour = load_contour(args.contour, getattr(args, 'contour_reference', None))
+    contour = load_contour(args.contour, getattr(args, 'contour_reference', None), robot=robot)
     return robot, contour
 
 
@@ -75,21 +76,35 @@ def _progress(it):
           file=sys.stderr, flush=True)
 
 
+def _progress_to(quiet, session):
+    """The progress callback: stderr unless quiet, and the session's bag if recording."""
+    sinks = ([] if quiet else [_progress]) + ([session.progress] if session else [])
+    return (lambda it: [sink(it) for sink in sinks]) if sinks else None
+
+
 def cmd_plan(args):
     from .optimizer import plan
     from .optimizer.map import energy_closure
     robot, contour = _load(args)
     options = _options(args)
-    result = plan(robot, contour, options, progress=None if args.quiet else _progress)
+    session = None
+    if args.bag:       # recorded as it runs: a killed plan leaves its request and progress
+        from .ros.recording import OfflineSession
+        session = OfflineSession(args.bag, robot, contour, options)
+    with session or contextlib.nullcontext():
+        result = plan(robot, contour, options, progress=_progress_to(args.quiet, session))
+        if session is not None:
+            bag = str(session.finish(result))
     data = result.to_json()
+    if hasattr(contour, 'plan_report'):              # a part program: its time law, per move
+        data['program'] = contour.plan_report(result)
     closure = None
     if args.closure:
         closure = energy_closure(robot, contour, options, args.closure)
         data['energy_closure'] = [{'segments': m, 'total_J': w, 'dense_total_J': d}
                                   for m, w, d in closure]
-    if args.bag:
-        from .ros.recording import record_offline_plan
-        data['bag'] = str(record_offline_plan(args.bag, robot, contour, options, result))
+    if session is not None:
+        data['bag'] = bag
     if args.out:
         from .plots import plot_plan
         files = plot_plan(data, args.out, closure)
@@ -130,6 +145,13 @@ def _format_plan(result, closure):
     return '\n'.join(lines)
 
 
+def cmd_place(args):
+    from .programs.placement import format_place, place_program
+    report = place_program(args.program, args.robot, args.format, args.kinematics)
+    print(json.dumps(json_safe(report)) if args.json else format_place(report))
+    return 0 if report['reachable'] == report['points'] else 1
+
+
 def _segments_list(text):
     try:
         values = [int(v) for v in text.split(',') if v.strip()]
@@ -164,6 +186,16 @@ def build_parser():
                           ('--phi-ddot', 0.0), ('--f', 0.0)):
         p.add_argument(name, type=float, default=default, required=default is None)
     p.set_defaults(func=cmd_dynamics)
+    p = sub.add_parser('place', help='a placement centring a part program (or job) on the '
+                       'robot, and its reachability')
+    p.add_argument('program', help='part program (.apt .cls .ngc ...) or job file (.yaml)')
+    p.add_argument('--robot', help='robot configuration YAML (default: the job\'s, else '
+                   'the Stewart example)')
+    p.add_argument('--format', choices=('apt', 'gcode'))
+    p.add_argument('--kinematics', help='G-code reference kinematics: xyz, xyzac-trt, '
+                   'xyzbc-trt, xyzbc-head')
+    p.add_argument('--json', action='store_true')
+    p.set_defaults(func=cmd_place)
     p = sub.add_parser('plan', help='plan phi(t) and the feed-forward forces')
     _common(p)
     p.add_argument('--problem', choices=('p1', 'p2', 'margin'), default='p2')

@@ -1,38 +1,48 @@
 """Solver back-ends behind one call: HiGHS for LPs, Clarabel or OSQP for QPs, via cvxpy."""
 import os
 import sys
+import threading
 import time
 import warnings
 from dataclasses import dataclass
 
+import clarabel
 import cvxpy as cp
+import highspy as hp
 import numpy as np
+import scipy.sparse as sp
 from cvxpy import settings as s
-from cvxpy.reductions.solvers.conic_solvers.conic_solver import dims_to_solver_dict
+from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import CLARABEL, dims_to_solver_cones
+from cvxpy.reductions.solvers.conic_solvers.conic_solver import ConicSolver, dims_to_solver_dict
 from cvxpy.reductions.solvers.conic_solvers.highs_conif import HIGHS
 
-
-def _silence_highs_banner():
-    """HiGHS prints its banner on standard output (from C++) when the first solver object
-    is made; make that object with stdout pointed at /dev/null, so ``--json`` output and
-    piped CLI output stay clean."""
-    try:
-        import highspy
-    except ImportError:     # pragma: no cover - highspy is a dependency
-        return
-    sys.stdout.flush()
-    saved = os.dup(1)
-    null = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(null, 1)
-        highspy.Highs()
-    finally:
-        os.dup2(saved, 1)
-        os.close(saved)
-        os.close(null)
+from . import canonicalisation
+from .cancellation import PlanCancelled, active, run_cancellable, should_stop, stop_when
 
 
-_silence_highs_banner()
+_banner = {'shown': False}
+_banner_lock = threading.Lock()
+
+
+def quiet_highs_banner():
+    """HiGHS prints its banner on standard output (from C++) when the first solver object of
+    the process is made; make that one with stdout pointed at /dev/null, once, at our first
+    HiGHS solve (so ``--json`` and piped CLI output stay clean). Later calls do nothing:
+    file descriptor 1 is redirected only for the construction of that one object."""
+    with _banner_lock:
+        if _banner['shown']:
+            return
+        sys.stdout.flush()
+        saved = os.dup(1)
+        null = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(null, 1)
+            hp.Highs()
+        finally:
+            os.dup2(saved, 1)
+            os.close(saved)
+            os.close(null)
+            _banner['shown'] = True
 
 
 class WarmStartHighs(HIGHS):
@@ -49,7 +59,6 @@ class WarmStartHighs(HIGHS):
         return 'HIGHS_WARM'
 
     def solve_via_data(self, data, warm_start, verbose, solver_opts, solver_cache=None):
-        import highspy as hp
         inf = hp.kHighsInf
         dims = dims_to_solver_dict(data[s.DIMS])
         A = data[s.A].tocsc()
@@ -71,6 +80,8 @@ class WarmStartHighs(HIGHS):
         for start in ((basis, None) if basis is not None else (None,)):
             solver = hp.Highs()
             solver.setOptionValue('output_flag', bool(verbose))
+            if active():
+                _interrupt_on_cancel(solver)
             for name, value in solver_opts.items():
                 if solver.setOptionValue(name, value) == hp.HighsStatus.kError:
                     raise ValueError(f'HiGHS option {name} = {value!r} refused')
@@ -90,8 +101,56 @@ class WarmStartHighs(HIGHS):
         return results
 
 
+def _interrupt_on_cancel(solver):
+    """HiGHS stops its simplex / interior-point iterations once the plan is cancelled."""
+    def callback(kind, message, data_out, data_in, user_data):
+        data_in.user_interrupt = should_stop()
+    solver.setCallback(callback, None)
+    for kind in ('kCallbackSimplexInterrupt', 'kCallbackIpmInterrupt'):
+        solver.startCallback(getattr(hp.cb.HighsCallbackType, kind))
+
+
+class CancellableClarabel(CLARABEL):
+    """cvxpy's Clarabel interface with a termination callback: a solve in a thread under
+    :func:`cancellation.stop_when` ends at its next interior-point iteration once the plan
+    is cancelled. Otherwise the same solver, settings and data."""
+
+    def name(self):
+        return 'CLARABEL_CANCELLABLE'
+
+    def solve_via_data(self, data, warm_start, verbose, solver_opts, solver_cache=None):
+        """cvxpy's ``CLARABEL.solve_via_data`` (a cached solver is updated with the new data
+        where Clarabel allows it), with the callback set before the solve."""
+        A, b, q = data[s.A], data[s.B], data[s.C]
+        P = data[s.P] if s.P in data else sp.csc_array((q.size, q.size))
+        P = sp.triu(P).tocsc()
+        solver = None
+        cached = (solver_cache or {}).get(self.name()) if warm_start else None
+        if cached is not None and cached.is_data_update_allowed():
+            settings = self.parse_solver_opts(verbose, solver_opts, cached.get_settings())
+            try:
+                cached.update(P=P, q=q, A=A, b=b, settings=settings)
+                solver = cached
+            except Exception:       # another sparsity pattern: a new solver, as cvxpy does
+                solver = None
+        if solver is None:
+            solver = clarabel.DefaultSolver(P, q, A, b,
+                                            dims_to_solver_cones(data[ConicSolver.DIMS]),
+                                            self.parse_solver_opts(verbose, solver_opts))
+        solver.set_termination_callback(lambda info: should_stop())
+        try:
+            results = solver.solve()
+        finally:
+            solver.unset_termination_callback()
+        if solver_cache is not None:
+            solver_cache[self.name()] = solver
+        return results
+
+
+CLARABEL_SOLVER = CancellableClarabel()
+
 # COO canonicalisation: compiling the parametrised problems is many times faster than with
-# the default backend for elementwise parameter-variable products (bench/README numbers).
+# the default backend for elementwise parameter-variable products.
 _CANON = dict(canon_backend='COO')
 BACKENDS = {
     # presolve off: HiGHS 1.16's presolve crashed the process (segfault, stack overflow) on
@@ -100,7 +159,7 @@ BACKENDS = {
     # without iterative refinement of the KKT solves: 40-45 % less time per solve on our
     # LP/QPs (m = 800), the same optima and IPM iterations in every benchmark plan; a solve
     # that does not end 'optimal' is repeated with refinement (REFINED) before the fallback
-    'clarabel': dict(solver=cp.CLARABEL, iterative_refinement_enable=False, **_CANON),
+    'clarabel': dict(solver=CLARABEL_SOLVER, iterative_refinement_enable=False, **_CANON),
     'osqp': dict(solver=cp.OSQP, eps_abs=1e-8, eps_rel=1e-8, max_iter=200000, polish=True,
                  **_CANON),
 }
@@ -109,7 +168,8 @@ OK = ('optimal', 'optimal_inaccurate')
 # second attempt for both LPs and QPs.
 FALLBACK = {'highs': 'clarabel', 'clarabel': 'osqp', 'osqp': 'clarabel'}
 # explicit: cvxpy re-uses a cached Clarabel solver and keeps the settings not named here
-REFINED = {'clarabel': dict(solver=cp.CLARABEL, iterative_refinement_enable=True, **_CANON)}
+REFINED = {'clarabel': dict(solver=CLARABEL_SOLVER, iterative_refinement_enable=True,
+                            **_CANON)}
 
 
 @dataclass
@@ -133,29 +193,57 @@ def _options(problem, backend):
 
 def _attempt(problem, backend):
     """The status of one backend's solve (with its careful repetition where it has one)."""
+    if backend == 'highs':
+        quiet_highs_banner()
     for options in _options(problem, backend):
         try:
             with warnings.catch_warnings():
                 # 'optimal_inaccurate' is a status we handle (every plan is verified exactly)
                 warnings.filterwarnings('ignore', message='Solution may be inaccurate')
-                problem.solve(**options)
+                with canonicalisation.patched():    # a fallback solver compiles anew
+                    problem.solve(**options)
             status = problem.status
         except (cp.error.SolverError, ValueError) as exc:
             status = f'solver_error ({backend}): {str(exc).splitlines()[0]}'
-        if status == 'optimal':
+        if status == 'optimal' or should_stop():     # no careful repetition once cancelled
             break
     return status
 
 
-def solve(problem, backend):
-    """Solve a (parametrised, already built) cvxpy problem; never raises on solver failure."""
+def compile_problem(problem, backend, cancel):
+    """Compile ``problem`` for ``backend`` (cvxpy's canonicalisation, cached in the problem)
+    unless it is: in a worker thread, so that ``cancel()`` is answered meanwhile."""
+    if problem._cache.param_prog is not None:
+        return
+    options = dict(_options(problem, backend)[0])
+    solver, backend_name = options.pop('solver'), options.pop('canon_backend')
+    options.pop('warm_start', None)
+
+    def compile_it():
+        with canonicalisation.patched():
+            problem.get_problem_data(solver, canon_backend=backend_name, solver_opts=options)
+    try:
+        run_cancellable(compile_it, cancel)
+    except PlanCancelled:
+        problem.abandoned = True      # still being compiled: not for the pool
+        raise
+
+
+def solve(problem, backend, cancel=None):
+    """Solve a (parametrised, already built) cvxpy problem; never raises on solver failure,
+    raises :class:`PlanCancelled` within about 0.1 s (m = 3000) of ``cancel()`` turning
+    true (Clarabel: at its next iteration; compilation: see :func:`compile_problem`)."""
     if backend not in BACKENDS:
         raise ValueError(f'unknown solver backend {backend!r}; choose from {sorted(BACKENDS)}')
     start = time.perf_counter()
     status = ''
-    for attempt in (backend, FALLBACK[backend]):
-        status = _attempt(problem, attempt)
-        if not status.startswith('solver_error'):
-            break
+    compile_problem(problem, backend, cancel or (lambda: False))
+    with stop_when(cancel):
+        for attempt in (backend, FALLBACK[backend]):
+            status = _attempt(problem, attempt)
+            if cancel is not None and cancel():
+                raise PlanCancelled('planning cancelled')
+            if not status.startswith('solver_error'):
+                break
     value = problem.value if status in OK else float('nan')
     return SolveResult(status=status, value=float(value), seconds=time.perf_counter() - start)
