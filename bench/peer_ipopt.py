@@ -37,7 +37,6 @@ import sys
 import time
 from contextlib import contextmanager
 from pathlib import Path
-from types import SimpleNamespace
 
 os.environ.setdefault('OMP_NUM_THREADS', '1')
 os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
@@ -48,15 +47,16 @@ import numpy as np  # noqa: E402
 import scipy.sparse as sp  # noqa: E402
 
 import casadi_model  # noqa: E402
-from lap_planner.constraints.phi_bounds import check_workspace, phi_bounds  # noqa: E402
-from lap_planner.contours import MotionSamples, load_contour  # noqa: E402
+from lap_planner.contours import load_contour  # noqa: E402
 from lap_planner.dynamics import actuator_forces  # noqa: E402
-from lap_planner.optimizer import PlanOptions, formulations, map as map_module, plan  # noqa
+from lap_planner.optimizer import (PlanOptions, context, evaluation, formulations,  # noqa
+                                   iteration, map as map_module, plan)
+from lap_planner.optimizer.context import PlanContext  # noqa: E402
 from lap_planner.optimizer.discretisation import initial_trajectory, interpolate  # noqa
-from lap_planner.optimizer.formulations import collocation_maps, subpoints  # noqa: E402
+from lap_planner.optimizer.formulations import collocation_maps  # noqa: E402
 from lap_planner.paths import config_dir  # noqa: E402
 from lap_planner.robots import load_robot  # noqa: E402
-from lap_planner.verification import dense_times, evaluate_dense, verify  # noqa: E402
+from lap_planner.verification import dense_check, verify  # noqa: E402
 
 
 def _dm(matrix):
@@ -88,19 +88,17 @@ class Peer:
         start = time.perf_counter()
         cfg = robot.config
         self.robot, self.contour, self.m, self.problem = robot, contour, m, problem
-        s = self.samples = contour.grid(m, cfg.tool_length)
-        n = self.n = m + 1
-        h = self.h = contour.duration / m
-        reference = check_workspace(robot, s, contour.reference_phi(s.t, robot.home_rotation())[0])
-        self.bounds = phi_bounds(robot, s, reference)
-        self.phi0 = reference[0]
-        self.phi_end = (self.phi0 + reference[-1] - reference[0]
-                        if contour.is_closed(cfg.tool_length) else None)
-        seg, frac = subpoints(n)
-        ctx = SimpleNamespace(bounds=self.bounds, midpoints=True, sub_seg=seg, sub_frac=frac)
-        lower, upper = map_module._band(ctx)                 # the optimizer's band and margin
-        points = MotionSamples.concatenate([s, contour.sample(s.t[seg] + frac * h,
-                                                              cfg.tool_length)])
+        # the planner's own context: grid, reference, phi band (with the optimizer's margin),
+        # boundary values and the collocation points (grid, then midpoints)
+        ctx = PlanContext(robot, contour, PlanOptions(problem=problem, segments=m))
+        ctx.release()
+        self.samples = ctx.samples
+        n, h = self.n, self.h = ctx.n, ctx.h
+        reference, self.bounds = ctx.reference, ctx.bounds
+        self.phi0, self.phi_end = ctx.phi0, ctx.phi_end
+        lower, upper = ctx.band
+        points = ctx.points
+        bc = ctx.boundary
         p1 = problem == 'p1'
         Mp, Mv, Ma, Mf = collocation_maps(n, h, True, p1)
         rows = Mp.shape[0]
@@ -109,8 +107,10 @@ class Peer:
         self.row_samples = points.take(row_points)
         self.maps = (Mp, Mv, Ma, Mf)
         data = ca.DM(casadi_model.point_data(points)[:, row_points])
-        self.phi_init = initial_trajectory(reference, self.bounds.lower, self.bounds.upper, h,
-                                           'cubic', self.phi0, phi_end=self.phi_end)
+        self.phi_init = initial_trajectory(
+            reference, self.bounds.lower, self.bounds.upper, h, 'cubic', self.phi0,
+            phi_end=self.phi_end, phi_dot0=bc.phi_dot0, phi_ddot0=bc.phi_ddot0,
+            phi_dot_end=bc.phi_dot_end, phi_ddot_end=bc.phi_ddot_end)
         nf = n if p1 else 1
         x = ca.MX.sym('x', 3 * n + nf)
         z, f = x[:3 * n], x[3 * n:]
@@ -127,6 +127,7 @@ class Peer:
             ubg.append(np.broadcast_to(hi, expr.shape[0]))
 
         add(ca.mtimes(_dm(difference_rows(n, h)), z), 0.0, 0.0)
+        assert (bc.phi_dot0, bc.phi_dot_end, bc.phi_ddot_end, bc.phi_ddot0) == (0, 0, 0, None)
         ends = [(0, self.phi0), (n, 0.0), (2 * n - 1, 0.0), (3 * n - 1, 0.0)]
         if self.phi_end is not None:
             ends.append((n - 1, self.phi_end))
@@ -192,10 +193,9 @@ class Peer:
     def verify(self):
         """The project's verification (grid and 1 kHz) of the peer's plan."""
         robot, s = self.robot, self.samples
-        td = dense_times(self.contour.duration, 1000.0)
         interp = interpolate(s.t, self.phi, self.phi_dot, 'cubic')
-        dense = evaluate_dense(robot, self.contour, td, interp(td, 0), interp(td, 1),
-                               interp(td, 2), np.interp(td, s.t, self.f))
+        dense = dense_check(robot, self.contour, 1000.0, interp,
+                            lambda t: np.interp(t, s.t, self.f))
         motion = robot.motion(s, self.phi, self.phi_dot, self.phi_ddot)
         tau = actuator_forces(robot, s, self.phi, self.phi_dot, self.phi_ddot, self.f,
                               motion=motion)
@@ -210,12 +210,14 @@ class Timers:
     functions are wrapped in the modules that call them, so nothing is edited)."""
 
     TARGETS = {
-        'setup': [(map_module, 'check_workspace'), (map_module, 'phi_bounds'),
-                  (map_module, 'initial_trajectory'), (map_module, '_band')],
+        'setup': [(context, 'check_workspace'), (context, 'phi_bounds'),
+                  (map_module, 'initial_trajectory'), (PlanContext, '_band')],
         'parameter update': [(formulations.LinearisedProblem, 'set')],
-        'solves': [(map_module, 'solve')],
-        'model': [(map_module, 'linearise'), (map_module._Context, 'exact')],
-        'verification': [(map_module, 'evaluate_dense'), (map_module, 'verify'),
+        'solves': [(iteration, 'solve')],
+        'model': [(evaluation, 'linearise'), (evaluation.Evaluator, 'exact')],
+        # the dense check (1 kHz model and kinematics, with its work integral), the verdict
+        # and the grid's work integral
+        'verification': [(evaluation.Evaluator, 'dense'), (map_module, 'verify'),
                          (map_module, 'work_done')],
     }
 
