@@ -7,13 +7,13 @@ the actuator speeds of the force bounds, Eq. 26) at arbitrary states of both rob
 import sys
 
 import numpy as np
-import pytest
 
 from conftest import ROOT
 from lap_planner.dynamics import actuator_forces
 
+# casadi is in the 'test' extra: without it this module fails, it is not skipped
 sys.path.insert(0, str(ROOT / 'bench'))
-casadi_model = pytest.importorskip('casadi_model', reason='casadi is in the test extra')
+import casadi_model  # noqa: E402
 
 
 def _states(robot, circle, rng, n=60):
