@@ -1,0 +1,211 @@
+"""The feed of the time law: per-piece speed caps, look-ahead and Ruckig's jerk-limited
+``sigma(t)`` (docs/timelaw.md). Used by :class:`~.timelaw.TimeLaw` (a mixin)."""
+import math
+
+import numpy as np
+
+from ..errors import ConfigError
+from .timelaw_path import _axis_derivatives, _chunks
+
+REASONS = ('none', 'ramp', 'normal_acceleration', 'jerk', 'axis_rate', 'axis_acceleration')
+_PASS_MARGIN = 0.995       # look-ahead passes use this share of the limits Ruckig is given
+FEED_RUN_SPREAD = 0.05     # pieces whose speed caps differ less share one feed segment
+ACC_FLOOR = 0.05           # share of the tangential limit a corner blend's sigma_ddot keeps
+ACC_FLOOR_RUN = 0.3        # the same on smooth runs (shared curvature)
+
+
+def _feed_runs(cap, spread):
+    """Start indices of runs of consecutive pieces whose caps lie within ``spread`` of each
+    other (relative to the run's largest)."""
+    starts = [0]
+    lo = hi = cap[0]
+    for i in range(1, len(cap)):
+        c = cap[i]
+        nlo, nhi = min(lo, c), max(hi, c)
+        if nlo < (1.0 - spread) * nhi:
+            starts.append(i)
+            lo = hi = c
+        else:
+            lo, hi = nlo, nhi
+    return np.array(starts)
+
+
+def _cap_reach(v1, dist, acc, jerk):
+    """Largest speed ``v >= v1`` from which a jerk-limited change to ``v1`` (zero
+    acceleration at both ends) fits in ``dist``: the S-curve needs ``(v + v1)/2 * T`` with
+    ``T = 2 sqrt(dv/j)`` (no constant-acceleration phase) or ``dv/a + a/j``."""
+    sj = math.sqrt(jerk)
+    q = dist * sj
+    p = 2.0 * v1
+    disc = math.sqrt(q * q / 4.0 + p ** 3 / 27.0)
+    y = np.cbrt(q / 2.0 + disc) + np.cbrt(q / 2.0 - disc)     # y^3 + p y - q = 0
+    x = y * y
+    if x > acc * acc / jerk:
+        A, B, C = 1.0 / acc, acc / jerk + 2.0 * v1 / acc, 2.0 * v1 * acc / jerk - 2.0 * dist
+        x = (-B + math.sqrt(B * B - 4.0 * A * C)) / (2.0 * A)
+    return v1 + max(float(x), 0.0)
+
+
+class FeedProfile:
+    """Speed caps and the feed ``sigma(t)`` of :class:`~.timelaw.TimeLaw`."""
+
+    def _limits(self, samples=9):
+        """Per-piece cap on d sigma/dt, acceleration and jerk of sigma, and the reason."""
+        s = self.settings
+        P = self.path
+        n = len(P.start)
+        u = np.linspace(0.0, 1.0, samples)
+        q1, q2, q3, w1, w2 = (np.empty(n) for _ in range(5))
+        for part in _chunks(n):
+            X, X1, X2, X3 = P.at_fractions(u, 3, part)
+            q1[part] = np.linalg.norm(X1[..., :3], axis=2).max(axis=1)
+            q2[part] = np.linalg.norm(X2[..., :3], axis=2).max(axis=1)
+            q3[part] = np.linalg.norm(X3[..., :3], axis=2).max(axis=1)
+            _, d1, d2 = _axis_derivatives(X[..., 3:], X1[..., 3:], X2[..., 3:])
+            w1[part] = np.linalg.norm(d1, axis=2).max(axis=1)
+            w2[part] = np.linalg.norm(d2, axis=2).max(axis=1)
+        # the largest of 9 samples of a low-degree polynomial's norm, with 2 % to spare
+        q2, q3, w1, w2 = 1.02 * q2, 1.02 * q3, 1.02 * w1, 1.02 * w2
+        curved = q2 > 1e-9
+        first, last = self.piece_first_move, self.piece_last_move
+        # programmed feed: in a blend the smaller of both moves'; the tip rate |dtip/dsigma|
+        # of a straight piece is its move's, of a blend with straight ends in the convex hull
+        # of both moves' (its derivative's Bezier points are), else the sampled maximum
+        rate = np.linalg.norm(self.D_tip, axis=1)
+        tip_feed = np.where(self.inverse_time, np.inf, self.programmed_feed)   # G93: below
+        feed = np.minimum(tip_feed[first], tip_feed[last])
+        hull = np.maximum(rate[first], rate[last])
+        hull = np.where(self.piece_shares_curvature, np.maximum(hull, 1.02 * q1), hull)
+        self.piece_tip_rate = hull
+        g93 = np.minimum(np.where(self.inverse_time[first], self.feed_cap_sigma[first], np.inf),
+                         np.where(self.inverse_time[last], self.feed_cap_sigma[last], np.inf))
+        At, An, J = s.max_tangential_acceleration, s.max_normal_acceleration, s.max_jerk
+        Aw = s.max_axis_acceleration
+        q1 = np.maximum(hull, 1e-12)           # bound on |q'|
+        inf = np.full(len(q2), np.inf)
+        with np.errstate(divide='ignore', invalid='ignore'):
+            feed_cap = np.minimum(np.where(hull > 1e-12, feed / hull, np.inf), g93)
+            axis_rate = np.where(w1 > 1e-12, s.max_axis_rate / w1, inf)
+            axis_acc = np.where(w2 > 1e-12, np.sqrt(0.5 * Aw / w2), inf)    # |w''| v^2 <= Aw/2
+            acc_axis = np.where(w1 > 1e-12, 0.5 * Aw / w1, inf)            # |w'| a <= Aw/2
+            normal = np.where(curved, np.sqrt(An / q2), inf)
+            jerk3 = np.where(q3 > 1e-9, np.cbrt(J / (3.0 * q3)), inf)       # |q3| v^3 <= J/3
+            v = np.minimum.reduce([feed_cap, normal, jerk3, axis_rate, axis_acc])
+            # curved pieces: the path acceleration gets what the curvature leaves of the
+            # tangential limit (|q'| a + |q''| v^2 <= At) and of a third of the jerk
+            # (3 |q''| v a <= J/3), at least ACC_FLOOR * At; below it the speed gives way
+            tangential = np.where(curved, (At - q2 * v * v) / q1, At / q1)
+            jerk_acc = np.where(curved, J / (9.0 * q2 * v), inf)
+            # sharp corners are short (the speed hardly changes in them): a small floor
+            # there; smooth runs (arcs, free-form passes) must speed up and slow down in them
+            share = np.where(self.piece_shares_curvature, ACC_FLOOR_RUN, ACC_FLOOR)
+            floor = share * At / q1
+            acc = np.minimum.reduce([tangential, jerk_acc, acc_axis, At / q1])
+            low = curved & (acc < floor)
+            normal = np.where(low, np.minimum(normal, np.sqrt((1.0 - share) * At / q2)), normal)
+            jerk2 = np.where(low, J / (9.0 * q2 * floor), inf)
+            acc = np.where(low, np.minimum(floor, acc_axis), acc)
+            jerk = np.where(curved, J / 3.0, J) / q1
+            caps = np.stack([feed_cap, normal, np.minimum(jerk3, jerk2), axis_rate, axis_acc])
+        # REASONS[2:] in the order of caps[1:]; caps[0] is the programme itself
+        self.piece_cap = np.min(caps, axis=0)
+        if not np.all(np.isfinite(self.piece_cap)):
+            bad = int(np.argmax(~np.isfinite(self.piece_cap)))
+            raise ConfigError('program', f'line {self.line[first[bad]]}: no speed limit '
+                              'applies to this move')
+        binding = np.argmin(caps, axis=0)
+        self.piece_reason = np.where(binding == 0, 0, binding + 1)   # index into REASONS
+        self.piece_acc, self.piece_jerk = acc, jerk
+        self._piece_norms = (q2, q3, w1, w2)
+
+    # -- feed --------------------------------------------------------------------------
+    def _feed(self):
+        """Feed segments (runs of pieces with caps within ``FEED_RUN_SPREAD``), their join
+        speeds by look-ahead, then Ruckig's jerk-limited profile in every segment.
+
+        The profile of a segment starts and ends at zero path acceleration, so a run of short
+        pieces is one segment: otherwise their slightly different caps would make the feed
+        ripple with an S-curve per piece."""
+        InputParameter, Result, Ruckig, Trajectory = self._ruckig
+        P = self.path
+        starts = _feed_runs(self.piece_cap.tolist(), FEED_RUN_SPREAD)
+        cap = np.minimum.reduceat(self.piece_cap, starts)
+        acc = np.minimum.reduceat(self.piece_acc, starts)
+        jerk = np.minimum.reduceat(self.piece_jerk, starts)
+        seg_start = P.start[starts]
+        lengths = np.diff(np.r_[seg_start, P.end])
+        n = len(starts)
+        self.segment_piece = starts
+        V = np.zeros(n + 1)
+        V[1:-1] = np.minimum(cap[1:], cap[:-1])
+        a_pass, j_pass = (_PASS_MARGIN * acc).tolist(), (_PASS_MARGIN * jerk).tolist()
+        lens = lengths.tolist()
+        Vl = V.tolist()
+        for i in range(n - 1, -1, -1):           # backward: able to slow down in time
+            Vl[i] = min(Vl[i], _cap_reach(Vl[i + 1], lens[i], a_pass[i], j_pass[i]))
+        for i in range(n):                       # forward: able to speed up in time
+            Vl[i + 1] = min(Vl[i + 1], _cap_reach(Vl[i], lens[i], a_pass[i], j_pass[i]))
+        self.join_speed = np.array(Vl)
+        otg, traj, inp = Ruckig(1), Trajectory(1), InputParameter(1)
+        phase_t = np.empty((n, 7))
+        phase_j = np.empty((n, 7))
+        phase_a = np.empty((n, 8))
+        phase_v = np.empty((n, 8))
+        phase_p = np.empty((n, 8))
+        capl, accl, jerkl = cap.tolist(), acc.tolist(), jerk.tolist()
+        inp.current_acceleration, inp.target_acceleration = [0.0], [0.0]
+        inp.current_position = [0.0]
+        for i in range(n):
+            inp.current_velocity = [Vl[i]]
+            inp.target_position, inp.target_velocity = [lens[i]], [Vl[i + 1]]
+            inp.max_velocity = [max(capl[i], Vl[i], Vl[i + 1])]
+            inp.max_acceleration, inp.max_jerk = [accl[i]], [jerkl[i]]
+            res = otg.calculate(inp, traj)
+            if res not in (Result.Working, Result.Finished):
+                raise ConfigError('time_law', f'no jerk-limited feed profile for the move of '
+                                  f'line {self.line[self.piece_owner[starts[i]]]} ({res})')
+            prof = traj.profiles[0][0]
+            phase_t[i], phase_j[i] = prof.t, prof.j
+            phase_a[i], phase_v[i], phase_p[i] = prof.a, prof.v, prof.p
+        dur = phase_t.sum(axis=1)
+        self.segment_time = np.concatenate([[0.0], np.cumsum(dur)])
+        start = self.segment_time[:-1, None] + np.concatenate(
+            [np.zeros((n, 1)), np.cumsum(phase_t, axis=1)[:, :-1]], axis=1)
+        self._ph_t0 = start.ravel()
+        self._ph_p0 = (phase_p[:, :7] + seg_start[:, None]).ravel()
+        self._ph_v0 = phase_v[:, :7].ravel()
+        self._ph_a0 = phase_a[:, :7].ravel()
+        self._ph_j = phase_j.ravel()
+        self._ph_dur = phase_t.ravel()
+        self.duration = float(self.segment_time[-1])
+        self.piece_time = self.time_at(np.r_[P.start, P.end])
+        self.piece_time[0], self.piece_time[-1] = 0.0, self.duration
+
+    def sigma(self, t, order=3):
+        """``[sigma, sigma_dot, sigma_ddot, sigma_dddot][:order + 1]`` at times ``t``."""
+        t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
+        k = np.clip(np.searchsorted(self._ph_t0, t, side='right') - 1, 0, len(self._ph_t0) - 1)
+        tau = np.clip(t - self._ph_t0[k], 0.0, self._ph_dur[k])
+        p0, v0, a0, j = self._ph_p0[k], self._ph_v0[k], self._ph_a0[k], self._ph_j[k]
+        out = [np.minimum(p0 + tau * (v0 + tau * (a0 / 2.0 + tau * j / 6.0)), self.path.end),
+               v0 + tau * (a0 + tau * j / 2.0), a0 + tau * j, j]
+        return out[:order + 1]
+
+    def time_at(self, sigma):
+        """The times at which the path parameter passes ``sigma`` (bisection, vectorised)."""
+        sigma = np.asarray(sigma, dtype=float)
+        k = np.clip(np.searchsorted(self._ph_p0, sigma, side='right') - 1, 0,
+                    len(self._ph_p0) - 1)
+        # skip zero-speed phases of zero length at the same position
+        lo, hi = np.zeros(sigma.shape), self._ph_dur[k].copy()
+        p0, v0, a0, j = self._ph_p0[k], self._ph_v0[k], self._ph_a0[k], self._ph_j[k]
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            p = p0 + mid * (v0 + mid * (a0 / 2.0 + mid * j / 6.0))
+            below = p < sigma
+            lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
+        return self._ph_t0[k] + 0.5 * (lo + hi)
+
+    def move_at(self, sigma):
+        """Index of the (kept) move whose programmed span contains ``sigma``."""
+        return np.clip(np.searchsorted(self.S, sigma, side='right') - 1, 0, len(self.kind) - 1)
