@@ -17,7 +17,7 @@ from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, Footer, Header, Message, Metadata, Schema
 
 from ..errors import ConfigError
-from .recording import CLOSED_METADATA, MAX_BAG_BYTES
+from .bag_writer import CLOSED_METADATA, MAX_BAG_BYTES
 
 MAX_RECORD_BYTES = 64 * 2**20     # one MCAP record (a chunk, a message)
 MAX_CHUNK_BYTES = 64 * 2**20      # one chunk, decompressed
