@@ -17,7 +17,6 @@ subprocess (exit status, one line, no traceback). An outcome is
 """
 import atexit
 import contextlib
-import copy
 import io
 import os
 import shutil
@@ -32,6 +31,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from conftest import edited
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'config'
@@ -44,19 +44,6 @@ SEGMENTS = ('--segments', '20')      # model runs after a load stay quick
 
 
 # ---------------------------------------------------------------- building the cases
-
-def _edit(data, path, value):
-    """``data`` with the dotted ``path`` set to ``value`` (``KeyError``: removed)."""
-    d = copy.deepcopy(data)
-    node = d
-    keys = path.split('.')
-    for k in keys[:-1]:
-        node = node[k]
-    if value is KeyError:
-        del node[keys[-1]]
-    else:
-        node[keys[-1]] = value
-    return d
 
 
 NAN, INF = float('nan'), float('inf')
@@ -291,12 +278,12 @@ def build_cases(d):
     stewart = yaml.safe_load(STEWART.read_text())
     hexaglide = yaml.safe_load(HEXAGLIDE.read_text())
     for i, (path, value) in enumerate(ROBOT_EDITS):
-        f = _write(d / f'robot_{i}.yaml', _edit(stewart, path, value))
+        f = _write(d / f'robot_{i}.yaml', edited(stewart, path, value))
         cases.append(('robot file', f'{path} = {value!r:.40}', ['model', '--robot', f,
                                                                 *SEGMENTS],
                       GEOMETRY_FIELDS.get((path, repr(value)), f' {path}: ')))
     for i, (path, value) in enumerate(HEXAGLIDE_EDITS):
-        f = _write(d / f'hexaglide_{i}.yaml', _edit(hexaglide, path, value))
+        f = _write(d / f'hexaglide_{i}.yaml', edited(hexaglide, path, value))
         cases.append(('robot file', f'hexaglide {path} = {value!r:.40}',
                       ['model', '--robot', f, *SEGMENTS], f' {path}: '))
     text = STEWART.read_text()

@@ -1,11 +1,9 @@
 """Every kind of bad configuration or contour is refused with the field and the problem."""
-import copy
-
 import numpy as np
 import pytest
 import yaml
 
-from conftest import CIRCLE, ROBOT_FILES
+from conftest import CIRCLE, ROBOT_FILES, edited
 from lap_planner.config import parse_robot
 from lap_planner.contours import CutterLocationContour, load_contour, parse_contour
 from lap_planner.errors import ConfigError
@@ -14,19 +12,6 @@ from lap_planner.robots import make_robot
 
 def _raw(kind='stewart'):
     return yaml.safe_load(ROBOT_FILES[kind].read_text())
-
-
-def _edit(data, path, value):
-    d = copy.deepcopy(data)
-    node = d
-    keys = path.split('.')
-    for k in keys[:-1]:
-        node = node[k]
-    if value is KeyError:
-        del node[keys[-1]]
-    else:
-        node[keys[-1]] = value
-    return d
 
 
 def _refused(data, field, words):
@@ -58,7 +43,7 @@ def _refused(data, field, words):
     ('actuators', KeyError, 'actuators', 'missing'),
 ])
 def test_bad_stewart_config_is_refused(path, value, field, words):
-    _refused(_edit(_raw(), path, value), field, words)
+    _refused(edited(_raw(), path, value), field, words)
 
 
 @pytest.mark.parametrize('path,value,field,words', [
@@ -69,7 +54,7 @@ def test_bad_stewart_config_is_refused(path, value, field, words):
     ('home.position', [0.0, 0.0, 1.5], 'home', 'not reachable'),
 ])
 def test_bad_hexaglide_config_is_refused(path, value, field, words):
-    _refused(_edit(_raw('hexaglide'), path, value), field, words)
+    _refused(edited(_raw('hexaglide'), path, value), field, words)
 
 
 def test_missing_and_malformed_files_are_refused(tmp_path):
@@ -137,7 +122,7 @@ def test_unknown_contour_type_and_reference_are_refused(tmp_path):
 ])
 def test_a_misspelt_key_is_refused_not_silently_defaulted(path, field, hint):
     """An optional key with a typo would leave its value at the default without a word."""
-    _refused(_edit(_raw(), path, 1.0), field, hint)
+    _refused(edited(_raw(), path, 1.0), field, hint)
 
 
 def test_a_misspelt_contour_key_is_refused():
