@@ -11,12 +11,19 @@ from lap_planner.dynamics import (actuator_forces, cutting_wrench, dtau_dphi, en
 from lap_planner.robots import make_robot
 
 
-def test_parametric_form_reproduces_full_dynamics(robot, circle):
-    rng = np.random.default_rng(4)
-    n = 40
+def _random_points(robot, circle, seed, n, spread):
+    """``n`` random times of the circle: the random stream, the samples and a phi within
+    ``spread`` of the reference."""
+    rng = np.random.default_rng(seed)
     t = rng.uniform(0.0, circle.duration, n)
     s = circle.sample(t, robot.config.tool_length)
-    phi = circle.reference_phi(t)[0] + rng.uniform(-0.25, 0.25, n)
+    phi = circle.reference_phi(t)[0] + rng.uniform(-spread, spread, n)
+    return rng, s, phi
+
+
+def test_parametric_form_reproduces_full_dynamics(robot, circle):
+    n = 40
+    rng, s, phi = _random_points(robot, circle, 4, n, 0.25)
     par = parametric_coefficients(robot, s, phi)
     for _ in range(3):
         pd, pdd, f = rng.normal(0, 2, n), rng.normal(0, 20, n), rng.uniform(0, 300, n)
@@ -26,11 +33,8 @@ def test_parametric_form_reproduces_full_dynamics(robot, circle):
 
 
 def test_dtau_dphi_matches_finite_differences(robot, circle):
-    rng = np.random.default_rng(5)
     n = 20
-    t = rng.uniform(0.0, circle.duration, n)
-    s = circle.sample(t, robot.config.tool_length)
-    phi = circle.reference_phi(t)[0] + rng.uniform(-0.2, 0.2, n)
+    rng, s, phi = _random_points(robot, circle, 5, n, 0.2)
     pd, pdd, f = rng.normal(0, 1, n), rng.normal(0, 5, n), rng.uniform(0, 200, n)
     h = 1e-6
     fd = (actuator_forces(robot, s, phi + h, pd, pdd, f)
