@@ -49,9 +49,9 @@ def _cap_reach(v1, dist, acc, jerk):
 class FeedProfile:
     """Speed caps and the feed ``sigma(t)`` of :class:`~.timelaw.TimeLaw`."""
 
-    def _limits(self, samples=9):
-        """Per-piece cap on d sigma/dt, acceleration and jerk of sigma, and the reason."""
-        s = self.settings
+    def _derivative_bounds(self, samples):
+        """Per piece, the largest ``|dtip/dsigma|``, ``|d2tip|``, ``|d3tip|``, ``|dw|``,
+        ``|d2w|`` over ``samples`` points (the last four with 2 % to spare)."""
         P = self.path
         n = len(P.start)
         u = np.linspace(0.0, 1.0, samples)
@@ -65,7 +65,12 @@ class FeedProfile:
             w1[part] = np.linalg.norm(d1, axis=2).max(axis=1)
             w2[part] = np.linalg.norm(d2, axis=2).max(axis=1)
         # the largest of 9 samples of a low-degree polynomial's norm, with 2 % to spare
-        q2, q3, w1, w2 = 1.02 * q2, 1.02 * q3, 1.02 * w1, 1.02 * w2
+        return q1, 1.02 * q2, 1.02 * q3, 1.02 * w1, 1.02 * w2
+
+    def _limits(self, samples=9):
+        """Per-piece cap on d sigma/dt, acceleration and jerk of sigma, and the reason."""
+        s = self.settings
+        q1, q2, q3, w1, w2 = self._derivative_bounds(samples)
         curved = q2 > 1e-9
         first, last = self.piece_first_move, self.piece_last_move
         # programmed feed: in a blend the smaller of both moves'; the tip rate |dtip/dsigma|
