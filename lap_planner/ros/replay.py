@@ -25,7 +25,8 @@ from .bag import (MAGIC, MAX_CHUNK_BYTES, MAX_MESSAGES, MAX_RECORD_BYTES,  # noq
 from .bag_report import (bag_result, check_result, has_series, report,  # noqa: F401
                          result_line)
 
-OUTPUTS = ('joint_trajectory', 'phi_trajectory', 'platform_trajectory', 'result', 'status')
+OUTPUTS = ('joint_trajectory', 'phi_trajectory', 'platform_trajectory', 'feedforward', 'result',
+           'status')
 # The only packages replay builds messages from: common_interfaces, what the node records.
 MESSAGE_MODULES = {pkg: f'{pkg}.msg' for pkg in (
     'std_msgs', 'nav_msgs', 'trajectory_msgs', 'diagnostic_msgs', 'geometry_msgs',
