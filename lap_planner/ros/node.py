@@ -13,9 +13,7 @@ bounded (Path size and span, a plan's memory against ``memory_budget_mb``) and f
 read and written only inside directories fixed at start-up; SIGTERM/SIGINT cancel a running
 plan, answer its caller and close its bag before the process exits 0.
 """
-import hashlib
 import json
-import math
 import os
 import signal
 import sys
@@ -25,10 +23,8 @@ import traceback
 from pathlib import Path
 
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Path as PathMsg
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterType, SetParametersResult)
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
@@ -38,162 +34,30 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
-from .. import inputs, paths
 from . import messages as rm
-from ..constraints.phi_bounds import check_workspace
-from ..contours import load_contour
+from .contour_intake import ContourIntake, _ContourGroup
 from ..errors import ConfigError, LapPlannerError
-from ..optimizer import memory_estimate, plan
-from ..optimizer.options import PlanOptions, specs as option_specs
+from ..optimizer import plan
+from .node_status import (DIAGNOSTICS_QOS, ERROR, OK, STATUS_QOS, STATUS_YAML,  # noqa: F401
+                          WARN, StatusReporting)
+from .parameters import (CONTOUR_REFERENCES, PARAMETERS, STRING_CHOICES,  # noqa: F401
+                         UNSET, ParameterHandling, _memory_estimate_mb, file_identity,
+                         node_parameters, option_parameters)
 from .recording import BagRecorder, RecordingError, new_plan_id, qos_yaml, request_text
-from ..robots import load_robot
 from ..summary import json_safe
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-STATUS_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
-DIAGNOSTICS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.VOLATILE)
 LATCHED_YAML = qos_yaml(reliable=True, transient_local=True, depth=1)
-STATUS_YAML = qos_yaml(reliable=True, transient_local=False, depth=50)
-OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 OUTPUTS = ('joint_trajectory', 'phi_trajectory', 'platform_trajectory', 'feedforward')
-CONTOUR_REFERENCES = ('tool_tip', 'platform')
 DIAGNOSTICS_PERIOD_S = 1.0
 SHUTDOWN_GRACE_S = 1.4        # s after the signal: a running plan's time to answer
-DRAIN_WAIT_S = 5.0            # longest wait for a contour callback already under way
-MAX_PENDING_CONTOURS = 100    # drained per ~/plan at most (then the newest wins anyway)
 
 
-def _memory_estimate_mb(contour, options):
-    """Peak memory of a plan, MB (``optimizer.memory_estimate``, fitted to measured RSS)."""
-    return memory_estimate(contour, options) / 2 ** 20
-
-
-# -- parameters ------------------------------------------------------------------------------
-
-def _descriptor(description, kind, read_only=False, constraints='', lo=None, hi=None):
-    d = ParameterDescriptor(description=description, type=kind, read_only=read_only,
-                            additional_constraints=constraints)
-    if kind == ParameterType.PARAMETER_DOUBLE and lo is not None:
-        d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi),
-                                                     step=0.0)]
-    if kind == ParameterType.PARAMETER_INTEGER and lo is not None:
-        d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
-    return d
-
-
-# the "automatic" value of an optional option, per ROS type (a ROS parameter cannot be None)
-UNSET = {int: 0, float: math.nan, str: ''}
-_ROS_TYPE = {int: ParameterType.PARAMETER_INTEGER, float: ParameterType.PARAMETER_DOUBLE,
-             str: ParameterType.PARAMETER_STRING}
-
-
-def option_parameters():
-    """``{name: (default, descriptor)}`` of the node's plan options, generated from
-    :class:`PlanOptions`'s field table (the CLI's ``plan`` flags come from the same one)."""
-    out = {}
-    for name, spec in option_specs().items():
-        default = PlanOptions.__dataclass_fields__[name].default
-        text = spec.help + (f' ({spec.unit})' if spec.unit else '')
-        constraint = spec.describe()
-        lo = hi = None
-        if spec.optional:
-            unset = UNSET[spec.kind]
-            constraint += f'; {"nan" if spec.kind is float else repr(unset)} = unset'
-            if spec.kind is int:
-                lo, hi = 0, spec.hi
-            default = unset
-        elif spec.kind is not str and not spec.allow_inf:
-            lo, hi = spec.lo, spec.hi
-        out[name] = (default, _descriptor(text, _ROS_TYPE[spec.kind], constraints=constraint,
-                                          lo=lo, hi=hi))
-    return out
-
-
-def node_parameters():
-    """``{name: (default, descriptor)}`` of every parameter: the node's own, then the
-    plan options. Start-up-only ones are read-only."""
-    str_t, bool_t = ParameterType.PARAMETER_STRING, ParameterType.PARAMETER_BOOL
-    config = str(paths.config_dir())
-    own = {
-        'config_dirs': ([config], ParameterDescriptor(
-            description='Directories robot configurations and contour files may be read '
-                        'from (symlinks resolved; nothing outside is opened).',
-            type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
-            additional_constraints='existing directories; default: the installed config/')),
-        'bag_root': (str(Path.cwd() / 'bags'), _descriptor(
-            'The directory recordings go to; bag_dir lies inside it.', str_t, read_only=True,
-            constraints='a directory (created if missing); default: bags/ under the working '
-                        'directory')),
-        'memory_budget_mb': (2048, _descriptor(
-            'A plan whose estimated peak memory exceeds this is refused before it starts.',
-            ParameterType.PARAMETER_INTEGER, read_only=True,
-            constraints='an integer in [256, 1048576] MB', lo=256, hi=1 << 20)),
-        'robot_config': (str(paths.default_robot()), _descriptor(
-            'Robot configuration YAML inside config_dirs (relative: to the first); setting '
-            'it loads and validates the robot at once.', str_t,
-            constraints='a regular file of at most 1 MiB inside config_dirs')),
-        'contour': (str(paths.default_contour()), _descriptor(
-            'Contour file (YAML or CSV) inside config_dirs, used until a nav_msgs/Path '
-            'arrives on ~/contour.', str_t,
-            constraints='a regular file of at most 64 MiB inside config_dirs')),
-        'contour_reference': ('tool_tip', _descriptor(
-            'Whether ~/contour positions are the tool tip (tool_tip) or the platform centre.',
-            str_t, constraints='one of ' + ', '.join(CONTOUR_REFERENCES))),
-        'output_rate': (100.0, _descriptor('Rate of the published trajectory points (Hz).',
-                                           ParameterType.PARAMETER_DOUBLE,
-                                           constraints='a number in [1, 10000]', lo=1.0,
-                                           hi=1e4)),
-        'trajectory_form': ('combined', _descriptor(
-            'combined: ~/joint_trajectory carries positions, velocities, accelerations and '
-            'efforts (effort-interface controllers); split: it carries no efforts '
-            '(position/velocity-interface joint_trajectory_controller) and ~/feedforward '
-            'carries the actuator forces.', str_t,
-            constraints='one of ' + ', '.join(rm.TRAJECTORY_FORMS))),
-        'bag_dir': ('.', _descriptor('Directory of the session recordings, inside bag_root '
-                                     '(relative: to it).', str_t,
-                                     constraints='a path inside bag_root')),
-        'record': (True, _descriptor('Record every planning session to MCAP.', bool_t)),
-        'warm_up': (True, _descriptor(
-            'At start-up, plan once with the initial configuration and publish nothing, so '
-            'the first ~/plan finds its LP/QPs compiled.', bool_t, read_only=True)),
-    }
-    own.update(option_parameters())
-    return own
-
-
-# the table at import (``lap-planner node --help`` lists it); a node builds its own at start-up
-PARAMETERS = node_parameters()
-
-STRING_CHOICES = {'contour_reference': CONTOUR_REFERENCES,
-                  'trajectory_form': rm.TRAJECTORY_FORMS}
-
-
-def file_identity(path, field, roots, max_bytes):
-    """``{'file', 'sha256'}`` of a file read the bounded, confined way."""
-    text = inputs.read_text(path, field, max_bytes, roots)
-    return {'file': str(inputs.resolve_inside(path, roots, field)),
-            'sha256': hashlib.sha256(text.encode()).hexdigest()}
-
-
-class _ContourGroup(MutuallyExclusiveCallbackGroup):
-    """The contour subscription's group: ``~/plan`` holds it while draining pending
-    messages, and it tells whether a contour callback is under way (the executor marks the
-    group busy before it takes the message, so none slips between the two)."""
-
-    def acquire(self, entity, timeout):
-        end = time.monotonic() + timeout
-        while not self.beginning_execution(entity):
-            if time.monotonic() > end:
-                return False
-            time.sleep(0.002)
-        return True
-
-
-class PlannerNode(Node):
-    """Planning service node; see the module docstring and docs/ros.md."""
+class PlannerNode(ParameterHandling, ContourIntake, StatusReporting, Node):
+    """Planning service node; see the module docstring and docs/ros.md. Parameter handling,
+    the contour intake and status reporting are mixins (``parameters``, ``contour_intake``,
+    ``node_status``)."""
 
     def __init__(self, **kwargs):
         super().__init__('lap_planner', **kwargs)
@@ -245,43 +109,6 @@ class PlannerNode(Node):
             threading.Thread(target=self._warm_up, args=(p,), daemon=True,
                              name='lap_planner_warm_up').start()
 
-    # -- files -------------------------------------------------------------------------------
-    @staticmethod
-    def _config_roots(dirs):
-        if not dirs or len(dirs) > 64:
-            raise ConfigError('config_dirs', 'must list 1 to 64 directories')
-        roots = []
-        for d in dirs:
-            if not isinstance(d, str) or not d or '\x00' in d:
-                raise ConfigError('config_dirs', 'must be non-empty paths')
-            r = Path(d).expanduser().resolve()
-            if not r.is_dir():
-                raise ConfigError('config_dirs', f'{d} is not a directory')
-            roots.append(r)
-        return roots
-
-    def _load_robot(self, path):
-        ident = file_identity(path, 'robot_config', self.roots, inputs.MAX_CONFIG_BYTES)
-        robot = load_robot(path, roots=self.roots)
-        robot.identity = dict(name=robot.config.name, **ident)
-        return robot
-
-    def _load_contour_file(self, path):
-        ident = file_identity(path, 'contour', self.roots, inputs.MAX_CONTOUR_BYTES)
-        contour = load_contour(path, roots=self.roots)
-        ident = {'source': 'file', 'file': ident['file'], 'stamp': None, 'frame_id': None,
-                 'poses': len(getattr(contour, 'times', ())) or None,
-                 'duration_s': contour.duration, 'sha256': ident['sha256']}
-        return contour, None, ident
-
-    def _bag_dir(self, value):
-        """``bag_dir`` resolved inside ``bag_root`` (ConfigError otherwise)."""
-        if not isinstance(value, str) or not value or len(value) > 4096:
-            raise ConfigError('bag_dir', 'must be a non-empty path')
-        p = Path(value)
-        return inputs.resolve_inside(p if p.is_absolute() else self.bag_root / p,
-                                     [self.bag_root], 'bag_dir')
-
     def _warm_up(self, p):
         """Plan once with the start-up robot, contour and options, publishing and recording
         nothing: cvxpy compiles that grid size's LP/QPs (about 0.15 s at m = 200), first
@@ -301,164 +128,8 @@ class PlannerNode(Node):
         self._stop_warm_up.set()
         return super().destroy_node()
 
-    # -- parameters --------------------------------------------------------------------------
-    def _params(self, overrides=None):
-        values = {name: self.get_parameter(name).value for name in self.parameters}
-        values.update(overrides or {})
-        return values
-
-    @staticmethod
-    def _options(p):
-        """:class:`PlanOptions` from the parameters (each option's unset value -> None)."""
-        kw = {}
-        for name, spec in option_specs().items():
-            value = p[name]
-            if spec.optional and (value == UNSET[spec.kind] or (
-                    spec.kind is float and isinstance(value, float) and math.isnan(value))):
-                value = None
-            if spec.kind is float and isinstance(value, int) and not isinstance(value, bool):
-                value = float(value)
-            kw[name] = value
-        return PlanOptions(**kw)
-
-    def _validate(self, p, changed):
-        """Refuse ``p`` (a ConfigError naming the parameter) unless it is a valid
-        configuration; returns what the changed file parameters load to, for the commit."""
-        self._options(p)
-        for name, choices in STRING_CHOICES.items():
-            if p[name] not in choices:
-                raise ConfigError(name, f'must be one of {", ".join(choices)}, got '
-                                  f'{str(p[name])[:60]!r}')
-        if not (isinstance(p['output_rate'], float) and 1.0 <= p['output_rate'] <= 1e4):
-            raise ConfigError('output_rate', 'must be a number in [1, 10000] Hz')
-        if p['record']:
-            self._bag_dir(p['bag_dir'])
-        loaded = {}
-        if 'robot_config' in changed:
-            loaded['robot'] = self._load_robot(p['robot_config'])
-        if 'contour' in changed:
-            loaded['contour'] = self._load_contour_file(p['contour'])
-        return loaded
-
-    def _on_set_parameters(self, params):
-        """Validate every change together (loading a new robot or contour file to check
-        it); nothing is committed here (rclpy's post-set callback does that)."""
-        try:
-            new = {prm.name: prm.value for prm in params}
-            unknown = [k for k in new if k not in self.parameters]
-            if unknown:
-                raise ConfigError(unknown[0], 'is not a parameter of this node')
-            self._pending = self._validate(self._params(new), set(new))
-            return SetParametersResult(successful=True)
-        except LapPlannerError as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
-        except Exception as exc:    # noqa: BLE001 - a refused request, never a crash
-            return SetParametersResult(successful=False,
-                                       reason=f'refused: {type(exc).__name__}: {exc}'[:500])
-
-    def _on_parameters_set(self, params):
-        """The commit, after the set succeeded: the new robot or contour file, and status."""
-        try:
-            loaded, self._pending = self._pending, {}
-            with self._lock:
-                if 'robot' in loaded:
-                    self.robot = loaded['robot']
-                if 'contour' in loaded:
-                    self.contour, self.contour_msg, self.contour_id = loaded['contour']
-            if 'robot' in loaded:
-                robot = loaded['robot']
-                self._status('robot', OK, f'robot {robot.config.name} loaded from '
-                             f'{robot.identity["file"]}', dict(robot.identity))
-            if 'contour' in loaded:
-                self._status('contour', OK, f'contour file {loaded["contour"][2]["file"]} '
-                             'accepted', dict(loaded['contour'][2]))
-        except Exception as exc:    # noqa: BLE001 - report it, stay alive
-            self._report_internal('parameters', exc)
-
-    # -- contour -----------------------------------------------------------------------------
-    def _on_contour(self, msg):
-        try:
-            self._accept_contour(msg)
-        except Exception as exc:    # noqa: BLE001 - a bad message must never kill the node
-            self._report_internal('contour', exc)
-
-    def _accept_contour(self, msg):
-        reference = self.get_parameter('contour_reference').value
-        poses = len(msg.poses)
-        try:
-            contour = rm.path_to_contour(msg, reference)
-            with self._lock:
-                robot = self.robot
-            samples = contour.grid(100, robot.config.tool_length)
-            check_workspace(robot, samples,
-                            contour.reference_phi(samples.t, robot.home_rotation())[0])
-            ident = rm.contour_identity(msg, self.topics['contour'])
-            ident['reference'] = reference
-        except LapPlannerError as exc:
-            self._status('contour', ERROR, f'contour rejected: {exc}', {'poses': poses})
-            return
-        except (ValueError, ArithmeticError, MemoryError, IndexError) as exc:
-            self._status('contour', ERROR, f'contour rejected: {type(exc).__name__}: '
-                         f'{str(exc)[:200]}', {'poses': poses})
-            return
-        with self._lock:
-            self.contour, self.contour_msg, self.contour_id = contour, msg, ident
-        self._status('contour', OK, f'contour accepted: {poses} poses, '
-                     f'{contour.duration:.3f} s', ident)
-
-    def _drain_contours(self):
-        """Take and apply every contour message already delivered to the subscription (or
-        being handled by a callback), so a plan never runs on a superseded contour."""
-        if not self._contour_group.acquire(self._contour_sub, DRAIN_WAIT_S):
-            raise LapPlannerError('a contour callback did not finish in time')
-        try:
-            for _ in range(MAX_PENDING_CONTOURS):
-                with self._contour_sub.handle:
-                    taken = self._contour_sub.handle.take_message(PathMsg, False)
-                if taken is None:
-                    break
-                self._accept_contour(taken[0])
-        finally:
-            self._contour_group.ending_execution(self._contour_sub)
-
-    # -- status ------------------------------------------------------------------------------
-    def _status(self, what, level, message, values):
-        try:
-            msg = rm.status_message(f'lap_planner: {what}', level, message, values,
-                                    self.get_clock().now().to_msg(), hardware_id=self.fqn)
-            self.status_pub.publish(msg)
-            rec = self._recorder
-            if rec is not None:
-                rec.write(self.topics['status'], msg, STATUS_YAML)
-            self._last = (what, level, message)
-            self._publish_diagnostics()
-        except Exception as exc:    # noqa: BLE001 - status must never take the node down
-            self.get_logger().error(f'status not published: {type(exc).__name__}: {exc}')
-
-    def _publish_diagnostics(self):
-        """One status per node on /diagnostics (the aggregator's and rqt_robot_monitor's
-        topic): name and hardware_id are the node's fully qualified name."""
-        what, level, message = self._last
-        level = WARN if level == OK and self._plan_lock.locked() else level
-        values = {'event': what, 'planning': self._plan_lock.locked(),
-                  'robot': getattr(self.robot, 'identity', {}).get('name', ''),
-                  'contour_sha256': (self.contour_id or {}).get('sha256', '')}
-        msg = rm.status_message(self.fqn, level, message, values,
-                                self.get_clock().now().to_msg(), hardware_id=self.fqn)
-        self.diagnostics_pub.publish(msg)
-
-    def _on_diagnostics_timer(self):
-        try:
-            self._publish_diagnostics()
-        except Exception as exc:    # noqa: BLE001
-            self.get_logger().error(f'diagnostics: {type(exc).__name__}: {exc}')
-
-    def _report_internal(self, where, exc):
-        self.get_logger().error(f'{where}: {traceback.format_exc(limit=5)}')
-        self._status(where, ERROR, f'{where}: internal error, request refused: '
-                     f'{type(exc).__name__}: {str(exc)[:200]}', {})
-
     # -- planning ----------------------------------------------------------------------------
+
     def _on_cancel(self, request, response):
         try:
             running = self._plan_lock.locked()

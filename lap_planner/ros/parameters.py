@@ -1,0 +1,249 @@
+"""The node's parameters: the table (its own, then every :class:`PlanOptions` field, with
+descriptors generated from the options' field table, so the CLI's flags and the node's
+parameters cannot drift) and their handling (validation in the on-set callback, the commit in
+the post-set callback, files read only inside ``config_dirs``, recordings only inside
+``bag_root``)."""
+import hashlib
+import math
+from pathlib import Path
+
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                ParameterType, SetParametersResult)
+
+from .. import inputs, paths
+from . import messages as rm
+from ..contours import load_contour
+from ..errors import ConfigError, LapPlannerError
+from ..optimizer import memory_estimate
+from ..optimizer.options import PlanOptions, specs as option_specs
+from ..robots import load_robot
+from .node_status import OK
+
+CONTOUR_REFERENCES = ('tool_tip', 'platform')
+
+
+def _memory_estimate_mb(contour, options):
+    """Peak memory of a plan, MB (``optimizer.memory_estimate``, fitted to measured RSS)."""
+    return memory_estimate(contour, options) / 2 ** 20
+
+
+def _descriptor(description, kind, read_only=False, constraints='', lo=None, hi=None):
+    d = ParameterDescriptor(description=description, type=kind, read_only=read_only,
+                            additional_constraints=constraints)
+    if kind == ParameterType.PARAMETER_DOUBLE and lo is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi),
+                                                     step=0.0)]
+    if kind == ParameterType.PARAMETER_INTEGER and lo is not None:
+        d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+    return d
+
+
+# the "automatic" value of an optional option, per ROS type (a ROS parameter cannot be None)
+UNSET = {int: 0, float: math.nan, str: ''}
+
+
+_ROS_TYPE = {int: ParameterType.PARAMETER_INTEGER, float: ParameterType.PARAMETER_DOUBLE,
+             str: ParameterType.PARAMETER_STRING}
+
+
+def option_parameters():
+    """``{name: (default, descriptor)}`` of the node's plan options, generated from
+    :class:`PlanOptions`'s field table (the CLI's ``plan`` flags come from the same one)."""
+    out = {}
+    for name, spec in option_specs().items():
+        default = PlanOptions.__dataclass_fields__[name].default
+        text = spec.help + (f' ({spec.unit})' if spec.unit else '')
+        constraint = spec.describe()
+        lo = hi = None
+        if spec.optional:
+            unset = UNSET[spec.kind]
+            constraint += f'; {"nan" if spec.kind is float else repr(unset)} = unset'
+            if spec.kind is int:
+                lo, hi = 0, spec.hi
+            default = unset
+        elif spec.kind is not str and not spec.allow_inf:
+            lo, hi = spec.lo, spec.hi
+        out[name] = (default, _descriptor(text, _ROS_TYPE[spec.kind], constraints=constraint,
+                                          lo=lo, hi=hi))
+    return out
+
+
+def node_parameters():
+    """``{name: (default, descriptor)}`` of every parameter: the node's own, then the
+    plan options. Start-up-only ones are read-only."""
+    str_t, bool_t = ParameterType.PARAMETER_STRING, ParameterType.PARAMETER_BOOL
+    config = str(paths.config_dir())
+    own = {
+        'config_dirs': ([config], ParameterDescriptor(
+            description='Directories robot configurations and contour files may be read '
+                        'from (symlinks resolved; nothing outside is opened).',
+            type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
+            additional_constraints='existing directories; default: the installed config/')),
+        'bag_root': (str(Path.cwd() / 'bags'), _descriptor(
+            'The directory recordings go to; bag_dir lies inside it.', str_t, read_only=True,
+            constraints='a directory (created if missing); default: bags/ under the working '
+                        'directory')),
+        'memory_budget_mb': (2048, _descriptor(
+            'A plan whose estimated peak memory exceeds this is refused before it starts.',
+            ParameterType.PARAMETER_INTEGER, read_only=True,
+            constraints='an integer in [256, 1048576] MB', lo=256, hi=1 << 20)),
+        'robot_config': (str(paths.default_robot()), _descriptor(
+            'Robot configuration YAML inside config_dirs (relative: to the first); setting '
+            'it loads and validates the robot at once.', str_t,
+            constraints='a regular file of at most 1 MiB inside config_dirs')),
+        'contour': (str(paths.default_contour()), _descriptor(
+            'Contour file (YAML or CSV) inside config_dirs, used until a nav_msgs/Path '
+            'arrives on ~/contour.', str_t,
+            constraints='a regular file of at most 64 MiB inside config_dirs')),
+        'contour_reference': ('tool_tip', _descriptor(
+            'Whether ~/contour positions are the tool tip (tool_tip) or the platform centre.',
+            str_t, constraints='one of ' + ', '.join(CONTOUR_REFERENCES))),
+        'output_rate': (100.0, _descriptor('Rate of the published trajectory points (Hz).',
+                                           ParameterType.PARAMETER_DOUBLE,
+                                           constraints='a number in [1, 10000]', lo=1.0,
+                                           hi=1e4)),
+        'trajectory_form': ('combined', _descriptor(
+            'combined: ~/joint_trajectory carries positions, velocities, accelerations and '
+            'efforts (effort-interface controllers); split: it carries no efforts '
+            '(position/velocity-interface joint_trajectory_controller) and ~/feedforward '
+            'carries the actuator forces.', str_t,
+            constraints='one of ' + ', '.join(rm.TRAJECTORY_FORMS))),
+        'bag_dir': ('.', _descriptor('Directory of the session recordings, inside bag_root '
+                                     '(relative: to it).', str_t,
+                                     constraints='a path inside bag_root')),
+        'record': (True, _descriptor('Record every planning session to MCAP.', bool_t)),
+        'warm_up': (True, _descriptor(
+            'At start-up, plan once with the initial configuration and publish nothing, so '
+            'the first ~/plan finds its LP/QPs compiled.', bool_t, read_only=True)),
+    }
+    own.update(option_parameters())
+    return own
+
+
+# the table at import (``lap-planner node --help`` lists it); a node builds its own at start-up
+PARAMETERS = node_parameters()
+
+
+STRING_CHOICES = {'contour_reference': CONTOUR_REFERENCES,
+                  'trajectory_form': rm.TRAJECTORY_FORMS}
+
+
+def file_identity(path, field, roots, max_bytes):
+    """``{'file', 'sha256'}`` of a file read the bounded, confined way."""
+    text = inputs.read_text(path, field, max_bytes, roots)
+    return {'file': str(inputs.resolve_inside(path, roots, field)),
+            'sha256': hashlib.sha256(text.encode()).hexdigest()}
+
+
+class ParameterHandling:
+    """Mixin of :class:`~.node.PlannerNode`: parameter validation, commit and the files they
+    name."""
+
+    @staticmethod
+    def _config_roots(dirs):
+        if not dirs or len(dirs) > 64:
+            raise ConfigError('config_dirs', 'must list 1 to 64 directories')
+        roots = []
+        for d in dirs:
+            if not isinstance(d, str) or not d or '\x00' in d:
+                raise ConfigError('config_dirs', 'must be non-empty paths')
+            r = Path(d).expanduser().resolve()
+            if not r.is_dir():
+                raise ConfigError('config_dirs', f'{d} is not a directory')
+            roots.append(r)
+        return roots
+
+    def _load_robot(self, path):
+        ident = file_identity(path, 'robot_config', self.roots, inputs.MAX_CONFIG_BYTES)
+        robot = load_robot(path, roots=self.roots)
+        robot.identity = dict(name=robot.config.name, **ident)
+        return robot
+
+    def _load_contour_file(self, path):
+        ident = file_identity(path, 'contour', self.roots, inputs.MAX_CONTOUR_BYTES)
+        contour = load_contour(path, roots=self.roots)
+        ident = {'source': 'file', 'file': ident['file'], 'stamp': None, 'frame_id': None,
+                 'poses': len(getattr(contour, 'times', ())) or None,
+                 'duration_s': contour.duration, 'sha256': ident['sha256']}
+        return contour, None, ident
+
+    def _bag_dir(self, value):
+        """``bag_dir`` resolved inside ``bag_root`` (ConfigError otherwise)."""
+        if not isinstance(value, str) or not value or len(value) > 4096:
+            raise ConfigError('bag_dir', 'must be a non-empty path')
+        p = Path(value)
+        return inputs.resolve_inside(p if p.is_absolute() else self.bag_root / p,
+                                     [self.bag_root], 'bag_dir')
+
+    def _params(self, overrides=None):
+        values = {name: self.get_parameter(name).value for name in self.parameters}
+        values.update(overrides or {})
+        return values
+
+    @staticmethod
+    def _options(p):
+        """:class:`PlanOptions` from the parameters (each option's unset value -> None)."""
+        kw = {}
+        for name, spec in option_specs().items():
+            value = p[name]
+            if spec.optional and (value == UNSET[spec.kind] or (
+                    spec.kind is float and isinstance(value, float) and math.isnan(value))):
+                value = None
+            if spec.kind is float and isinstance(value, int) and not isinstance(value, bool):
+                value = float(value)
+            kw[name] = value
+        return PlanOptions(**kw)
+
+    def _validate(self, p, changed):
+        """Refuse ``p`` (a ConfigError naming the parameter) unless it is a valid
+        configuration; returns what the changed file parameters load to, for the commit."""
+        self._options(p)
+        for name, choices in STRING_CHOICES.items():
+            if p[name] not in choices:
+                raise ConfigError(name, f'must be one of {", ".join(choices)}, got '
+                                  f'{str(p[name])[:60]!r}')
+        if not (isinstance(p['output_rate'], float) and 1.0 <= p['output_rate'] <= 1e4):
+            raise ConfigError('output_rate', 'must be a number in [1, 10000] Hz')
+        if p['record']:
+            self._bag_dir(p['bag_dir'])
+        loaded = {}
+        if 'robot_config' in changed:
+            loaded['robot'] = self._load_robot(p['robot_config'])
+        if 'contour' in changed:
+            loaded['contour'] = self._load_contour_file(p['contour'])
+        return loaded
+
+    def _on_set_parameters(self, params):
+        """Validate every change together (loading a new robot or contour file to check
+        it); nothing is committed here (rclpy's post-set callback does that)."""
+        try:
+            new = {prm.name: prm.value for prm in params}
+            unknown = [k for k in new if k not in self.parameters]
+            if unknown:
+                raise ConfigError(unknown[0], 'is not a parameter of this node')
+            self._pending = self._validate(self._params(new), set(new))
+            return SetParametersResult(successful=True)
+        except LapPlannerError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        except Exception as exc:    # noqa: BLE001 - a refused request, never a crash
+            return SetParametersResult(successful=False,
+                                       reason=f'refused: {type(exc).__name__}: {exc}'[:500])
+
+    def _on_parameters_set(self, params):
+        """The commit, after the set succeeded: the new robot or contour file, and status."""
+        try:
+            loaded, self._pending = self._pending, {}
+            with self._lock:
+                if 'robot' in loaded:
+                    self.robot = loaded['robot']
+                if 'contour' in loaded:
+                    self.contour, self.contour_msg, self.contour_id = loaded['contour']
+            if 'robot' in loaded:
+                robot = loaded['robot']
+                self._status('robot', OK, f'robot {robot.config.name} loaded from '
+                             f'{robot.identity["file"]}', dict(robot.identity))
+            if 'contour' in loaded:
+                self._status('contour', OK, f'contour file {loaded["contour"][2]["file"]} '
+                             'accepted', dict(loaded['contour'][2]))
+        except Exception as exc:    # noqa: BLE001 - report it, stay alive
+            self._report_internal('parameters', exc)
