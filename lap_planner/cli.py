@@ -75,19 +75,37 @@ def _progress(it):
           file=sys.stderr, flush=True)
 
 
+def _program_progress(p):
+    """One progress-bar line per finished window (windowed plans of long programs)."""
+    bar = int(round(30 * p.fraction))
+    eta = '' if p.eta_s is None else f', about {p.eta_s:.0f} s left'
+    w = p.window
+    print(f'[{"#" * bar}{"." * (30 - bar)}] {p.done}/{p.total} windows ({p.stage} pass, '
+          f'window {w.index} [{w.t0:.1f}, {w.t1:.1f}] s {"ok" if w.success else "FAILED"})'
+          f'{eta}', file=sys.stderr, flush=True)
+
+
 def cmd_plan(args):
     from .optimizer import plan
     from .optimizer.map import energy_closure
+    from .optimizer.windows import plan_program, wants_windows
     robot, contour = _load(args)
     options = _options(args)
-    result = plan(robot, contour, options, progress=None if args.quiet else _progress)
+    if wants_windows(contour, options):      # long programs: windows over worker processes
+        result = plan_program(robot, contour, options,
+                              progress=None if args.quiet else _program_progress)
+    else:
+        result = plan(robot, contour, options, progress=None if args.quiet else _progress)
     data = result.to_json()
     closure = None
     if args.closure:
         closure = energy_closure(robot, contour, options, args.closure)
         data['energy_closure'] = [{'segments': m, 'total_J': w, 'dense_total_J': d}
                                   for m, w, d in closure]
-    if args.bag:
+    if args.bag and getattr(result, 'windows', None) is not None:
+        from .ros.program_output import record_offline_program
+        data['bag'] = str(record_offline_program(args.bag, robot, contour, options, result))
+    elif args.bag:
         from .ros.recording import record_offline_plan
         data['bag'] = str(record_offline_plan(args.bag, robot, contour, options, result))
     if args.out:

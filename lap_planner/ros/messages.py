@@ -132,6 +132,46 @@ def joint_trajectory(samples, frame_id='base'):
     return msg
 
 
+def trajectory_chunks(samples, chunk_seconds, start_seconds, frame_id='base', at_rest=True,
+                      joints=None, keys=('q', 'q_dot', 'q_ddot', 'tau')):
+    """A long plan as consecutive ``JointTrajectory`` messages a controller can execute.
+
+    ``samples``: arrays over program time ``samples['t']`` (s, increasing; a slice of the
+    program is fine, e.g. one window at a time); chunk ``k`` holds the points with ``t`` in
+    ``[k c, (k + 1) c]`` (``c = chunk_seconds``), its ``header.stamp`` is the absolute time
+    ``start_seconds + k c`` of its first point and ``time_from_start`` counts from there. A
+    chunk's last point is the next one's first (``time_from_start`` 0), so
+    joint_trajectory_controller, which keeps the running trajectory up to a new one's start
+    time and continues with the new one from there, executes the chunks back to back.
+    ``at_rest``: the program's last point gets zero velocity exactly (as
+    :func:`joint_trajectory`). ``keys``: positions, velocities, accelerations, effort."""
+    if not (isinstance(chunk_seconds, (int, float)) and np.isfinite(chunk_seconds)
+            and chunk_seconds > 0):
+        raise ConfigError('chunk_seconds', f'must be a positive number, got {chunk_seconds!r}')
+    t = np.asarray(samples['t'], dtype=float)
+    if len(t) == 0:
+        return []
+    names = list(joints or ACTUATOR_JOINTS)
+    pos, vel, acc, eff = (np.asarray(samples[k], dtype=float).reshape(len(t), -1)
+                          for k in keys)
+    if at_rest:
+        vel = vel.copy()
+        vel[-1] = 0.0
+    index = np.floor(t / chunk_seconds + 1e-9).astype(int)
+    out = []
+    for k in range(int(index[0]), int(index[-1]) + 1):
+        begin = k * chunk_seconds
+        sel = np.flatnonzero((t >= begin - 1e-9) & (t <= begin + chunk_seconds + 1e-9))
+        if len(sel) == 0 or (len(sel) == 1 and len(t) > 1):
+            continue          # only the previous chunk's last point: nothing new
+        msg = JointTrajectory(joint_names=names)
+        msg.header.frame_id = frame_id
+        msg.header.stamp = to_time(start_seconds + t[sel[0]])
+        msg.points = [_point(pos[i], vel[i], acc[i], eff[i], t[i] - t[sel[0]]) for i in sel]
+        out.append(msg)
+    return out
+
+
 def phi_trajectory(samples, frame_id='base'):
     """``~/phi_trajectory``: phi (rad) and its derivatives; effort = cutting force f (N)."""
     msg = JointTrajectory(joint_names=['phi'])

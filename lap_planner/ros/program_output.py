@@ -1,0 +1,91 @@
+"""Outputs of a windowed (long-program) plan: consecutive trajectory chunks and the bag.
+
+A 20-minute program at 100 Hz is 120 000 trajectory points: one message would be tens of
+megabytes and its samples would be computed in one array. Here the plan is sampled one
+chunk at a time (memory bounded by a chunk) and published as consecutive ``JointTrajectory``
+messages with absolute ``header.stamp`` (:func:`messages.trajectory_chunks`), which
+ros2_controllers' joint_trajectory_controller splices one after the other; the bag holds
+every chunk, so it holds the whole plan.
+"""
+import json
+import time
+
+import numpy as np
+from std_msgs.msg import String
+
+from ..summary import json_safe
+from . import messages as rm
+from .recording import OFFLINE_TOPICS, BagRecorder, new_plan_id, qos_yaml, request_text
+
+CHUNK_SECONDS = 10.0
+
+
+def chunk_samples(robot, contour, result, rate, t0, t1):
+    """:func:`messages.trajectory_samples` on ``[t0, t1]`` of the program (global time)."""
+    from ..dynamics import actuator_forces
+    first = int(np.ceil(t0 * rate - 1e-9))
+    last = int(np.floor(t1 * rate + 1e-9))
+    t = np.arange(first, last + 1) / rate
+    if t1 >= contour.duration - 1e-12 and (len(t) == 0 or t[-1] < contour.duration - 1e-12):
+        t = np.append(t, contour.duration)
+    phi, phi_dot, phi_ddot, f = result.sample(t)
+    s = contour.sample(t, robot.config.tool_length)
+    motion = robot.motion(s, phi, phi_dot, phi_ddot)
+    tau = actuator_forces(robot, s, phi, phi_dot, phi_ddot, f, motion=motion)
+    return {'t': t, 'phi': phi, 'phi_dot': phi_dot, 'phi_ddot': phi_ddot, 'f': f,
+            'q': motion.q, 'q_dot': motion.q_dot, 'q_ddot': motion.q_ddot, 'tau': tau}
+
+
+def program_chunks(robot, contour, result, rate=100.0, chunk_seconds=CHUNK_SECONDS,
+                   start_seconds=0.0, frame_id='base'):
+    """Yield ``(joint_chunk, phi_chunk)`` message pairs covering the whole plan in time
+    order (``start_seconds``: the absolute time the program starts)."""
+    if not result.success:
+        return
+    k = 0
+    while k * chunk_seconds < contour.duration - 1e-9:
+        a, b = k * chunk_seconds, min(contour.duration, (k + 1) * chunk_seconds)
+        s = chunk_samples(robot, contour, result, rate, a, b)
+        last = b >= contour.duration - 1e-9
+        joint = rm.trajectory_chunks(s, chunk_seconds, start_seconds, frame_id, at_rest=last)
+        phi = rm.trajectory_chunks(s, chunk_seconds, start_seconds, frame_id, at_rest=last,
+                                   joints=['phi'],
+                                   keys=('phi', 'phi_dot', 'phi_ddot', 'f'))
+        for pair in zip(joint, phi):
+            yield pair
+        k += 1
+
+
+def record_program(recorder, names, robot, contour, result, rate=100.0,
+                   chunk_seconds=CHUNK_SECONDS, start_seconds=0.0):
+    """Record a windowed plan: every chunk on the trajectory topics, then the result JSON.
+    Returns the number of chunks."""
+    chunk_qos = qos_yaml(reliable=True, transient_local=True, depth=1000)
+    count = 0
+    for joint, phi in program_chunks(robot, contour, result, rate, chunk_seconds,
+                                     start_seconds):
+        recorder.write(names['joint_trajectory'], joint, chunk_qos)
+        recorder.write(names['phi_trajectory'], phi, chunk_qos)
+        count += 1
+    recorder.write(names['result'], String(data=json.dumps(json_safe(result.to_json()))),
+                   qos_yaml(reliable=True, transient_local=True, depth=1))
+    return count
+
+
+def record_offline_program(bag_dir, robot, contour, options, result, rate=100.0,
+                           chunk_seconds=CHUNK_SECONDS):
+    """What ``lap-planner plan --bag`` writes for a windowed plan (also a failed or
+    cancelled one: request, status and result, no trajectory)."""
+    plan_id = new_plan_id()
+    with BagRecorder(bag_dir, plan_id) as bag:
+        bag.write(OFFLINE_TOPICS['request'], String(data=request_text(
+            robot, getattr(contour, 'source', None), options, {'plan_id': plan_id})),
+            qos_yaml(transient_local=True))
+        ok = result.success
+        summary = {k: v for k, v in result.summary().items()
+                   if k not in ('work', 'explanation', 'failed_windows')}
+        bag.write(OFFLINE_TOPICS['status'], rm.status_message(
+            'lap_planner: plan', 0 if ok else 2, 'plan succeeded' if ok else result.error,
+            summary, rm.to_time(time.time())), qos_yaml(depth=10))
+        record_program(bag, OFFLINE_TOPICS, robot, contour, result, rate, chunk_seconds)
+        return bag.path
