@@ -52,7 +52,7 @@ from .map import PlanResult, plan
 from .options import PlanOptions
 
 try:                               # h4-optimizer's boundary conditions
-    from .map import Boundary
+    from .boundary import Boundary
 except ImportError:                # pragma: no cover - until that branch is merged
     Boundary = None
 
@@ -458,19 +458,20 @@ def plan_program(robot, contour, options=None, progress=None, cancel=None, worke
     if not (isinstance(workers, int) and 1 <= workers <= 256):
         raise ConfigError('workers', f'must be an integer in [1, 256], got {workers!r}')
     start = time.perf_counter()
-    cores, S, O, h = layout(contour.duration, options, workers)
+    cores, S, overlap, h = layout(contour.duration, options, workers)
     n = cores * S
     home = robot.home_rotation()
     grid_t = np.arange(n + 1) * h
     branch = (grid_t, reference_branch(contour, grid_t, home))
     result = ProgramResult(options=options, robot=robot.config.name, workers=workers,
-                           window_seconds=S * h, overlap_seconds=O * h)
+                           window_seconds=S * h, overlap_seconds=overlap * h)
     closed_end = None
     if contour.is_closed(robot.config.tool_length):
         phi0 = branch[1][0] if options.phi0 is None else float(options.phi0)
         closed_end = phi0 + branch[1][-1] - branch[1][0]
-    first = [WindowSpec(k, 'overlap', max(0, k * S - O), min(n, (k + 1) * S + O), h,
-                        boundary=_overlap_boundary(k, cores, S, O, branch[1], closed_end))
+    first = [WindowSpec(k, 'overlap', max(0, k * S - overlap), min(n, (k + 1) * S + overlap), h,
+                        boundary=_overlap_boundary(k, cores, S, overlap, branch[1],
+                                                   closed_end))
              for k in range(cores)]
     runner = _Runner(robot, contour, options, workers, branch, home, progress, cancel,
                      start_method)
@@ -500,12 +501,13 @@ def plan_program(robot, contour, options=None, progress=None, cancel=None, worke
     return _done(result, start)
 
 
-def _overlap_boundary(k, cores, S, O, branch_phi, closed_end):
+def _overlap_boundary(k, cores, S, overlap, branch_phi, closed_end):
     """The overlapping pass: the program's own ends at rest (today's rule), cut ends free
     (``phi`` at a cut start on the reference, its rates free)."""
     b = {}
     if k > 0:
-        b.update(phi0=float(branch_phi[max(0, k * S - O)]), phi_dot0=None, phi_ddot0=None)
+        b.update(phi0=float(branch_phi[max(0, k * S - overlap)]), phi_dot0=None,
+                 phi_ddot0=None)
     if k < cores - 1:
         b.update(phi_dot_end=None, phi_ddot_end=None)
     elif closed_end is not None:
