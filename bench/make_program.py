@@ -91,9 +91,9 @@ def _profile(length, feed, ramp, rate):
     return t, np.interp(t, fine, s)
 
 
-def _pass_points(y, n, use_ocl, stl_cutter=None):
-    """Tool tip and CAM axis along one pass at ``y`` (n points from -PATCH/2 to +PATCH/2)."""
-    x = np.linspace(-PATCH / 2, PATCH / 2, n)
+def _pass_points(y, n, use_ocl, stl_cutter=None, width=PATCH):
+    """Tool tip and CAM axis along one pass at ``y`` (n points from -width/2 to +width/2)."""
+    x = np.linspace(-width / 2, width / 2, n)
     if use_ocl:
         centre = _ocl_pass(stl_cutter, x, y)
         # normal of the ball-centre surface (parallel to the surface normal at the contact)
@@ -153,18 +153,20 @@ def _ocl_pass(stl_cutter, x, y):
 
 
 def make_program(minutes=20.0, feed=FEED, rapid_feed=RAPID, ramp=RAMP, use_ocl=False,
-                 rate=RATE, passes=None):
+                 rate=RATE, passes=None, width=PATCH):
     """The program as a CL table in the machine frame: ``t`` (s), ``positions`` (tool tip,
     m), ``axes`` (``w``, platform towards tip), ``cutting`` (per point: on a cutting pass),
-    plus the workpiece-frame ``moves`` (for the APT writer) and the ``stepover``."""
-    cut_t, cut_s = _profile(PATCH, feed, ramp, rate)
+    plus the workpiece-frame ``moves`` (for the APT writer) and the ``stepover``.
+    ``passes`` (default: as many as fill ``minutes``) of length ``width`` (m) each, spread
+    over the patch."""
+    cut_t, cut_s = _profile(width, feed, ramp, rate)
     per_pass = 2 * _profile(CLEARANCE, feed, ramp, rate)[0][-1] + cut_t[-1] + \
-        _profile(PATCH, rapid_feed, ramp, rate)[0][-1]       # the rapid back (about PATCH)
+        _profile(width, rapid_feed, ramp, rate)[0][-1]       # the rapid back (about width)
     if passes is None:
         passes = max(1, int(round(minutes * 60.0 / per_pass)))
     ys = np.linspace(-PATCH / 2, PATCH / 2, passes) if passes > 1 else np.array([0.0])
     stl_cutter = _ocl_surface() if use_ocl else None
-    n_pts = max(50, int(round(PATCH / 0.0005)))
+    n_pts = max(50, int(round(width / 0.0005)))
     t_all, tip_all, axis_all, cut_all, moves = [], [], [], [], []
     clock = 0.0
 
@@ -187,7 +189,7 @@ def make_program(minutes=20.0, feed=FEED, rapid_feed=RAPID, ramp=RAMP, use_ocl=F
             kind)
 
     for k, y in enumerate(ys):
-        tip, axis = _pass_points(y, n_pts, use_ocl, stl_cutter)
+        tip, axis = _pass_points(y, n_pts, use_ocl, stl_cutter, width)
         if k > 0:
             prev_tip, prev_axis = tip_all[-1][-1], axis_all[-1][-1]
             up_end = prev_tip + CLEARANCE * prev_axis

@@ -14,7 +14,7 @@ from lap_planner.optimizer.windows import plan_program, wants_windows, THRESHOLD
 
 from conftest import ROOT
 
-DURATION, STEP, WINDOW = 24.0, 0.1, 8.0
+DURATION, STEP, WINDOW = 15.0, 0.1, 5.0
 
 
 def _smoothstep(x):
@@ -23,14 +23,14 @@ def _smoothstep(x):
 
 
 def smooth_contour(duration=DURATION, rate=20.0, ramp=2.0, force=None):
-    """A CL contour of ``duration`` s: three laps of a wavy loop with a precessing 8 degree
+    """A CL contour of ``duration`` s: two laps of a wavy loop with a precessing 8 degree
     tool tilt, rest to rest (the phase speed ramps by a quintic smoothstep)."""
     t = np.linspace(0.0, duration, int(duration * rate) + 1)
     fine = np.linspace(0.0, duration, 20 * len(t))
     v = np.minimum(_smoothstep(fine / ramp), _smoothstep((duration - fine) / ramp))
     s = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(fine))])
     s = np.interp(t, fine, s / s[-1])
-    a, b, tilt = 6 * np.pi * s, 3 * np.pi * s, np.radians(8.0)
+    a, b, tilt = 4 * np.pi * s, 2 * np.pi * s, np.radians(8.0)
     tip = np.stack([0.03 * np.cos(a) + 0.01 * np.sin(2 * a), 0.025 * np.sin(a),
                     0.275 + 0.003 * np.sin(5 * a)], axis=1)
     axes = np.stack([np.sin(tilt) * np.cos(b), np.sin(tilt) * np.sin(b),
@@ -142,8 +142,8 @@ def test_a_cancelled_plan_is_reported_and_leaves_a_readable_bag(stewart, contour
 
 def test_a_failed_window_is_reported_with_its_time_range_and_reason(stewart, tmp_path):
     from lap_planner.ros.program_output import record_offline_program
-    # a given force that no trajectory can carry between 10 and 14 s only
-    force = (lambda t: np.where((np.asarray(t) > 10.0) & (np.asarray(t) < 14.0), 900.0,
+    # a given force that no trajectory can carry between 6 and 8 s only
+    force = (lambda t: np.where((np.asarray(t) > 6.0) & (np.asarray(t) < 8.0), 900.0,
                                 100.0))
     contour = smooth_contour(force=force)
     opts = PlanOptions(problem='margin', segments=int(round(WINDOW / STEP)))
@@ -151,7 +151,7 @@ def test_a_failed_window_is_reported_with_its_time_range_and_reason(stewart, tmp
     res = plan_program(stewart, contour, opts, workers=2)
     assert not res.success
     failed = res.summary()['failed_windows']
-    assert failed and all(f['t0'] < 14.0 and f['t1'] > 10.0 for f in failed)
+    assert failed and all(f['t0'] < 8.0 and f['t1'] > 6.0 for f in failed)
     assert any(f['index'] == 1 for f in failed)
     assert 'window 1' in res.error and '[' in res.error and 'margin' in res.error.lower() \
         or 'force' in res.error.lower()
@@ -213,13 +213,14 @@ def _make_program_module():
 def test_a_program_from_opencamlib_drop_cutter_plans_end_to_end(stewart, tmp_path):
     pytest.importorskip('opencamlib')
     mp = _make_program_module()
-    program = mp.make_program(passes=2, use_ocl=True)
+    program = mp.make_program(passes=2, use_ocl=True, width=0.03)
     assert program['source'] == 'opencamlib drop-cutter'
     contour = mp.program_contour(program)
-    assert 15.0 < contour.duration < 30.0
-    assert not contour.cutting_mask(np.array([contour.duration / 2])).all() or True
-    opts = PlanOptions(problem='p2', segments=100)
-    opts.window = 10.0
+    assert 8.0 < contour.duration < 15.0
+    cutting = contour.cutting_mask(np.linspace(0.0, contour.duration, 1001))
+    assert 0.2 < cutting.mean() < 0.8          # passes cut, retract/rapid/plunge do not
+    opts = PlanOptions(problem='p2', segments=50)
+    opts.window = 5.0
     res = plan_program(stewart, contour, opts, workers=2)
     assert res.success, res.error
     cutting = contour.cutting_mask(res.t)
