@@ -37,6 +37,7 @@ import inspect
 import math
 import multiprocessing
 import os
+import re
 import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -63,7 +64,10 @@ OVERLAP = 2.0           # s, each window's overlap into its neighbours' cores (a
 OVERLAP_SHARE = 0.2     # ... or this share of the core, whichever is longer
 SEGMENTS_PER_WINDOW = 100   # default grid of a core when the options keep the default 200
 RETRIES = 2
-RETRY_BACKOFF = 1e-3    # P2: f* is lowered by this share when a core cannot carry it
+RETRY_BACKOFF = 1e-3    # P2: f* is lowered by this share below what a failed core can carry
+# Hz: the overlapping pass only proposes joint states and P2's force (the cores are verified
+# at options.verify_rate); its dense check was a third of a window's time at 1 kHz
+OVERLAP_VERIFY_RATE = 100.0
 POLL = 0.1              # s, how often the caller's cancel() is polled while windows run
 MAX_WINDOWS = 100000
 
@@ -169,6 +173,7 @@ class ProgramResult(PlanResult):
 
     windows: list = field(default_factory=list)      # the core pass, in time order
     first_pass: list = field(default_factory=list)   # the overlapping pass
+    probes: list = field(default_factory=list)       # P2 cores asked for their force
     window_seconds: float = None
     overlap_seconds: float = None
     workers: int = 1
@@ -177,7 +182,7 @@ class ProgramResult(PlanResult):
 
     def summary(self):
         out = super().summary()
-        failed = [w for w in self.windows + self.first_pass if w.error]
+        failed = [w for w in self.first_pass + self.probes + self.windows if w.error]
         out.update({'windowed': True, 'windows': len(self.windows),
                     'window_s': self.window_seconds, 'overlap_s': self.overlap_seconds,
                     'workers': self.workers, 'cancelled': self.cancelled,
@@ -188,7 +193,8 @@ class ProgramResult(PlanResult):
 
     def to_json(self):
         out = super().to_json()
-        out['window_results'] = [w.summary() for w in self.first_pass + self.windows]
+        out['window_results'] = [w.summary() for w in self.first_pass + self.probes
+                                 + self.windows]
         return out
 
 
@@ -292,6 +298,8 @@ def _solve_window(spec):
     branch = float(np.interp(spec.t0, w['branch_t'], w['branch_phi']))
     contour = WindowContour(parent, spec.t0, spec.t1 - spec.t0, branch)
     opts = replace(options, segments=spec.stop - spec.start)
+    if spec.stage == 'overlap':
+        opts = replace(opts, verify_rate=min(options.verify_rate, OVERLAP_VERIFY_RATE))
     if spec.force is not None:
         opts = replace(opts, problem='margin', force=spec.force)
     elif options.problem == 'p2' and not _cuts(contour, contour.grid(opts.segments, 0.0).t):
@@ -318,6 +326,14 @@ def _shift(v, t0):
     return None if v is None else replace(v, time=v.time + t0)
 
 
+def _shift_text(message, t0):
+    """A kinematic failure's ``at t = X s`` in program time."""
+    match = re.search(r'at t = ([0-9.eE+-]+) s', message)
+    if not match:
+        return message
+    return message.replace(match.group(0), f'at t = {float(match.group(1)) + t0:.4f} s')
+
+
 def _window_result(out, res, spec):
     out.success, out.converged, out.error = res.success, res.converged, res.error
     out.iterations, out.solve_time_s = res.iterations, res.solve_time_s
@@ -335,7 +351,10 @@ def _window_result(out, res, spec):
     v = res.verification
     if v is not None:
         out.verification = replace(v, grid=_shift(v.grid, spec.t0),
-                                   dense=_shift(v.dense, spec.t0))
+                                   dense=_shift(v.dense, spec.t0),
+                                   kinematics_error=_shift_text(v.kinematics_error, spec.t0))
+        if out.error.startswith('verification failed'):     # name program time, not local
+            out.error = 'verification failed: ' + out.verification.failure()
     return out
 
 
@@ -478,22 +497,31 @@ def plan_program(robot, contour, options=None, progress=None, cancel=None, worke
     try:
         runner.total = 2 * cores
         result.first_pass = runner.run(first)
-        if _failed(result, result.first_pass, runner):
+        # an overlapping window only has to propose: one that converged but failed its
+        # (coarser) dense check still gives its force and states; the cores are verified
+        if _failed(result, result.first_pass, runner, usable=lambda w: w.phi is not None
+                   and w.converged and (w.success or w.error.startswith('verification'))):
             return _done(result, start)
         force = _agreed_force(options, result.first_pass, contour, h)
         joints = _joints(result.first_pass, S, cores, h)
         for attempt in range(RETRIES + 1):
-            cores_specs = [WindowSpec(k, 'core', k * S, (k + 1) * S, h,
-                                      boundary=_core_boundary(k, cores, joints, closed_end),
-                                      force=force) for k in range(cores)]
-            result.windows = runner.run(cores_specs)
-            infeasible = [w for w in result.windows if not w.success and not w.error
-                          .startswith('planning cancelled') and w.explanation]
-            if (force is None or not infeasible or attempt == RETRIES
-                    or runner.cancelled):
+            specs = [WindowSpec(k, 'core', k * S, (k + 1) * S, h,
+                                boundary=_core_boundary(k, cores, joints, closed_end),
+                                force=force) for k in range(cores)]
+            result.windows = runner.run(specs)
+            bad = [specs[w.index] for w in result.windows if not w.success]
+            if force is None or not bad or attempt == RETRIES or runner.cancelled:
                 break
-            force *= 1.0 - RETRY_BACKOFF
-            runner.total += cores
+            # P2: a core cannot carry f* with its joint states; ask those cores for the
+            # largest constant force they can carry (P2 with the same boundary states) and
+            # plan every core again at the least of them
+            probes = runner.run([replace(b, stage='probe', force=None) for b in bad])
+            result.probes += probes
+            found = [p.f_const for p in probes if p.f_const is not None]
+            if len(found) < len(probes) or runner.cancelled:
+                break
+            force = min([force] + found) * (1.0 - RETRY_BACKOFF)
+            runner.total += cores + len(probes)
         _failed(result, result.windows, runner)
         _stitch(result, joints, force, h)
     finally:
@@ -558,10 +586,10 @@ def _cuts(contour, t):
     return True if mask is None else bool(np.any(mask(t)))
 
 
-def _failed(result, windows, runner):
+def _failed(result, windows, runner, usable=lambda w: w.success):
     """Set the result's error from failed windows (time range and reason); True if any."""
     result.cancelled = result.cancelled or runner.cancelled
-    bad = [w for w in windows if not w.success]
+    bad = [w for w in windows if not usable(w)]
     if runner.cancelled:
         result.error = 'planning cancelled'
     elif bad:
