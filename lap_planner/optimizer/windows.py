@@ -301,7 +301,8 @@ def _solve_window(spec):
     if spec.stage == 'overlap':
         opts = replace(opts, verify_rate=min(options.verify_rate, OVERLAP_VERIFY_RATE))
     if spec.force is not None:
-        opts = replace(opts, problem='margin', force=spec.force)
+        opts = replace(opts, problem='margin', force=None)
+        contour.force_profile = _constant_force(contour, spec.force, opts.segments)
     elif options.problem == 'p2' and not _cuts(contour, contour.grid(opts.segments, 0.0).t):
         opts = replace(opts, problem='margin', force=0.0)    # nothing to cut: no P2 force
     if spec.boundary and spec.boundary.get('phi0') is not None:
@@ -320,6 +321,20 @@ def _solve_window(spec):
         out.solve_time_s = time.perf_counter() - start
         return out
     return _window_result(out, res, spec)
+
+
+def _constant_force(contour, force, segments):
+    """P2's agreed constant force as the margin problem's given force ``f(t)``: ``force`` on
+    the cutting grid points, linear in between (so where a cut ends between two grid points
+    the force falls as P2's own grid force does, and the dense check sees the force the
+    LP's collocation points saw; a plain constant would be applied in full up to the end of
+    the cut, between points the LP never checked at that force)."""
+    mask = getattr(contour, 'cutting_mask', None)
+    if mask is None:
+        return lambda t: np.full(np.shape(t), float(force))
+    grid = np.linspace(0.0, contour.duration, segments + 1)
+    level = force * np.asarray(mask(grid), dtype=float)
+    return lambda t: np.interp(t, grid, level)
 
 
 def _shift(v, t0):
@@ -523,7 +538,7 @@ def plan_program(robot, contour, options=None, progress=None, cancel=None, worke
             force = min([force] + found) * (1.0 - RETRY_BACKOFF)
             runner.total += cores + len(probes)
         _failed(result, result.windows, runner)
-        _stitch(result, joints, force, h)
+        _stitch(result, joints, force, h, contour)
     finally:
         runner.close()
     return _done(result, start)
@@ -599,7 +614,7 @@ def _failed(result, windows, runner, usable=lambda w: w.success):
     return bool(bad) or runner.cancelled
 
 
-def _stitch(result, joints, force, h):
+def _stitch(result, joints, force, h, result_contour):
     """The program's grid series from the cores (joint points once, with the joint state),
     the stitched C2 ``phi(t)``, the combined verification."""
     wins = result.windows
@@ -630,6 +645,9 @@ def _stitch(result, joints, force, h):
                       'f_max': np.concatenate([wins[0].initial_f_max]
                                               + [w.initial_f_max[1:] for w in wins[1:]])}
     result.interpolant = interpolate(result.t, result.phi, result.phi_dot, 'cubic')
+    result.cutting_mask = getattr(result_contour, 'cutting_mask', None)
+    if result.cutting_mask is not None:
+        result.cutting = np.asarray(result.cutting_mask(result.t), dtype=bool)
     result.iterations = [it for w in result.first_pass + wins for it in w.iterations]
     result.refined_points = sum(w.refined_points for w in wins)
     result.converged = all(w.converged for w in wins)
