@@ -2,7 +2,9 @@
 made, is continuous across window joints, does not depend on the number of workers, and
 reports a cancelled or failed window (with a readable bag)."""
 import importlib.util
+import json
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,6 +27,13 @@ def _smoothstep(x):
 def smooth_contour(duration=DURATION, rate=20.0, ramp=2.0, force=None):
     """A CL contour of ``duration`` s: two laps of a wavy loop with a precessing 8 degree
     tool tilt, rest to rest (the phase speed ramps by a quintic smoothstep)."""
+    contour = CutterLocationContour(*smooth_table(duration, rate, ramp), reference='tool_tip')
+    contour.force_profile = force
+    return contour
+
+
+def smooth_table(duration, rate=20.0, ramp=2.0):
+    """``t, tool tips, axes`` of :func:`smooth_contour`."""
     t = np.linspace(0.0, duration, int(duration * rate) + 1)
     fine = np.linspace(0.0, duration, 20 * len(t))
     v = np.minimum(_smoothstep(fine / ramp), _smoothstep((duration - fine) / ramp))
@@ -35,9 +44,7 @@ def smooth_contour(duration=DURATION, rate=20.0, ramp=2.0, force=None):
                     0.275 + 0.003 * np.sin(5 * a)], axis=1)
     axes = np.stack([np.sin(tilt) * np.cos(b), np.sin(tilt) * np.sin(b),
                      np.full(len(t), np.cos(tilt))], axis=1)
-    contour = CutterLocationContour(t, tip, axes, reference='tool_tip')
-    contour.force_profile = force
-    return contour
+    return t, tip, axes
 
 
 @pytest.fixture(scope='module')
@@ -113,7 +120,7 @@ def test_one_and_two_workers_give_the_same_plan(stewart, contour, windowed):
 
 def _read_bag(path):
     from rosbags.highlevel import AnyReader
-    with AnyReader([path]) as reader:
+    with AnyReader([Path(path)]) as reader:
         return [(conn.topic, reader.deserialize(raw, conn.msgtype))
                 for conn, _, raw in reader.messages()]
 
@@ -173,6 +180,33 @@ def test_long_contours_go_to_windows_and_bad_window_settings_are_refused(stewart
         plan_program(stewart, contour, opts, workers=0)
     with pytest.raises(ConfigError, match='method'):
         plan_program(stewart, contour, PlanOptions(method='paper'), workers=1)
+
+
+def test_the_cli_plans_long_contours_in_windows_and_bags_the_whole_plan(
+        tmp_path, monkeypatch, capsys):
+    from lap_planner import cli
+    from lap_planner.optimizer import windows
+    from lap_planner.ros.messages import stamp_seconds
+    t, tip, axes = smooth_table(12.0)
+    csv = tmp_path / 'long.csv'
+    np.savetxt(csv, np.column_stack([t, tip, axes]), delimiter=',', comments='',
+               header='t,x,y,z,wx,wy,wz')
+    monkeypatch.setattr(windows, 'THRESHOLD', 10.0)     # a 12 s contour counts as long
+    code = cli.main(['plan', '--contour', str(csv), '--json', '--quiet', '--bag',
+                     str(tmp_path / 'bags'), '--segments', '60'])
+    data = json.loads(capsys.readouterr().out)
+    assert code == 0, data['error']
+    assert data['windowed'] and data['windows'] == 2 and data['success']
+    assert data['t'][0] == 0.0 and data['t'][-1] == pytest.approx(12.0)
+    assert len(data['t']) == 2 * 60 + 1 and len(data['phi']) == len(data['t'])
+    records = _read_bag(data['bag'])
+    chunks = [m for topic, m in records if topic == '/lap_planner/joint_trajectory']
+    assert len(chunks) == 2            # 10 s chunks at 100 Hz
+    ends = [stamp_seconds(c.header.stamp) + c.points[-1].time_from_start.sec
+            + 1e-9 * c.points[-1].time_from_start.nanosec for c in chunks]
+    assert stamp_seconds(chunks[1].header.stamp) == pytest.approx(ends[0], abs=1e-6)
+    assert ends[1] - stamp_seconds(chunks[0].header.stamp) == pytest.approx(12.0, abs=1e-6)
+    assert sum(len(c.points) for c in chunks) == 12 * 100 + 2
 
 
 def test_trajectory_chunks_tile_the_plan_with_absolute_stamps():
