@@ -15,7 +15,8 @@ from std_msgs.msg import String
 
 from ..summary import json_safe
 from . import messages as rm
-from .recording import OFFLINE_TOPICS, BagRecorder, new_plan_id, qos_yaml, request_text
+from .recording import (OFFLINE_TOPICS, BagRecorder, RecordingError, new_plan_id, qos_yaml,
+                        request_text)
 
 CHUNK_SECONDS = 10.0
 
@@ -70,6 +71,39 @@ def record_program(recorder, names, robot, contour, result, rate=100.0,
     recorder.write(names['result'], String(data=json.dumps(json_safe(result.to_json()))),
                    qos_yaml(reliable=True, transient_local=True, depth=1))
     return count
+
+
+def progress_values(p):
+    """A :class:`~lap_planner.optimizer.windows.ProgramProgress` as status key-values."""
+    return {k: v for k, v in p.as_dict().items() if v is not None}
+
+
+def session_progress(session, p):
+    """Record one finished window in an ``OfflineSession``'s bag (never raises)."""
+    try:
+        session._status(0, f'{p.stage} pass: window {p.window.index} done ({p.done}/'
+                        f'{p.total})', progress_values(p))
+    except RecordingError as exc:
+        session.error = session.error or exc
+
+
+def finish_program(session, result, rate=100.0, chunk_seconds=CHUNK_SECONDS):
+    """``OfflineSession.finish`` for a windowed plan: status, every chunk, the result; the
+    bag closed with the reason. Returns the bag's path."""
+    try:
+        summary = {k: v for k, v in result.summary().items()
+                   if k not in ('work', 'explanation', 'failed_windows')}
+        session._status(0 if result.success else 2,
+                        'plan succeeded' if result.success else result.error, summary)
+        record_program(session.bag, session.topics, session.robot, session.contour, result,
+                       rate, chunk_seconds)
+    except RecordingError as exc:
+        session.error = session.error or exc
+    session.bag.close('completed' if result.success else
+                      ('cancelled' if result.cancelled else 'failed'))
+    if session.error is not None or session.bag.error is not None:
+        raise session.error or session.bag.error
+    return session.path
 
 
 def record_offline_program(bag_dir, robot, contour, options, result, rate=100.0,
