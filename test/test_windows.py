@@ -59,8 +59,7 @@ def stewart(robots):
 
 @pytest.fixture(scope='module')
 def windowed(stewart, contour):
-    opts = PlanOptions(problem='p2', segments=int(round(WINDOW / STEP)))
-    opts.window = WINDOW
+    opts = PlanOptions(problem='p2', segments=int(round(WINDOW / STEP)), window=WINDOW)
     return plan_program(stewart, contour, opts, workers=1)
 
 
@@ -101,8 +100,7 @@ def test_windowed_plan_equals_the_monolithic_plan_and_is_continuous(stewart, con
 
 
 def test_one_and_two_workers_give_the_same_plan(stewart, contour, windowed):
-    opts = PlanOptions(problem='p2', segments=int(round(WINDOW / STEP)))
-    opts.window = WINDOW
+    opts = PlanOptions(problem='p2', segments=int(round(WINDOW / STEP)), window=WINDOW)
     seen = []
     two = plan_program(stewart, contour, opts, workers=2, progress=seen.append)
     assert two.success, two.error
@@ -127,8 +125,7 @@ def _read_bag(path):
 
 def test_a_cancelled_plan_is_reported_and_leaves_a_readable_bag(stewart, contour, tmp_path):
     from lap_planner.ros.program_output import record_offline_program
-    opts = PlanOptions(problem='p2', segments=int(round(WINDOW / STEP)))
-    opts.window = WINDOW
+    opts = PlanOptions(problem='p2', segments=int(round(WINDOW / STEP)), window=WINDOW)
     seen = []
     start = time.perf_counter()
     res = plan_program(stewart, contour, opts, workers=2, progress=seen.append,
@@ -153,8 +150,7 @@ def test_a_failed_window_is_reported_with_its_time_range_and_reason(stewart, tmp
     force = (lambda t: np.where((np.asarray(t) > 6.0) & (np.asarray(t) < 8.0), 900.0,
                                 100.0))
     contour = smooth_contour(force=force)
-    opts = PlanOptions(problem='margin', segments=int(round(WINDOW / STEP)))
-    opts.window = WINDOW
+    opts = PlanOptions(problem='margin', segments=int(round(WINDOW / STEP)), window=WINDOW)
     res = plan_program(stewart, contour, opts, workers=2)
     assert not res.success
     failed = res.summary()['failed_windows']
@@ -253,8 +249,7 @@ def test_a_program_from_opencamlib_drop_cutter_plans_end_to_end(stewart, tmp_pat
     assert 8.0 < contour.duration < 15.0
     cutting = contour.cutting_mask(np.linspace(0.0, contour.duration, 1001))
     assert 0.2 < cutting.mean() < 0.8          # passes cut, retract/rapid/plunge do not
-    opts = PlanOptions(problem='p2', segments=50)
-    opts.window = 5.0
+    opts = PlanOptions(problem='p2', segments=50, window=5.0)
     res = plan_program(stewart, contour, opts, workers=2)
     assert res.success, res.error
     cutting = contour.cutting_mask(res.t)

@@ -489,8 +489,8 @@ def plan_program(robot, contour, options=None, progress=None, cancel=None, worke
                           "paper's condensed LPs are O(m^2) and have no boundary states)")
     if workers is None:
         workers = getattr(options, 'workers', None) or default_workers()
-    if not (isinstance(workers, int) and 1 <= workers <= 256):
-        raise ConfigError('workers', f'must be an integer in [1, 256], got {workers!r}')
+    if not (isinstance(workers, int) and 1 <= workers <= 1024):
+        raise ConfigError('workers', f'must be an integer in [1, 1024], got {workers!r}')
     start = time.perf_counter()
     cores, S, overlap, h = layout(contour.duration, options, workers)
     n = cores * S
