@@ -28,7 +28,7 @@ def _load(args):
     from .contours import load_contour
     from .robots import load_robot
     robot = load_robot(args.robot)
-    contour = load_contour(args.contour, getattr(args, 'contour_reference', None))
+    contour = load_contour(args.contour, getattr(args, 'contour_reference', None), robot=robot)
     return robot, contour
 
 
@@ -120,6 +120,8 @@ def cmd_plan(args):
         elif session is not None:
             bag = str(session.finish(result))
     data = result.to_json()
+    if hasattr(contour, 'plan_report'):              # a part program: its time law, per move
+        data['program'] = contour.plan_report(result)
     closure = None
     if args.closure:
         closure = energy_closure(robot, contour, options, args.closure)
@@ -167,6 +169,13 @@ def _format_plan(result, closure):
     return '\n'.join(lines)
 
 
+def cmd_place(args):
+    from .programs.placement import format_place, place_program
+    report = place_program(args.program, args.robot, args.format, args.kinematics)
+    print(json.dumps(json_safe(report)) if args.json else format_place(report))
+    return 0 if report['reachable'] == report['points'] else 1
+
+
 def _segments_list(text):
     try:
         values = [int(v) for v in text.split(',') if v.strip()]
@@ -211,6 +220,16 @@ def build_parser():
     p.add_argument('--json', action='store_true', help='print one JSON object')
     p.add_argument('--quiet', action='store_true', help='no progress on stderr')
     p.set_defaults(func=cmd_plan)
+    p = sub.add_parser('place', help='a placement centring a part program (or job) on the '
+                       'robot, and its reachability')
+    p.add_argument('program', help='part program (.apt .cls .ngc ...) or job file (.yaml)')
+    p.add_argument('--robot', help='robot configuration YAML (default: the job\'s, else '
+                   'the Stewart example)')
+    p.add_argument('--format', choices=('apt', 'gcode'))
+    p.add_argument('--kinematics', help='G-code reference kinematics: xyz, xyzac-trt, '
+                   'xyzbc-trt, xyzbc-head')
+    p.add_argument('--json', action='store_true')
+    p.set_defaults(func=cmd_place)
     return parser
 
 
