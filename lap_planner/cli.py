@@ -210,16 +210,6 @@ def build_parser():
                           ('--phi-ddot', 0.0), ('--f', 0.0)):
         p.add_argument(name, type=float, default=default, required=default is None)
     p.set_defaults(func=cmd_dynamics)
-    p = sub.add_parser('plan', help='plan phi(t) and the feed-forward forces')
-    _common(p)
-    add_plan_arguments(p)
-    p.add_argument('--closure', type=_segments_list,
-                   help='also plan at these segment counts and report the energy closure')
-    p.add_argument('--out', help='directory for PNG plots')
-    p.add_argument('--bag', help='directory to record the session to, as MCAP')
-    p.add_argument('--json', action='store_true', help='print one JSON object')
-    p.add_argument('--quiet', action='store_true', help='no progress on stderr')
-    p.set_defaults(func=cmd_plan)
     p = sub.add_parser('place', help='a placement centring a part program (or job) on the '
                        'robot, and its reachability')
     p.add_argument('program', help='part program (.apt .cls .ngc ...) or job file (.yaml)')
@@ -230,6 +220,16 @@ def build_parser():
                    'xyzbc-trt, xyzbc-head')
     p.add_argument('--json', action='store_true')
     p.set_defaults(func=cmd_place)
+    p = sub.add_parser('plan', help='plan phi(t) and the feed-forward forces')
+    _common(p)
+    add_plan_arguments(p)
+    p.add_argument('--closure', type=_segments_list,
+                   help='also plan at these segment counts and report the energy closure')
+    p.add_argument('--out', help='directory for PNG plots')
+    p.add_argument('--bag', help='directory to record the session to, as MCAP')
+    p.add_argument('--json', action='store_true', help='print one JSON object')
+    p.add_argument('--quiet', action='store_true', help='no progress on stderr')
+    p.set_defaults(func=cmd_plan)
     return parser
 
 

@@ -47,6 +47,9 @@ def test_inches_incremental_and_inverse_time():
 
 def test_inverse_time_needs_f_on_every_block():
     refused('G21\nG0 X0 Y0 Z0\nG93 G1 X1 F1\nX2\n', 4, 'G93', 'F')
+    # back in G94 the per-minute feed must be given again
+    refused('G21\nG0 X0 Y0 Z0\nG1 X1 F100\nG93 G1 X2 F1\nG94 G1 X3\n', 5, 'before any feed')
+    refused('G21\nG0 X0 Y0 Z0\nG93 G1 X2 F1\nG94 G1 X3\n', 4, 'before any feed')
 
 
 def test_arc_ijk_quarter_within_chord_tolerance():
@@ -129,11 +132,13 @@ def test_spindle_decides_cutting_and_no_spindle_means_all_feed_moves_cut():
 
 
 def test_other_codes_ignored_with_a_note_and_end_stops_reading():
-    tp = g('G21 G40 G49 G54 G64 P0.01\nT1 M6\nM8\nG0 X0 Y0 Z0\nM3\nG1 X1 F100\nM2\n'
+    tp = g('G21 G40 G49 G54 G64 P0.01 Q0.005\nT1 M6\nM8\nM64 P1\nG0 X0 Y0 Z0\nM3\nG1 X1 F100\nM2\n'
            'G1 X5\n')
+    assert not any('after the program end' in n for n in g('G0 X0 Y0 Z0\nG1 X1 F1\nM30\n%\n'
+                                                           '\n(end)\n').notes)
     assert tp.moves == 1
     text = '\n'.join(tp.notes)
-    for what in ('M6', 'M8', 'G64', 'G54', 'after the program end', 'line 8'):
+    for what in ('M6', 'M8', 'M64', 'G64', 'G54', 'after the program end', 'line 9'):
         assert what in text, text
 
 
@@ -174,9 +179,11 @@ def test_other_codes_ignored_with_a_note_and_end_stops_reading():
     ('G21\nG0 X0 Y0 Z0\nM98 P100\n', 3, ['M98']),
     ('G21\nG54\nG0 X0 Y0 Z0\nG55\n', 4, ['work offset']),
     ('G21\nG0 X0 Y0 Z0\nG7\n', 3, ['G7']),
+    ('G21\nG0 X0 Y0 Z0\nG1 X1 P2 F100\n', 3, ['P word']),
     ('G21\nG0 X0 Y0 Z0\nG33 Z-1 K1\n', 3, ['G33']),
     ('G21\nG0 X0 Y0 Z0\nG5.2 X1 Y1\n', 3, ['G5.2']),
     ('G21\nG0 X0 Y0 Z0\nG1 X1 E2 F100\n', 3, ['E words']),
+    ('G21\nG0 X0 Y0 Z0\nG1 E2 F100\n', 3, ['E words']),
     ('G21\nG0 X0 Y0 Z0\nG2 X0 Y0 I1 J0 P1.5 F100\n', 3, ['P1.5', 'turns']),
 ])
 def test_refusals_name_the_line(text, line, words):
@@ -193,3 +200,35 @@ def test_bad_chord_tolerance_and_unknown_kinematics():
 def test_a_program_without_moves_is_refused():
     with pytest.raises(ConfigError, match='part.ngc: has no move'):
         g('G21\nG0 X0 Y0 Z0\nM30\n')
+
+
+def test_point_budget_is_checked_before_allocating():
+    refused('G21\nG0 X5 Y0 Z0\nG3 X5 Y0 I-5 J0 P100000000 F100\n', 3, 'more than the limit')
+    refused('G21\nG0 X0 Y0 Z0\nG1 X1e9 F100\n', 3, 'bad number', 'exponents')
+    refused('G21\nG0 X0 Y0 Z0 C0\nG1 C9000000000 F100\n', 3, 'rotary move', 'limit',
+            kinematics='xyzac-trt')
+
+
+def test_notes_are_bounded_and_counted():
+    text = 'G21\nG0 X0 Y0 Z0\n' + ''.join(f'M{100 + k}\n' for k in range(300)) + 'M8\nM8\n'
+    text += 'G1 X1 F100\n'
+    tp = g(text)
+    assert len(tp.notes) <= 100
+    assert any('M8 coolant ignored (2 times)' in n for n in tp.notes) is False  # beyond 100
+    tp = g('G21\nG0 X0 Y0 Z0\nM8\nM8\nM8\nG1 X1 F100\n')
+    assert 'line 3: M8 coolant ignored (3 times)' in tp.notes
+
+
+def test_inverse_time_arc_shares_its_block_time_by_length():
+    tp = g('G21\nG0 X5 Y0 Z0\nG93 G3 X5 Y0 I-5 J0 F2\nG1 X6 F60\n')
+    arc = tp.line == 3
+    assert arc.sum() > 10 and np.all(tp.kind[arc] == ARC) and np.all(np.isnan(tp.feed))
+    assert tp.block_time[arc].sum() == pytest.approx(30.0)
+    np.testing.assert_allclose(tp.block_time[arc] / tp.lengths()[arc],
+                               30.0 / tp.lengths()[arc].sum())
+    assert tp.block_time[~arc] == pytest.approx([1.0])
+
+
+def test_lowercase_and_line_numbers_and_spaces_inside_words():
+    tp = g('n10 g21 g90\nn20 g0 x 1 y 2 z 3\nn30 g1 x1.5 f 60\n')
+    np.testing.assert_allclose(tp.points, [[1e-3, 2e-3, 3e-3], [1.5e-3, 2e-3, 3e-3]])

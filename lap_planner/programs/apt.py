@@ -12,6 +12,7 @@ circle's plane: a helix), ``SPINDL`` (``OFF`` stops it, anything else runs it), 
 ignored with a note; unknown records and those that change the path in ways this reader does
 not model (``CYCLE CUTCOM MSYS COPY ...``) are refused with the line number.
 """
+import math
 import re
 
 import numpy as np
@@ -34,11 +35,16 @@ _IGNORED = {
     'HEAD': 'head selection', 'PITCH': 'pitch', 'RETRCT': 'retract plane', 'AIR': 'air',
     'DELAY': 'dwell (not timed)', 'TLON': 'tool on path', 'CATMAT': 'CAM material',
     'SEQNO': 'sequence numbers', 'MODE': 'mode', 'PLABEL': 'label', 'COMMENT': 'comment',
+    'LOAD': 'tool load', 'SELECT': 'tool preselection', 'END-OF-PATH': 'end of operation',
+    'AUTOPS': 'auto part surface', 'OPSKIP': 'optional skip switch',
 }
+# records harmless with these minor words only (CUTCOM/OFF, CYCLE/OFF)
+_HARMLESS_OFF = ('CUTCOM', 'CYCLE')
 _REFUSED = {
     'CYCLE': 'canned cycles are not supported: output the cycle as GOTO moves in the CAM',
     'CUTCOM': 'cutter compensation is not supported: output the tool-centre path',
-    'MSYS': 'MSYS frames are not supported: put the transform into the placement',
+    'MSYS': 'a second, different MSYS frame: one program, one placement -- split the '
+            'CL file into one job per machine coordinate system',
     'COPY': 'COPY/INDEX repetitions are not supported: expand them in the CAM',
     'INDEX': 'COPY/INDEX repetitions are not supported: expand them in the CAM',
     'TRACUT': 'TRACUT transforms are not supported: put the transform into the placement',
@@ -76,9 +82,16 @@ def _records(text, source):
 
 
 def _number(text, source, line, what):
-    if not _NUMBER.match(text):
-        raise program_error(source, line, f'{what}: bad number {text!r}')
-    return float(text.upper().replace('D', 'E'))
+    try:
+        value = float(text)
+    except ValueError:
+        value = None
+    if value is None or '_' in text or not math.isfinite(value):
+        if _NUMBER.match(text):              # also the Fortran exponent 1.5D3
+            value = float(text.upper().replace('D', 'E'))
+        if value is None or not math.isfinite(value) or '_' in text:
+            raise program_error(source, line, f'{what}: bad number {text!r}')
+    return value
 
 
 def _numbers(params, source, line, major):
@@ -101,6 +114,7 @@ def read_apt(text, source='<program>', chord_tolerance=CHORD_TOLERANCE):
     rapid_next = False
     circle = None                      # (line, centre, normal, radius)
     spindle, spindle_seen = True, False
+    msys = None
     for line, major, params in _records(text, source):
         if major == 'FINI':
             break
@@ -147,7 +161,7 @@ def read_apt(text, source='<program>', chord_tolerance=CHORD_TOLERANCE):
             if len(values) not in (3, 6):
                 raise program_error(source, line, f'{major} needs 3 or 6 numbers, got '
                                     f'{len(values)}')
-            point = np.array(values[:3]) * unit
+            point = np.array(values[:3], dtype=float) * unit
             if major == 'GODLTA':
                 if not out.started:
                     raise program_error(source, line, 'GODLTA before the first GOTO')
@@ -164,6 +178,17 @@ def read_apt(text, source='<program>', chord_tolerance=CHORD_TOLERANCE):
                 continue
             _goto(out, line, point, axis, feed, rapid_next, circle, spindle, chord_tolerance)
             rapid_next, circle = False, None
+        elif major == 'MSYS':
+            values = tuple(_numbers(params, source, line, major))
+            if len(values) != 9:
+                raise program_error(source, line, 'MSYS needs 9 numbers (origin, X and Y axes)')
+            if msys is not None and values != msys:
+                raise program_error(source, line, f'MSYS: {_REFUSED["MSYS"]}')
+            msys = values
+            out.note(line, 'MSYS', 'MSYS: GOTOs are taken in the machine coordinate system '
+                     'it names (the placement puts that frame on the robot)')
+        elif major in _HARMLESS_OFF and [p.upper() for p in params] == ['OFF']:
+            out.note(line, major, f'{major}/OFF ignored')
         elif major in _REFUSED:
             raise program_error(source, line, f'{major}: {_REFUSED[major]}')
         elif major in _IGNORED:
@@ -208,10 +233,10 @@ def _fedrat(params, unit, source, line):
 
 
 def _axis(values, source, line, what='tool axis'):
-    a = np.asarray(values, dtype=float)
-    if len(a) != 3:
+    if len(values) != 3:
         raise program_error(source, line, f'{what} needs 3 components')
-    norm = np.linalg.norm(a)
+    a = np.array(values, dtype=float)
+    norm = math.sqrt(values[0] ** 2 + values[1] ** 2 + values[2] ** 2)
     if not norm > 1e-6:
         raise program_error(source, line, f'{what} ({", ".join(f"{x:g}" for x in a)}) is '
                             'zero')
@@ -224,12 +249,12 @@ def _axis(values, source, line, what='tool axis'):
 def _goto(out, line, point, axis, feed, rapid, circle, spindle, tol):
     src = out.source
     if rapid:
-        out.moves(point, axis, np.nan, np.nan, RAPID, spindle, line)
+        out.move(point, axis, np.nan, np.nan, RAPID, spindle, line)
         return
     if feed is None:
         raise program_error(src, line, 'a feed move before any FEDRAT')
     if circle is None:
-        out.moves(point, axis, feed, np.nan, LINEAR, spindle, line)
+        out.move(point, axis, feed, np.nan, LINEAR, spindle, line)
         return
     cline, centre, normal, radius = circle
     start = out.position
@@ -241,7 +266,7 @@ def _goto(out, line, point, axis, feed, rapid, circle, spindle, tol):
                                 f'axis of the CIRCLE on line {cline}, whose radius is '
                                 f'{1e3 * radius:.4g} mm')
     try:
-        pts, _ = arc_samples(start, point, centre, normal, True, 1, tol)
+        pts, _ = arc_samples(start, point, centre, normal, True, 1, tol, max_pieces=out.room)
     except ValueError as exc:
         raise program_error(src, line, str(exc)) from None
     # the tool axis turns linearly (normalised) from the start's to the end's over the arc
