@@ -244,11 +244,7 @@ class ProgramCLContour(CutterLocationContour):
         u0 = seed - w0 * (seed @ w0)
         u0 /= np.linalg.norm(u0)
         u = np.concatenate([u0[None], prefix @ u0], axis=0)          # (n + 1, 3)
-
-        def transport(t):
-            t = np.atleast_1d(np.asarray(t, dtype=float))
-            return np.stack([np.interp(t, grid, u[:, i]) for i in range(3)])
-        return transport
+        return _Transport(grid, u)
 
     def cutting_mask(self, t):
         t = np.asarray(t, dtype=float)
@@ -257,6 +253,18 @@ class ProgramCLContour(CutterLocationContour):
         near = np.where(np.abs(self.times[prev] - t) < np.abs(self.times[idx] - t), prev, idx)
         # a sample is cutting only if both neighbouring table points are (pass ends are rest)
         return self.cutting[near] & self.cutting[prev] & self.cutting[idx]
+
+
+class _Transport:
+    """``u(t)`` of the rotation-minimising frame, linear between the integration steps
+    (a class, not a closure: the contour pickles, for spawned worker processes)."""
+
+    def __init__(self, grid, u):
+        self.grid, self.u = grid, u
+
+    def __call__(self, t):
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        return np.stack([np.interp(t, self.grid, self.u[:, i]) for i in range(3)])
 
 
 def _prefix_products(m):

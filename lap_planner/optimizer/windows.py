@@ -677,6 +677,21 @@ def _done(result, start):
     return result
 
 
+def memory_estimate_program(contour, options, workers=None):
+    """Bytes a windowed plan needs at most: every worker planning its largest window
+    (``optimizer.memory_estimate`` of one overlapping window) plus the caller's program-long
+    grid series (about 60 floats per grid point: phi and rates, forces and bounds, q, q_dot,
+    two passes' results)."""
+    from .memory import memory_estimate
+    if workers is None:
+        workers = getattr(options, 'workers', None) or default_workers()
+    cores, S, overlap, h = layout(contour.duration, options, workers)
+    segments = min(cores * S, S + 2 * overlap)
+    one = memory_estimate(WindowContour(contour, 0.0, segments * h),
+                          replace(options, segments=segments))
+    return int(workers * one + 60 * 8 * (cores * S + 1) * 2 + one)
+
+
 def wants_windows(contour, options):
     """Whether ``lap-planner plan`` plans ``contour`` in windows: longer than THRESHOLD
     seconds, or a window length given."""
@@ -684,4 +699,5 @@ def wants_windows(contour, options):
 
 
 __all__ = ['plan_program', 'ProgramResult', 'ProgramProgress', 'WindowResult',
-           'WindowContour', 'wants_windows', 'THRESHOLD', 'Violation']
+           'WindowContour', 'wants_windows', 'memory_estimate_program', 'THRESHOLD',
+           'Violation']

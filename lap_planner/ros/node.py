@@ -45,6 +45,7 @@ from ..contours import load_contour
 from ..errors import ConfigError, LapPlannerError
 from ..optimizer import memory_estimate, plan
 from ..optimizer.options import PlanOptions, specs as option_specs
+from .node_programs import ProgramMixin
 from .recording import BagRecorder, RecordingError, new_plan_id, qos_yaml, request_text
 from ..robots import load_robot
 from ..summary import json_safe
@@ -189,7 +190,7 @@ class _ContourGroup(MutuallyExclusiveCallbackGroup):
         return True
 
 
-class PlannerNode(Node):
+class PlannerNode(ProgramMixin, Node):
     """Planning service node; see the module docstring and docs/ros.md."""
 
     def __init__(self, **kwargs):
@@ -235,6 +236,7 @@ class PlannerNode(Node):
                           callback_group=MutuallyExclusiveCallbackGroup())
         self.topics = {k: self.resolve_topic_name(f'~/{k}') for k in
                        OUTPUTS + ('result', 'status', 'contour', 'request')}
+        self._init_programs()         # ~/program in, long programs' chunks out
         self._status('ready', OK, f'robot {self.robot.config.name} loaded',
                      {'robot': self.robot.config.name})
         self._stop_warm_up = threading.Event()
@@ -502,6 +504,7 @@ class PlannerNode(Node):
 
     def _run_plan(self):
         self._drain_contours()
+        self._drain_programs()
         p = self._params()
         with self._lock:
             robot, contour, contour_msg = self.robot, self.contour, self.contour_msg
@@ -514,7 +517,7 @@ class PlannerNode(Node):
                   'bag': None, 'error': ''}
         try:
             options = self._options(p)
-            need = _memory_estimate_mb(contour, options)
+            need = self._plan_memory_mb(contour, options)
             if need > p['memory_budget_mb']:
                 raise ConfigError('memory_budget_mb', f'the plan needs about {need:.0f} MB, '
                                   f'more than the budget of {p["memory_budget_mb"]} MB '
@@ -546,8 +549,7 @@ class PlannerNode(Node):
                 recorder.flush()        # the request and the contour are on disk before planning
             self._status('plan', OK, f'planning {plan_id}', {'plan_id': plan_id})
             try:
-                result = plan(robot, contour, options, progress=self._progress,
-                              cancel=self._cancel.is_set)
+                result = self._plan_any(robot, contour, options)
             except LapPlannerError as exc:
                 report['error'] = str(exc)
                 reason = 'failed'
@@ -566,8 +568,13 @@ class PlannerNode(Node):
                 reason = 'shutdown' if self.shutting_down.is_set() else 'cancelled'
             if result.explanation:
                 report['explanation'] = result.explanation
-            msgs = rm.plan_messages(robot, contour, result, p['output_rate'],
-                                    p['trajectory_form'])
+            if self._windowed(result):    # a long program: consecutive chunks instead
+                msgs = {}
+                report['chunks'] = self._program_outputs(robot, contour, result,
+                                                         p['output_rate'], recorder)
+            else:
+                msgs = rm.plan_messages(robot, contour, result, p['output_rate'],
+                                        p['trajectory_form'])
             data = json_safe(result.to_json())
             data.update({'plan_id': plan_id, 'robot_identity': robot.identity,
                          'contour': contour_id})

@@ -1,0 +1,181 @@
+"""The node's part-program input and long-program outputs (a mixin of ``PlannerNode``).
+
+- ``~/program`` (``std_msgs/String``): a supervisor sends a part program as text, so it need
+  not be on the planner's disk. The message is a small header of ``key: value`` lines, a line
+  ``---``, then the program::
+
+      format: apt            # apt | gcode (required)
+      kinematics: xyz        # G-code reference kinematics (optional)
+      placement: auto        # auto | identity (optional, default auto)
+      ---
+      UNITS/MM
+      ...
+
+  It is read (h6-programs' readers), placed, given the time law (h7-timelaw's
+  ``ProgramContour``) and becomes the contour the next ``~/plan`` plans (the latest
+  ``~/contour`` or ``~/program`` wins; pending ones are applied before a plan starts).
+- Long contours (``windows.wants_windows``: longer than 60 s, or the ``window`` parameter
+  set) are planned by ``windows.plan_program`` over ``workers`` processes; ``~/status`` gets
+  a progress message per finished window with the estimated time left; ``~/cancel`` stops
+  it. The plan is published as consecutive chunks with absolute ``header.stamp`` on
+  ``~/joint_trajectory_chunks`` and ``~/phi_trajectory_chunks`` (reliable, transient local,
+  deep enough for 4 h of 10 s chunks), the first chunk starting ``CHUNK_LEAD_S`` after
+  publication; the bag records every chunk.
+"""
+import hashlib
+
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import String
+from trajectory_msgs.msg import JointTrajectory
+
+from ..errors import ConfigError, LapPlannerError
+from ..optimizer import plan
+from ..optimizer.windows import (ProgramResult, memory_estimate_program, plan_program,
+                                 wants_windows)
+from .program_output import CHUNK_SECONDS, program_chunks
+from .recording import qos_yaml
+
+MAX_PROGRAM_BYTES = 64 << 20
+HEADER_KEYS = ('format', 'kinematics', 'placement')
+PLACEMENTS = ('auto', 'identity')
+CHUNK_DEPTH = 1500            # 10 s chunks: 4 h of program
+CHUNK_LEAD_S = 1.0            # s between publishing the chunks and the program's start
+CHUNK_QOS = QoSProfile(depth=CHUNK_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+CHUNK_QOS_YAML = qos_yaml(reliable=True, transient_local=True, depth=CHUNK_DEPTH)
+PROGRAM_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+MAX_PENDING_PROGRAMS = 10
+
+
+def parse_program_message(text):
+    """``(header dict, program text)`` of a ``~/program`` message (ConfigError if bad)."""
+    if not isinstance(text, str) or not text.strip():
+        raise ConfigError('program', 'the message is empty')
+    if len(text.encode('utf-8', 'surrogatepass')) > MAX_PROGRAM_BYTES:
+        raise ConfigError('program', f'larger than {MAX_PROGRAM_BYTES >> 20} MiB')
+    head, sep, body = text.partition('\n---\n')
+    if not sep:
+        raise ConfigError('program', "needs a header ('format: apt' or 'format: gcode'), a "
+                          "line '---', then the program")
+    header = {}
+    for number, line in enumerate(head.splitlines(), 1):
+        line = line.split('#', 1)[0].strip()
+        if not line:
+            continue
+        key, colon, value = (part.strip() for part in line.partition(':'))
+        if not colon or key not in HEADER_KEYS:
+            raise ConfigError('program', f'header line {number}: expected one of '
+                              f'{", ".join(HEADER_KEYS)} as "key: value", got {line[:60]!r}')
+        if key in header:
+            raise ConfigError('program', f'header line {number}: {key} given twice')
+        header[key] = value
+    if 'format' not in header:
+        raise ConfigError('program.format', 'missing from the header (apt or gcode)')
+    if header.get('placement', 'auto') not in PLACEMENTS:
+        raise ConfigError('program.placement', f'must be one of {", ".join(PLACEMENTS)}')
+    return header, body
+
+
+class ProgramMixin:
+    """Program input and windowed planning for ``PlannerNode`` (see the module doc)."""
+
+    def _init_programs(self):
+        self._program_sub = self.create_subscription(String, '~/program', self._on_program,
+                                                     PROGRAM_QOS,
+                                                     callback_group=self._contour_group)
+        self.chunk_pub = {k: self.create_publisher(JointTrajectory, f'~/{k}_chunks', CHUNK_QOS)
+                          for k in ('joint_trajectory', 'phi_trajectory')}
+        self.topics.update({f'{k}_chunks': self.resolve_topic_name(f'~/{k}_chunks')
+                            for k in ('joint_trajectory', 'phi_trajectory')})
+        self.topics['program'] = self.resolve_topic_name('~/program')
+
+    def _on_program(self, msg):
+        try:
+            self._accept_program(msg)
+        except Exception as exc:    # noqa: BLE001 - a bad message must never kill the node
+            self._report_internal('program', exc)
+
+    def _accept_program(self, msg):
+        from ..programs.contour import job_contour
+        from ..programs.job import job_from_text
+        from .node import ERROR, OK
+        try:
+            header, body = parse_program_message(msg.data)
+            with self._lock:
+                robot = self.robot
+            job = job_from_text(body, format=header['format'],
+                                kinematics=header.get('kinematics'),
+                                placement=header.get('placement', 'auto'),
+                                source=self.topics['program'])
+            contour = job_contour(job, robot=robot)
+            ident = {'source': 'program', 'topic': self.topics['program'],
+                     'format': header['format'], 'lines': body.count('\n') + 1,
+                     'duration_s': contour.duration,
+                     'sha256': hashlib.sha256(msg.data.encode('utf-8',
+                                                              'surrogatepass')).hexdigest()}
+        except LapPlannerError as exc:
+            self._status('program', ERROR, f'program rejected: {exc}', {})
+            return
+        except (ValueError, ArithmeticError, MemoryError, IndexError) as exc:
+            self._status('program', ERROR, f'program rejected: {type(exc).__name__}: '
+                         f'{str(exc)[:200]}', {})
+            return
+        with self._lock:
+            self.contour, self.contour_msg, self.contour_id = contour, msg, ident
+        self._status('program', OK, f'program accepted: {ident["lines"]} lines, '
+                     f'{contour.duration:.1f} s', ident)
+
+    def _drain_programs(self):
+        """Apply every ``~/program`` message already delivered (as ``_drain_contours``)."""
+        if not self._contour_group.acquire(self._program_sub, 5.0):
+            raise LapPlannerError('a program callback did not finish in time')
+        try:
+            for _ in range(MAX_PENDING_PROGRAMS):
+                with self._program_sub.handle:
+                    taken = self._program_sub.handle.take_message(String, False)
+                if taken is None:
+                    break
+                self._accept_program(taken[0])
+        finally:
+            self._contour_group.ending_execution(self._program_sub)
+
+    def _plan_memory_mb(self, contour, options):
+        if wants_windows(contour, options):
+            return memory_estimate_program(contour, options) / 2 ** 20
+        from .node import _memory_estimate_mb
+        return _memory_estimate_mb(contour, options)
+
+    def _plan_any(self, robot, contour, options):
+        """One plan: in windows over worker processes for long contours, else in one."""
+        if wants_windows(contour, options):
+            return plan_program(robot, contour, options, progress=self._window_progress,
+                                cancel=self._cancel.is_set)
+        return plan(robot, contour, options, progress=self._progress,
+                    cancel=self._cancel.is_set)
+
+    def _window_progress(self, p):
+        from .node import OK
+        eta = '' if p.eta_s is None else f', about {p.eta_s:.0f} s left'
+        self._status('progress', OK, f'{p.stage} pass: window {p.window.index} done '
+                     f'({p.done}/{p.total}{eta})',
+                     {k: v for k, v in p.as_dict().items() if v is not None})
+
+    @staticmethod
+    def _windowed(result):
+        return isinstance(result, ProgramResult)
+
+    def _program_outputs(self, robot, contour, result, rate, recorder):
+        """Record every chunk and, for a successful plan, publish them (in time order)."""
+        if not result.success:
+            return 0
+        start = self.get_clock().now().nanoseconds * 1e-9 + CHUNK_LEAD_S
+        count = 0
+        for joint, phi in program_chunks(robot, contour, result, rate, CHUNK_SECONDS, start):
+            if recorder is not None:
+                recorder.write(self.topics['joint_trajectory_chunks'], joint, CHUNK_QOS_YAML)
+                recorder.write(self.topics['phi_trajectory_chunks'], phi, CHUNK_QOS_YAML)
+            self.chunk_pub['joint_trajectory'].publish(joint)
+            self.chunk_pub['phi_trajectory'].publish(phi)
+            count += 1
+        return count
