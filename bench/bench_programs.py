@@ -4,8 +4,10 @@ For each program length (minutes) and worker count, a fresh process generates th
 finishing program of ``bench/make_program.py`` (analytic surface, or opencamlib's
 drop-cutter with ``--ocl``), builds its contour, plans it with
 ``lap_planner.optimizer.windows.plan_program`` and reports wall time (contour + plan), the
-plan's share of the machining time, peak memory (the planning process and its largest
-worker, and their sum as an upper bound of what was resident at once) and the verdict.
+plan's share of the machining time, CPU seconds (the planning process and its workers: on
+a shared machine the wall time mostly measures the other jobs), peak memory (the planning
+process and its largest worker, and their sum as an upper bound of what was resident at
+once) and the verdict.
 
     .venv/bin/python bench/bench_programs.py [--minutes 1,2,5,10,20] [--workers 1,2]
         [--robot stewart] [--segments 100] [--window 20] [--ocl] [--json]
@@ -40,19 +42,21 @@ def one(minutes, workers, robot_name, segments, window, use_ocl):
     program = make_program(minutes=minutes, use_ocl=use_ocl)
     contour = program_contour(program)
     built = time.perf_counter() - start
-    opts = PlanOptions(problem='p2', segments=segments)
-    opts.window = window
+    opts = PlanOptions(problem='p2', segments=segments, window=window)
     res = plan_program(robot, contour, opts, workers=workers)
     total = time.perf_counter() - start
-    me = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
+    self_use = resource.getrusage(resource.RUSAGE_SELF)
+    kids_use = resource.getrusage(resource.RUSAGE_CHILDREN)
+    me, kids = self_use.ru_maxrss / 1024.0, kids_use.ru_maxrss / 1024.0
+    cpu = (self_use.ru_utime + self_use.ru_stime + kids_use.ru_utime + kids_use.ru_stime)
     v = res.verification
     return {'minutes': minutes, 'workers': workers, 'duration_s': contour.duration,
             'cl_points': len(program['t']), 'passes': program['passes'],
             'windows': len(res.windows), 'window_s': res.window_seconds,
             'overlap_s': res.overlap_seconds, 'segments': len(res.t) - 1 if res.t is not None
             else None, 'contour_s': built, 'plan_s': res.solve_time_s, 'total_s': total,
-            'share_of_machining': total / contour.duration, 'rss_main_mb': me,
+            'share_of_machining': total / contour.duration, 'cpu_s': cpu,
+            'cpu_per_worker_s': cpu / workers, 'rss_main_mb': me,
             'rss_worker_mb': kids, 'rss_sum_mb': me + (workers if workers > 1 else 0) * kids,
             'success': res.success, 'f_const': res.f_const,
             'dense_rate_hz': None if v is None else v.dense_rate,
@@ -105,9 +109,9 @@ def main(argv=None):
 
 def table(rows):
     head = ('| program min | CL points | windows | workers | contour s | plan s | total s | '
-            '% of machining | peak RSS main / worker / sum MB | P2 f [N] | worst violation | '
-            'verified |')
-    lines = [head, '|' + '---|' * 12]
+            'CPU s (per worker) | % of machining | peak RSS main / worker / sum MB | P2 f [N] | '
+            'worst violation | verified |')
+    lines = [head, '|' + '---|' * 13]
     for r in rows:
         force = '' if r['f_const'] is None else f'{r["f_const"]:.2f}'
         worst = ('' if r['max_violation_fraction'] is None
@@ -115,7 +119,8 @@ def table(rows):
         lines.append(
             f'| {r["minutes"]:g} ({r["duration_s"]:.0f} s) | {r["cl_points"]} | '
             f'{r["windows"]} x {r["window_s"]:.1f} s | {r["workers"]} | {r["contour_s"]:.1f} | '
-            f'{r["plan_s"]:.1f} | {r["total_s"]:.1f} | {100 * r["share_of_machining"]:.1f} | '
+            f'{r["plan_s"]:.1f} | {r["total_s"]:.1f} | {r["cpu_s"]:.0f} '
+            f'({r["cpu_per_worker_s"]:.0f}) | {100 * r["share_of_machining"]:.1f} | '
             f'{r["rss_main_mb"]:.0f} / {r["rss_worker_mb"]:.0f} / {r["rss_sum_mb"]:.0f} | '
             f'{force} | {worst} | {"ok" if r["success"] else "FAILED"} |')
     return '\n'.join(lines)
