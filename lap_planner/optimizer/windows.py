@@ -303,7 +303,8 @@ def _solve_window(spec):
     if spec.force is not None:
         opts = replace(opts, problem='margin', force=None)
         contour.force_profile = _constant_force(contour, spec.force, opts.segments)
-    elif options.problem == 'p2' and not _cuts(contour, contour.grid(opts.segments, 0.0).t):
+    elif options.problem == 'p2' and not _cuts(
+            contour, np.linspace(0.0, contour.duration, opts.segments + 1)):
         opts = replace(opts, problem='margin', force=0.0)    # nothing to cut: no P2 force
     if spec.boundary and spec.boundary.get('phi0') is not None:
         opts = replace(opts, phi0=spec.boundary['phi0'])
@@ -510,6 +511,13 @@ def plan_program(robot, contour, options=None, progress=None, cancel=None, worke
     runner = _Runner(robot, contour, options, workers, branch, home, progress, cancel,
                      start_method)
     try:
+        if cores == 1:      # one window: it is the plan (no joints, nothing to agree on)
+            runner.total = 1
+            result.windows = runner.run([WindowSpec(0, 'core', 0, n, h, boundary=(
+                {} if closed_end is None else {'phi_end': closed_end}))])
+            _failed(result, result.windows, runner)
+            _stitch(result, {}, result.windows[0].f_const, h, contour)
+            return _done(result, start)
         runner.total = 2 * cores
         result.first_pass = runner.run(first)
         # an overlapping window only has to propose: one that converged but failed its
