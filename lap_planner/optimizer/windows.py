@@ -84,6 +84,8 @@ class WindowSpec:
     h: float
     boundary: dict = None   # Boundary fields (core pass)
     force: float = None     # the given force (P2's agreed f* in the core pass)
+    refine: int = 1         # grid points per program grid step (a core that failed its
+    #                         dense check between grid points is planned again finer)
 
     @property
     def t0(self):
@@ -297,7 +299,7 @@ def _solve_window(spec):
     robot, parent, options = w['robot'], w['contour'], w['options']
     branch = float(np.interp(spec.t0, w['branch_t'], w['branch_phi']))
     contour = WindowContour(parent, spec.t0, spec.t1 - spec.t0, branch)
-    opts = replace(options, segments=spec.stop - spec.start)
+    opts = replace(options, segments=(spec.stop - spec.start) * spec.refine)
     if spec.stage == 'overlap':
         opts = replace(opts, verify_rate=min(options.verify_rate, OVERLAP_VERIFY_RATE))
     if spec.force is not None:
@@ -527,29 +529,46 @@ def plan_program(robot, contour, options=None, progress=None, cancel=None, worke
             return _done(result, start)
         force = _agreed_force(options, result.first_pass, contour, h)
         joints = _joints(result.first_pass, S, cores, h)
-        for attempt in range(RETRIES + 1):
-            specs = [WindowSpec(k, 'core', k * S, (k + 1) * S, h,
-                                boundary=_core_boundary(k, cores, joints, closed_end),
-                                force=force) for k in range(cores)]
-            result.windows = runner.run(specs)
-            bad = [specs[w.index] for w in result.windows if not w.success]
-            if force is None or not bad or attempt == RETRIES or runner.cancelled:
+        specs = [_core_spec(k, cores, S, h, joints, closed_end, force) for k in range(cores)]
+        result.windows = runner.run(specs)
+        for _ in range(RETRIES):
+            failed = [w for w in result.windows if not w.success]
+            if not failed or runner.cancelled:
+                break
+            if all(w.converged and w.error.startswith('verification failed') for w in failed):
+                # the dense check found what the grid did not resolve: plan just those
+                # cores again on a grid twice as fine (the same joint states and force)
+                again = [replace(specs[w.index], refine=2 * specs[w.index].refine)
+                         for w in failed]
+                runner.total += len(again)
+                for spec, w in zip(again, runner.run(again)):
+                    specs[spec.index], result.windows[spec.index] = spec, w
+                continue
+            if force is None:
                 break
             # P2: a core cannot carry f* with its joint states; ask those cores for the
             # largest constant force they can carry (P2 with the same boundary states) and
             # plan every core again at the least of them
-            probes = runner.run([replace(b, stage='probe', force=None) for b in bad])
+            probes = runner.run([replace(specs[w.index], stage='probe', force=None)
+                                 for w in failed])
             result.probes += probes
             found = [p.f_const for p in probes if p.f_const is not None]
             if len(found) < len(probes) or runner.cancelled:
                 break
             force = min([force] + found) * (1.0 - RETRY_BACKOFF)
             runner.total += cores + len(probes)
+            specs = [replace(sp, force=force) for sp in specs]
+            result.windows = runner.run(specs)
         _failed(result, result.windows, runner)
         _stitch(result, joints, force, h, contour)
     finally:
         runner.close()
     return _done(result, start)
+
+
+def _core_spec(k, cores, S, h, joints, closed_end, force):
+    return WindowSpec(k, 'core', k * S, (k + 1) * S, h,
+                      boundary=_core_boundary(k, cores, joints, closed_end), force=force)
 
 
 def _overlap_boundary(k, cores, S, overlap, branch_phi, closed_end):
@@ -646,7 +665,7 @@ def _stitch(result, joints, force, h, result_contour):
                 'tau_upper', 'phi_lower', 'phi_upper'):
         setattr(result, key, cat(key))
     for k in joints:                     # the joint's state, exactly, on both sides
-        i = int(round(wins[k].t0 / h))
+        i = int(np.searchsorted(result.t, wins[k].t0 - 0.5 * h))
         result.phi[i], result.phi_dot[i], result.phi_ddot[i] = joints[k]
     result.initial = {'phi': np.concatenate([wins[0].initial_phi] + [w.initial_phi[1:]
                                                                      for w in wins[1:]]),

@@ -14,8 +14,10 @@
   It is read (h6-programs' readers), placed, given the time law (h7-timelaw's
   ``ProgramContour``) and becomes the contour the next ``~/plan`` plans (the latest
   ``~/contour`` or ``~/program`` wins; pending ones are applied before a plan starts).
-- Long contours (``windows.wants_windows``: longer than 60 s, or the ``window`` parameter
-  set) are planned by ``windows.plan_program`` over ``workers`` processes; ``~/status`` gets
+- Part programs longer than 60 s (``windows.THRESHOLD``), and any contour when the ``window``
+  parameter is set, are planned by ``windows.plan_program`` over ``workers`` processes (a
+  ``~/contour`` Path without ``window`` is planned in one piece, as before: its
+  ``segments`` count the whole contour); ``~/status`` gets
   a progress message per finished window with the estimated time left; ``~/cancel`` stops
   it. The plan is published as consecutive chunks with absolute ``header.stamp`` on
   ``~/joint_trajectory_chunks`` and ``~/phi_trajectory_chunks`` (reliable, transient local,
@@ -140,15 +142,24 @@ class ProgramMixin:
         finally:
             self._contour_group.ending_execution(self._program_sub)
 
+    @staticmethod
+    def _use_windows(contour, options):
+        """Windows for part programs longer than ``windows.THRESHOLD`` and for any contour
+        when the ``window`` parameter is set; a ``~/contour`` Path is planned in one piece
+        otherwise, as before (its segments count the whole contour)."""
+        if getattr(options, 'window', None) is not None:
+            return True
+        return hasattr(contour, 'time_law') and wants_windows(contour, options)
+
     def _plan_memory_mb(self, contour, options):
-        if wants_windows(contour, options):
+        if self._use_windows(contour, options):
             return memory_estimate_program(contour, options) / 2 ** 20
         from .node import _memory_estimate_mb
         return _memory_estimate_mb(contour, options)
 
     def _plan_any(self, robot, contour, options):
         """One plan: in windows over worker processes for long contours, else in one."""
-        if wants_windows(contour, options):
+        if self._use_windows(contour, options):
             return plan_program(robot, contour, options, progress=self._window_progress,
                                 cancel=self._cancel.is_set)
         return plan(robot, contour, options, progress=self._progress,
