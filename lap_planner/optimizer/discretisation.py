@@ -80,8 +80,8 @@ def initial_trajectory(reference, lower, upper, h, scheme, phi0, margin=0.05, ph
     difference equations and boundary conditions and stays inside the phi band (shrunk by
     ``margin`` of its width, except where a given ``phi0`` / ``phi_end`` lies nearer the
     edge), ending at ``phi_end`` if given. The rate conditions (``phi_dot0`` ...) are fixed
-    where given, free where ``None``. A small QP; the paper's Appendix B is lost (method.md
-    §6). ``cancel()`` is answered during its compilation and solve (:mod:`.cancellation`).
+    where given, free where ``None``. A small QP; the paper's Appendix B is lost (docs/method.md
+    §8). ``cancel()`` is answered during its compilation and solve (:mod:`.cancellation`).
 
     Returns ``(phi, phi_dot, phi_ddot)`` or raises ``ValueError`` if no such trajectory.
     """

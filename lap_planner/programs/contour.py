@@ -8,6 +8,7 @@ from ..contours import Contour, MotionSamples, REFERENCES, cutting_direction
 from ..errors import ConfigError
 from ..geometry import dot
 from .timelaw import TimeLaw, TimeLawSettings
+from .toolpath import Toolpath
 
 JOB_SUFFIXES = ('.yaml', '.yml')
 
@@ -37,7 +38,7 @@ class ProgramContour(Contour):
             force = float(force)
             if not (np.isfinite(force) and force >= 0):
                 raise ConfigError('contour.force', 'must be a non-negative number')
-            self.force_profile = lambda t: force * self.cutting_mask(t)
+            self.force_profile = _CuttingForce(self, force)
         self.force = force
 
     def sample(self, t, tool_length):
@@ -96,12 +97,25 @@ class ProgramContour(Contour):
         out = self.time_law.report(moves)
         out['source'] = self.source
         out['reference'] = self.reference
+        out['notes'] = list(self.toolpath.notes) + (
+            [f'{self.time_law.dropped} moves without tip or axis motion dropped']
+            if self.time_law.dropped else [])
         return out
 
     def plan_report(self, result):
         """What a program plan adds to the plan's JSON (:mod:`.report`)."""
         from .report import program_plan_report
         return program_plan_report(self, result)
+
+
+class _CuttingForce:
+    """``f(t)``: the given force on cutting moves, 0 elsewhere (picklable, for workers)."""
+
+    def __init__(self, contour, force):
+        self.contour, self.force = contour, force
+
+    def __call__(self, t):
+        return self.force * self.contour.cutting_mask(t)
 
 
 def load_program(path, reference=None, roots=None, robot=None):
@@ -118,7 +132,27 @@ def load_program(path, reference=None, roots=None, robot=None):
     if Path(path).suffix.lower() in JOB_SUFFIXES:
         return job_contour(load_job(path, roots), reference, roots, robot)
     toolpath = place(read_program(path, roots=roots, field='contour'), Placement())
+    if robot is not None:
+        _check_start_reachable(toolpath, robot, path)
     return ProgramContour(toolpath, TimeLawSettings(), reference or 'tool_tip')
+
+
+def _check_start_reachable(toolpath, robot, path):
+    """A bare program placed by the identity is usually outside the workspace: say so at
+    once, with what to do, instead of failing in the planner."""
+    from .placement import reachability
+    first = Toolpath(toolpath.points[:2], toolpath.axes[:2], toolpath.feed[:1],
+                     toolpath.block_time[:1], toolpath.kind[:1], toolpath.cutting[:1],
+                     toolpath.line[:1], toolpath.source, 'machine')
+    ok, limit = reachability(first, robot)
+    if not ok[0]:
+        p, w = toolpath.points[0], toolpath.axes[0]
+        raise ConfigError('contour', f'{path}: a bare program is placed by the identity, and '
+                          f'its first point (tool tip {np.round(p, 4).tolist()} m, axis '
+                          f'{np.round(w, 3).tolist()}) is outside the workspace of '
+                          f'{robot.config.name} ({limit[0]} limit): name it in a job file '
+                          f'with "placement: auto", or the placement "lap-planner place {path}"'
+                          ' prints')
 
 
 def job_contour(job, reference=None, roots=None, robot=None):

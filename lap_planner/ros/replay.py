@@ -224,6 +224,7 @@ def scan_bag(path):
                 bag.good_bytes = offset
             if f.read(len(MAGIC)) != MAGIC:
                 raise _Damaged('the footer is not followed by the closing magic')
+            bag.good_bytes = offset + len(MAGIC)
         except _Damaged as exc:
             bag.problem = str(exc)
         except (ValueError, struct.error, UnicodeDecodeError, KeyError) as exc:
@@ -439,7 +440,7 @@ def check_result(data):
             raise ConfigError(f'bag.result.{key}', 'must be a number or null')
     if data.get('error') is not None and not isinstance(data['error'], str):
         raise ConfigError('bag.result.error', 'must be a string or null')
-    if data.get('t') is None:
+    if not has_series(data):
         return data
     arrays = {}
     for key in _SERIES + ('initial_phi', 'initial_f_max'):
@@ -460,6 +461,12 @@ def check_result(data):
         if a.shape != shape:
             raise ConfigError(f'bag.result.{key}', f'has shape {a.shape}, expected {shape}')
     return data
+
+
+def has_series(data):
+    """Whether a result holds a trajectory to plot (a plan that failed before one has only
+    its time grid and phi band)."""
+    return data.get('t') is not None and data.get('phi') is not None
 
 
 def _num(value, unit='', fmt='.2f'):
@@ -508,8 +515,8 @@ def report(path, out):
                 print(f'last status: unreadable ({exc})')
         raise
     print(result_line(data))
-    if data.get('t') is None:
-        print('plots: none (the result has no time series)')
+    if not has_series(data):
+        print('plots: none (the plan produced no trajectory)')
         return 0
     try:
         files = plot_plan(data, out)
@@ -523,9 +530,9 @@ def report(path, out):
     return 0
 
 
-def main(argv):
-    parser = argparse.ArgumentParser(prog='lap-planner')
-    sub = parser.add_subparsers(dest='command', required=True)
+def main(argv, parser_class=argparse.ArgumentParser):
+    parser = parser_class(prog='lap-planner')
+    sub = parser.add_subparsers(dest='command', required=True, parser_class=parser_class)
     p = sub.add_parser('replay', help='republish a bag\'s outputs with their timing')
     p.add_argument('bag')
     p.add_argument('--rate', type=float, default=1.0)
