@@ -39,7 +39,8 @@ setup(
             'ros-jazzy-common-interfaces==5.3.6',
             'ros-jazzy-rmw-fastrtps-cpp==8.4.3',
         ],
-        'test': ['pytest>=7', 'rosbags>=0.10'],
+        # opencamlib: a real CAM kernel's drop-cutter path in test_windows and bench/
+        'test': ['pytest>=7', 'rosbags>=0.10', 'opencamlib>=2023.1'],
     },
     zip_safe=True,
     maintainer='lap_planner maintainers',
