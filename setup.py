@@ -39,10 +39,11 @@ setup(
             'ros-jazzy-common-interfaces==5.3.6',
             'ros-jazzy-rmw-fastrtps-cpp==8.4.3',
         ],
-        # casadi (bundles IPOPT): the peer benchmark of bench/peer_ipopt.py, and its model
-        # test (test/test_peer_model.py) in CI
-        'test': ['pytest>=7', 'rosbags>=0.10', 'casadi>=3.6'],
-        'bench': ['casadi>=3.6'],
+        # casadi (bundles IPOPT): the peer benchmark of bench/peer_ipopt.py and its model test
+        # (test/test_peer_model.py); opencamlib: a real CAM kernel's drop-cutter path in
+        # test_windows and bench/ -- both run in CI
+        'test': ['pytest>=7', 'rosbags>=0.10', 'casadi>=3.6', 'opencamlib>=2023.1'],
+        'bench': ['casadi>=3.6', 'opencamlib>=2023.1'],
     },
     zip_safe=True,
     maintainer='lap_planner maintainers',

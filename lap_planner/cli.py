@@ -101,6 +101,16 @@ def _progress(it):
           file=sys.stderr, flush=True)
 
 
+def _program_progress(p):
+    """One progress-bar line per finished window (windowed plans of long programs)."""
+    bar = int(round(30 * p.fraction))
+    eta = '' if p.eta_s is None else f', about {p.eta_s:.0f} s left'
+    w = p.window
+    print(f'[{"#" * bar}{"." * (30 - bar)}] {p.done}/{p.total} windows ({p.stage} pass, '
+          f'window {w.index} [{w.t0:.1f}, {w.t1:.1f}] s {"ok" if w.success else "FAILED"})'
+          f'{eta}', file=sys.stderr, flush=True)
+
+
 def output_directory(path, flag):
     """Create (if needed) and check a directory the CLI will write to, before any planning:
     an error after minutes of planning loses the plan."""
@@ -164,14 +174,20 @@ def _closure(robot, contour, options, segments, progress):
     return out
 
 
-def _progress_to(quiet, session):
+def _progress_to(quiet, session, windowed=False):
     """The progress callback: stderr unless quiet, and the session's bag if recording."""
-    sinks = ([] if quiet else [_progress]) + ([session.progress] if session else [])
+    if windowed:
+        from .ros.program_output import session_progress
+        sinks = (([] if quiet else [_program_progress])
+                 + ([lambda p: session_progress(session, p)] if session else []))
+    else:
+        sinks = ([] if quiet else [_progress]) + ([session.progress] if session else [])
     return (lambda it: [sink(it) for sink in sinks]) if sinks else None
 
 
 def cmd_plan(args):
     from .optimizer import plan
+    from .optimizer.windows import plan_program, wants_windows
     robot, contour = _load(args)
     options = _options(args)
     check_plan_request(options, contour, args.closure or ())
@@ -183,9 +199,17 @@ def cmd_plan(args):
         from .ros.recording import OfflineSession
         session = OfflineSession(args.bag, robot, contour, options)
     progress = None if args.quiet else _progress
+    windowed = wants_windows(contour, options)   # long programs: windows over workers
     with session or contextlib.nullcontext():
-        result = plan(robot, contour, options, progress=_progress_to(args.quiet, session))
-        if session is not None:
+        if windowed:
+            result = plan_program(robot, contour, options,
+                                  progress=_progress_to(args.quiet, session, True))
+        else:
+            result = plan(robot, contour, options, progress=_progress_to(args.quiet, session))
+        if session is not None and windowed:
+            from .ros.program_output import finish_program
+            bag = str(finish_program(session, result))
+        elif session is not None:
             bag = str(session.finish(result))
     data = result.to_json()
     if hasattr(contour, 'plan_report'):              # a part program: its time law, per move

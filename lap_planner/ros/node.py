@@ -40,6 +40,7 @@ from ..errors import ConfigError, LapPlannerError
 from ..optimizer import plan
 from .node_status import (DIAGNOSTICS_QOS, ERROR, OK, STATUS_QOS, STATUS_YAML,  # noqa: F401
                           WARN, StatusReporting)
+from .node_programs import ProgramMixin
 from .parameters import (CONTOUR_REFERENCES, PARAMETERS, STRING_CHOICES,  # noqa: F401
                          UNSET, ParameterHandling, _memory_estimate_mb, file_identity,
                          node_parameters, option_parameters)
@@ -54,7 +55,7 @@ DIAGNOSTICS_PERIOD_S = 1.0
 SHUTDOWN_GRACE_S = 1.4        # s after the signal: a running plan's time to answer
 
 
-class PlannerNode(ParameterHandling, ContourIntake, StatusReporting, Node):
+class PlannerNode(ProgramMixin, ParameterHandling, ContourIntake, StatusReporting, Node):
     """Planning service node; see the module docstring and docs/ros.md. Parameter handling,
     the contour intake and status reporting are mixins (``parameters``, ``contour_intake``,
     ``node_status``)."""
@@ -102,6 +103,7 @@ class PlannerNode(ParameterHandling, ContourIntake, StatusReporting, Node):
                           callback_group=MutuallyExclusiveCallbackGroup())
         self.topics = {k: self.resolve_topic_name(f'~/{k}') for k in
                        OUTPUTS + ('result', 'status', 'contour', 'request')}
+        self._init_programs()         # ~/program in, long programs' chunks out
         self._status('ready', OK, f'robot {self.robot.config.name} loaded',
                      {'robot': self.robot.config.name})
         self._stop_warm_up = threading.Event()
@@ -176,6 +178,7 @@ class PlannerNode(ParameterHandling, ContourIntake, StatusReporting, Node):
 
     def _run_plan(self):
         self._drain_contours()
+        self._drain_programs()
         p = self._params()
         with self._lock:
             robot, contour, contour_msg = self.robot, self.contour, self.contour_msg
@@ -188,7 +191,7 @@ class PlannerNode(ParameterHandling, ContourIntake, StatusReporting, Node):
                   'bag': None, 'error': ''}
         try:
             options = self._options(p)
-            need = _memory_estimate_mb(contour, options)
+            need = self._plan_memory_mb(contour, options)
             if need > p['memory_budget_mb']:
                 raise ConfigError('memory_budget_mb', f'the plan needs about {need:.0f} MB, '
                                   f'more than the budget of {p["memory_budget_mb"]} MB '
@@ -220,8 +223,7 @@ class PlannerNode(ParameterHandling, ContourIntake, StatusReporting, Node):
                 recorder.flush()        # the request and the contour are on disk before planning
             self._status('plan', OK, f'planning {plan_id}', {'plan_id': plan_id})
             try:
-                result = plan(robot, contour, options, progress=self._progress,
-                              cancel=self._cancel.is_set)
+                result = self._plan_any(robot, contour, options)
             except LapPlannerError as exc:
                 report['error'] = str(exc)
                 reason = 'failed'
@@ -240,8 +242,13 @@ class PlannerNode(ParameterHandling, ContourIntake, StatusReporting, Node):
                 reason = 'shutdown' if self.shutting_down.is_set() else 'cancelled'
             if result.explanation:
                 report['explanation'] = result.explanation
-            msgs = rm.plan_messages(robot, contour, result, p['output_rate'],
-                                    p['trajectory_form'])
+            if self._windowed(result):    # a long program: consecutive chunks instead
+                msgs = {}
+                report['chunks'] = self._program_outputs(robot, contour, result,
+                                                         p['output_rate'], recorder)
+            else:
+                msgs = rm.plan_messages(robot, contour, result, p['output_rate'],
+                                        p['trajectory_form'])
             data = json_safe(result.to_json())
             data.update({'plan_id': plan_id, 'robot_identity': robot.identity,
                          'contour': contour_id})
