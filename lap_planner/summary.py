@@ -70,3 +70,32 @@ def json_safe(obj):
     if isinstance(obj, (list, tuple)):
         return [json_safe(v) for v in obj]
     return obj
+
+
+def format_plan(result, closure=None):
+    """The CLI's plain-text account of a plan (and of its energy closure)."""
+    s = result.summary()
+    head = (f"{s['robot']} {s['problem'].upper()} ({s['method']}, {s['segments']} segments): "
+            + ('OK' if result.success else 'FAILED'))
+    lines = [head, f"  iterations {s['iterations']}, converged {s['converged']}, "
+                   f"{s['solve_time_s']:.2f} s"]
+    if result.f is not None:
+        lines.append(f"  cutting force: min {s['f_min']:.2f} N, max {s['f_max']:.2f} N"
+                     + (f", constant {s['f_const']:.2f} N" if s['f_const'] is not None else '')
+                     + (f", smallest margin {100 * s['margin']:.2f} % of the range"
+                        if s['margin'] is not None else ''))
+        init = result.initial['f_max']
+        lines.append(f"  initial trajectory allowed at least {np.min(init):.2f} N pointwise")
+    if s['max_violation_N'] is not None:
+        lines.append(f"  verification (nonlinear, {result.options.verify_rate:g} Hz): worst "
+                     f"violation {s['max_violation_N']:.3g} N "
+                     f"({100 * s['max_violation_fraction']:.3g} % of the range)")
+    if s['work']:
+        lines.append(f"  work: actuators {s['work']['actuators_J']:.4f} J, cutting "
+                     f"{s['work']['cutting_J']:.4f} J, total {s['work']['total_J']:.2e} J")
+    if closure:
+        lines.append('  energy closure (grid / dense): ' + ', '.join(
+            f'm={m}: {w:.2e} / {d:.2e} J' for m, w, d in closure))
+    if s['error']:
+        lines.append(f"  error: {s['error']}")
+    return '\n'.join(lines)

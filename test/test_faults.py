@@ -47,16 +47,19 @@ def report(capsys, bag, out):
     return code, got.out, got.err
 
 
-# instant: (segments, wait for a progress line, then seconds before the kill)
-INSTANTS = {'at_creation': (60, False, 0.0), 'first_iteration': (100, True, 0.0),
-            'later_iteration': (300, True, 1.0)}
+# instant: (segments, wait for a progress line, then seconds before the kill). The grids are
+# fine enough that the plan is still running at the kill on an idle machine too (at m = 300
+# a plan could finish its bag within the 1 s pause and leave a complete file), and each plan
+# starts only when its turn comes (started together, a fast plan's stale progress line was
+# read after the plan had ended).
+INSTANTS = {'at_creation': (600, False, 0.0), 'first_iteration': (1000, True, 0.0),
+            'later_iteration': (1500, True, 1.0)}
 
 
 def test_kill_9_at_three_instants_leaves_readable_truncated_bags(tmp_path, capsys):
-    procs = {name: start_plan(tmp_path / name, m) for name, (m, _, _) in INSTANTS.items()}
-    try:
-        for name, (_, wait_line, pause) in INSTANTS.items():
-            proc, deadline = procs[name], time.monotonic() + 120
+    for name, (segments, wait_line, pause) in INSTANTS.items():
+        proc, deadline = start_plan(tmp_path / name, segments), time.monotonic() + 120
+        try:
             if not wait_line:
                 while not list((tmp_path / name).glob('*.mcap')) and \
                         time.monotonic() < deadline:
@@ -69,8 +72,7 @@ def test_kill_9_at_three_instants_leaves_readable_truncated_bags(tmp_path, capsy
             assert proc.poll() is None, f'{name}: the plan ended before the kill'
             proc.send_signal(signal.SIGKILL)
             proc.wait(timeout=30)
-    finally:
-        for proc in procs.values():
+        finally:
             proc.kill()
             proc.wait()
     for name in INSTANTS:

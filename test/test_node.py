@@ -372,20 +372,22 @@ def test_status_summary_on_diagnostics_with_a_stable_name(supervisor):
     assert names == {(NODE, NODE)}
 
 
+def _swap_two_times(t, p, a):
+    t = t.copy()
+    t[5], t[6] = t[6], t[5]
+    return t, p, a
+
+
 @pytest.mark.parametrize('mutate,words', [
-    (lambda t, p, a: (t[::-1].copy(), p, a), 'contour.t'),
+    (lambda t, p, a: (t[::-1].copy(), p, a), 'contour.t'),      # time runs backwards
+    (_swap_two_times, 'contour.t'),                              # two stamps out of order
     (lambda t, p, a: (t, p + [0.0, 0.0, 1.5], a), 'outside the workspace'),
 ])
 def test_bad_contours_are_rejected_in_status_and_the_previous_one_kept(supervisor, mutate,
                                                                        words, hexaglide_plan):
     sup = supervisor
     t, pos, axes = mutate(*small_circle())
-    if words == 'contour.t':
-        msg = rm.contour_to_path(np.sort(t), pos, axes, start=10.0)
-        msg.poses[5].header.stamp, msg.poses[6].header.stamp = (msg.poses[6].header.stamp,
-                                                                msg.poses[5].header.stamp)
-    else:
-        msg = rm.contour_to_path(t, pos, axes, start=10.0)
+    msg = rm.contour_to_path(t, pos, axes, start=10.0)
     publish_contour(sup, msg, 'contour rejected')
     assert words in sup.statuses('contour')[-1].message
     ok, report = sup.plan()

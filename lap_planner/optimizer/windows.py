@@ -33,29 +33,24 @@ calling process. ``progress`` receives a :class:`ProgramProgress` after every wi
 estimated time left), ``cancel()`` is polled every ``POLL`` seconds and stops the workers
 within one MAP iteration; a failed window is reported with its time range and reason.
 """
-import inspect
 import math
-import multiprocessing
 import os
-import re
-import threading
 import time
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 
 import numpy as np
 
-from ..contours import Contour, MotionSamples
-from ..errors import ConfigError, LapPlannerError
+from ..errors import ConfigError
 from ..verification import Verification, Violation
 from .discretisation import interpolate
-from .map import PlanResult, plan
 from .options import PlanOptions
+from .window_types import (ProgramProgress, ProgramResult, WindowContour,  # noqa: F401
+                           WindowResult, WindowSpec, _boundary, _cuts, _own_reference,
+                           reference_branch)
+from .window_workers import (OVERLAP_VERIFY_RATE, POLL, _CallerCancel, _Runner,  # noqa: F401
+                             _cancelled, _constant_force, _init_worker, _shift,
+                             _shift_text, _solve_window, _start_method, _window_result)
 
-try:                               # h4-optimizer's boundary conditions
-    from .boundary import Boundary
-except ImportError:                # pragma: no cover - until that branch is merged
-    Boundary = None
 
 THRESHOLD = 60.0        # s: `lap-planner plan` plans contours longer than this in windows
 WINDOW_MIN, WINDOW_MAX = 5.0, 20.0   # s, the automatic core length's range
@@ -65,188 +60,7 @@ OVERLAP_SHARE = 0.2     # ... or this share of the core, whichever is longer
 SEGMENTS_PER_WINDOW = 100   # default grid of a core when the options keep the default 200
 RETRIES = 2
 RETRY_BACKOFF = 1e-3    # P2: f* is lowered by this share below what a failed core can carry
-# Hz: the overlapping pass only proposes joint states and P2's force (the cores are verified
-# at options.verify_rate); its dense check was a third of a window's time at 1 kHz
-OVERLAP_VERIFY_RATE = 100.0
-POLL = 0.1              # s, how often the caller's cancel() is polled while windows run
 MAX_WINDOWS = 100000
-
-
-@dataclass
-class WindowSpec:
-    """One window: its grid range on the program's grid (``start .. stop`` points) and, for
-    the core pass, its boundary states."""
-
-    index: int
-    stage: str              # 'overlap' | 'core'
-    start: int              # first grid point (program grid index)
-    stop: int               # last grid point
-    h: float
-    boundary: dict = None   # Boundary fields (core pass)
-    force: float = None     # the given force (P2's agreed f* in the core pass)
-    refine: int = 1         # grid points per program grid step (a core that failed its
-    #                         dense check between grid points is planned again finer)
-
-    @property
-    def t0(self):
-        return self.start * self.h
-
-    @property
-    def t1(self):
-        return self.stop * self.h
-
-
-@dataclass
-class WindowResult:
-    """What a worker sends back: a plan's grid values (program time) and verdict, no
-    callables (picklable)."""
-
-    index: int
-    stage: str
-    t0: float
-    t1: float
-    success: bool = False
-    converged: bool = False
-    error: str = ''
-    t: np.ndarray = None
-    phi: np.ndarray = None
-    phi_dot: np.ndarray = None
-    phi_ddot: np.ndarray = None
-    f: np.ndarray = None
-    tau: np.ndarray = None
-    q: np.ndarray = None
-    q_dot: np.ndarray = None
-    tau_lower: np.ndarray = None
-    tau_upper: np.ndarray = None
-    phi_lower: np.ndarray = None
-    phi_upper: np.ndarray = None
-    initial_phi: np.ndarray = None
-    initial_f_max: np.ndarray = None
-    f_const: float = None
-    margin: float = None
-    objective: float = None
-    verification: Verification = None
-    work: dict = None
-    iterations: list = field(default_factory=list)
-    refined_points: int = 0
-    solve_time_s: float = 0.0
-    explanation: dict = None
-
-    def describe(self):
-        """``window 3 [20.00, 34.00] s``: how failures name a window."""
-        return f'window {self.index} ({self.stage} pass) [{self.t0:.2f}, {self.t1:.2f}] s'
-
-    def summary(self):
-        v = self.verification
-        return {'index': self.index, 'stage': self.stage, 't0': self.t0, 't1': self.t1,
-                'success': self.success, 'error': self.error, 'f_const': self.f_const,
-                'margin': self.margin, 'objective': self.objective,
-                'iterations': len(self.iterations), 'solve_time_s': self.solve_time_s,
-                'max_violation_fraction': None if v is None else v.dense.fraction}
-
-
-@dataclass
-class ProgramProgress:
-    """Progress of a windowed plan, after every finished window."""
-
-    stage: str              # 'overlap' | 'core'
-    done: int               # windows finished (both passes)
-    total: int              # windows to plan (both passes; grows on a P2 retry)
-    elapsed_s: float
-    eta_s: float            # estimated time left, s (None before the first window)
-    window: WindowResult    # the window just finished
-
-    @property
-    def fraction(self):
-        return self.done / self.total if self.total else 1.0
-
-    def as_dict(self):
-        return {'stage': self.stage, 'done': self.done, 'total': self.total,
-                'elapsed_s': self.elapsed_s, 'eta_s': self.eta_s,
-                'window': self.window.index, 'window_t0': self.window.t0,
-                'window_t1': self.window.t1, 'window_ok': self.window.success,
-                'window_error': self.window.error}
-
-
-@dataclass
-class ProgramResult(PlanResult):
-    """A windowed plan: a :class:`PlanResult` over the whole program (grid series, the
-    stitched C2 ``phi(t)``, the verification of all cores) plus the windows' own results."""
-
-    windows: list = field(default_factory=list)      # the core pass, in time order
-    first_pass: list = field(default_factory=list)   # the overlapping pass
-    probes: list = field(default_factory=list)       # P2 cores asked for their force
-    window_seconds: float = None
-    overlap_seconds: float = None
-    workers: int = 1
-    cancelled: bool = False
-    joint_mismatch: float = None   # max |difference| of the windows' states at the joints
-
-    def summary(self):
-        out = super().summary()
-        failed = [w for w in self.first_pass + self.probes + self.windows if w.error]
-        out.update({'windowed': True, 'windows': len(self.windows),
-                    'window_s': self.window_seconds, 'overlap_s': self.overlap_seconds,
-                    'workers': self.workers, 'cancelled': self.cancelled,
-                    'joint_mismatch': self.joint_mismatch,
-                    'failed_windows': [{'index': w.index, 'stage': w.stage, 't0': w.t0,
-                                        't1': w.t1, 'reason': w.error} for w in failed]})
-        return out
-
-    def to_json(self):
-        out = super().to_json()
-        out['window_results'] = [w.summary() for w in self.first_pass + self.probes
-                                 + self.windows]
-        return out
-
-
-class WindowContour(Contour):
-    """The part ``[t0, t0 + duration]`` of ``parent``, in its own time (0 at ``t0``).
-
-    The reference ``phi`` is the parent's, on the program's continuous branch: ``branch`` is
-    the parent's unwrapped reference at ``t0`` (adjacent windows agree on it to 2 pi)."""
-
-    def __init__(self, parent, t0, duration, branch=None):
-        self.parent, self.t0, self.duration = parent, float(t0), float(duration)
-        self.branch = branch
-        if parent.force_profile is not None:
-            self.force_profile = lambda t: parent.force_profile(np.asarray(t) + self.t0)
-        if hasattr(parent, 'cutting_mask'):
-            self.cutting_mask = lambda t: parent.cutting_mask(np.asarray(t) + self.t0)
-
-    def sample(self, t, tool_length):
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        s = self.parent.sample(t + self.t0, tool_length)
-        return MotionSamples(t, s.P, s.P_dot, s.P_ddot, s.R0, s.omega0, s.alpha0, s.u_t)
-
-    def reference_phi(self, t, home=None):
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        if _own_reference(self.parent):
-            return self.parent.reference_phi(t + self.t0, home)
-        phi, pd, pdd = super().reference_phi(t, home)
-        if self.branch is not None:
-            start = super().reference_phi(np.array([0.0]), home)[0][0]
-            phi = phi + 2.0 * np.pi * np.round((self.branch - start) / (2.0 * np.pi))
-        return phi, pd, pdd
-
-    def is_closed(self, tool_length, tol=1e-6):
-        return False
-
-
-def _own_reference(contour):
-    return type(contour).reference_phi is not Contour.reference_phi
-
-
-def reference_branch(contour, times, home, rate=20.0):
-    """The parent's reference ``phi`` unwrapped along the whole program at ``times``: each
-    window's reference is put on this branch (its own unwrapping starts in (-pi, pi])."""
-    if _own_reference(contour):
-        return contour.reference_phi(np.asarray(times, float), home)[0]
-    n = max(2, int(math.ceil(contour.duration * rate)) + 1)
-    fine = np.linspace(0.0, contour.duration, n)
-    raw = np.concatenate([contour._home_angle(chunk, home)[0]
-                          for chunk in np.array_split(fine, max(1, n // 20000))])
-    return np.interp(times, fine, np.unwrap(raw))
 
 
 def default_workers():
@@ -278,203 +92,10 @@ def layout(duration, options, workers):
     return cores, segments, int(math.ceil(overlap / h)), h
 
 
-def _boundary(fields):
-    """An ``optimizer.Boundary`` from a dict of its fields (free where absent)."""
-    return Boundary(**fields)
-
-
 # -- worker side ------------------------------------------------------------------------
-
-_WORKER = {}
-
-
-def _init_worker(robot, contour, options, branch_t, branch_phi, home, cancel_event):
-    _WORKER.update(robot=robot, contour=contour, options=options, branch_t=branch_t,
-                   branch_phi=branch_phi, home=home, cancel=cancel_event)
-
-
-def _solve_window(spec):
-    """Plan one window in this process (a worker, or the caller when ``workers == 1``)."""
-    w = _WORKER
-    robot, parent, options = w['robot'], w['contour'], w['options']
-    branch = float(np.interp(spec.t0, w['branch_t'], w['branch_phi']))
-    contour = WindowContour(parent, spec.t0, spec.t1 - spec.t0, branch)
-    opts = replace(options, segments=(spec.stop - spec.start) * spec.refine)
-    if spec.stage == 'overlap':
-        opts = replace(opts, verify_rate=min(options.verify_rate, OVERLAP_VERIFY_RATE))
-    if spec.force is not None:
-        opts = replace(opts, problem='margin', force=None)
-        contour.force_profile = _constant_force(contour, spec.force, opts.segments)
-    elif options.problem == 'p2' and not _cuts(
-            contour, np.linspace(0.0, contour.duration, opts.segments + 1)):
-        opts = replace(opts, problem='margin', force=0.0)    # nothing to cut: no P2 force
-    if spec.boundary and spec.boundary.get('phi0') is not None:
-        opts = replace(opts, phi0=spec.boundary['phi0'])
-    event = w['cancel']
-    cancel = (lambda: event.is_set()) if event is not None else None
-    kwargs = {}
-    if Boundary is not None and 'boundary' in inspect.signature(plan).parameters:
-        kwargs['boundary'] = _boundary(spec.boundary or {})
-    out = WindowResult(index=spec.index, stage=spec.stage, t0=spec.t0, t1=spec.t1)
-    start = time.perf_counter()
-    try:
-        res = plan(robot, contour, opts, cancel=cancel, **kwargs)
-    except LapPlannerError as exc:
-        out.error = str(exc)
-        out.solve_time_s = time.perf_counter() - start
-        return out
-    return _window_result(out, res, spec)
-
-
-def _constant_force(contour, force, segments):
-    """P2's agreed constant force as the margin problem's given force ``f(t)``: ``force`` on
-    the cutting grid points, linear in between (so where a cut ends between two grid points
-    the force falls as P2's own grid force does, and the dense check sees the force the
-    LP's collocation points saw; a plain constant would be applied in full up to the end of
-    the cut, between points the LP never checked at that force)."""
-    mask = getattr(contour, 'cutting_mask', None)
-    if mask is None:
-        return lambda t: np.full(np.shape(t), float(force))
-    grid = np.linspace(0.0, contour.duration, segments + 1)
-    level = force * np.asarray(mask(grid), dtype=float)
-    return lambda t: np.interp(t, grid, level)
-
-
-def _shift(v, t0):
-    return None if v is None else replace(v, time=v.time + t0)
-
-
-def _shift_text(message, t0):
-    """A kinematic failure's ``at t = X s`` in program time."""
-    match = re.search(r'at t = ([0-9.eE+-]+) s', message)
-    if not match:
-        return message
-    return message.replace(match.group(0), f'at t = {float(match.group(1)) + t0:.4f} s')
-
-
-def _window_result(out, res, spec):
-    out.success, out.converged, out.error = res.success, res.converged, res.error
-    out.iterations, out.solve_time_s = res.iterations, res.solve_time_s
-    out.f_const, out.margin, out.objective = res.f_const, res.margin, res.objective
-    out.explanation, out.refined_points, out.work = res.explanation, res.refined_points, res.work
-    if res.t is not None:
-        out.t = res.t + spec.t0
-        out.phi_lower, out.phi_upper = res.phi_lower, res.phi_upper
-    if res.phi is not None:
-        for key in ('phi', 'phi_dot', 'phi_ddot', 'f', 'tau', 'q', 'q_dot', 'tau_lower',
-                    'tau_upper'):
-            setattr(out, key, getattr(res, key))
-    if res.initial is not None:
-        out.initial_phi, out.initial_f_max = res.initial['phi'], res.initial['f_max']
-    v = res.verification
-    if v is not None:
-        out.verification = replace(v, grid=_shift(v.grid, spec.t0),
-                                   dense=_shift(v.dense, spec.t0),
-                                   kinematics_error=_shift_text(v.kinematics_error, spec.t0))
-        if out.error.startswith('verification failed'):     # name program time, not local
-            out.error = 'verification failed: ' + out.verification.failure()
-    return out
 
 
 # -- the caller's side ------------------------------------------------------------------
-
-class _Runner:
-    """Runs window specs on a process pool (or inline), reports progress, honours cancel."""
-
-    def __init__(self, robot, contour, options, workers, branch, home, progress, cancel,
-                 start_method):
-        self.progress, self.cancel = progress, cancel or (lambda: False)
-        self.start, self.done, self.total = time.perf_counter(), 0, 0
-        self.cancelled = False
-        self.pool = None
-        self.event = None
-        args = (robot, contour, options, branch[0], branch[1], home)
-        if workers > 1:
-            mp = multiprocessing.get_context(start_method or _start_method())
-            self.event = mp.Event()
-            self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp,
-                                            initializer=_init_worker,
-                                            initargs=args + (self.event,))
-        else:
-            self.event = threading.Event()
-            self.saved = dict(_WORKER)
-            _init_worker(*args, _CallerCancel(self))
-
-    def run(self, specs):
-        """Results of ``specs`` in their order; a cancel stops the remaining ones (they come
-        back with ``error = 'cancelled'``)."""
-        results = {}
-        if self.pool is None:
-            for spec in specs:
-                if self._check_cancel():
-                    results[spec.index] = _cancelled(spec)
-                    continue
-                results[spec.index] = self._finished(_solve_window(spec))
-            return [results[s.index] for s in specs]
-        futures = {self.pool.submit(_solve_window, s): s for s in specs}
-        pending = set(futures)
-        while pending:
-            finished, pending = wait(pending, timeout=POLL, return_when=FIRST_COMPLETED)
-            for fut in finished:
-                spec = futures[fut]
-                try:
-                    res = fut.result()
-                except Exception as exc:        # a worker died or raised: that window fails
-                    res = WindowResult(index=spec.index, stage=spec.stage, t0=spec.t0,
-                                       t1=spec.t1, error=f'worker failed: {exc!r}')
-                results[spec.index] = self._finished(res)
-            if pending and self._check_cancel():
-                for fut in pending:
-                    if fut.cancel():
-                        results[futures[fut].index] = _cancelled(futures[fut])
-                pending = {f for f in pending if not f.cancelled()}
-        return [results[s.index] for s in specs]
-
-    def _check_cancel(self):
-        if not self.cancelled and self.cancel():
-            self.cancelled = True
-            self.event.set()
-        return self.cancelled
-
-    def _finished(self, res):
-        self.done += 1
-        if self.progress is not None:
-            elapsed = time.perf_counter() - self.start
-            eta = elapsed * (self.total - self.done) / self.done if self.done else None
-            self.progress(ProgramProgress(stage=res.stage, done=self.done, total=self.total,
-                                          elapsed_s=elapsed, eta_s=eta, window=res))
-        return res
-
-    def close(self):
-        if self.pool is not None:
-            self.pool.shutdown(wait=True, cancel_futures=True)
-        else:
-            _WORKER.clear()
-            _WORKER.update(self.saved)
-
-
-class _CallerCancel:
-    """Inline windows poll the caller's ``cancel()`` itself (no process to signal)."""
-
-    def __init__(self, runner):
-        self.runner = runner
-
-    def is_set(self):
-        return self.runner._check_cancel()
-
-
-def _cancelled(spec):
-    return WindowResult(index=spec.index, stage=spec.stage, t0=spec.t0, t1=spec.t1,
-                        error='planning cancelled')
-
-
-def _start_method():
-    """``fork`` (no pickling, no re-import) where the platform has it and the caller runs a
-    single thread; ``forkserver`` otherwise (a ROS node's executor threads)."""
-    methods = multiprocessing.get_all_start_methods()
-    if 'fork' in methods and threading.active_count() == 1:
-        return 'fork'
-    return 'forkserver' if 'forkserver' in methods else 'spawn'
 
 
 def plan_program(robot, contour, options=None, progress=None, cancel=None, workers=None,
@@ -620,12 +241,6 @@ def _agreed_force(options, first, contour, h):
     if not forces:
         raise ConfigError('contour', 'the program has no cutting move (P2 needs one)')
     return float(min(forces))
-
-
-def _cuts(contour, t):
-    """Whether ``contour`` cuts at any of the times ``t``."""
-    mask = getattr(contour, 'cutting_mask', None)
-    return True if mask is None else bool(np.any(mask(t)))
 
 
 def _failed(result, windows, runner, usable=lambda w: w.success):

@@ -1,0 +1,199 @@
+"""Types of windowed planning: the windows, their results, the program result, and the
+contour a window sees (a time slice of the program on the program's own phi branch)."""
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..contours import Contour, MotionSamples
+from ..verification import Verification
+from .map import PlanResult
+from .boundary import Boundary
+
+
+@dataclass
+class WindowSpec:
+    """One window: its grid range on the program's grid (``start .. stop`` points) and, for
+    the core pass, its boundary states."""
+
+    index: int
+    stage: str              # 'overlap' | 'core'
+    start: int              # first grid point (program grid index)
+    stop: int               # last grid point
+    h: float
+    boundary: dict = None   # Boundary fields (core pass)
+    force: float = None     # the given force (P2's agreed f* in the core pass)
+    refine: int = 1         # grid points per program grid step (a core that failed its
+    #                         dense check between grid points is planned again finer)
+
+    @property
+    def t0(self):
+        return self.start * self.h
+
+    @property
+    def t1(self):
+        return self.stop * self.h
+
+
+@dataclass
+class WindowResult:
+    """What a worker sends back: a plan's grid values (program time) and verdict, no
+    callables (picklable)."""
+
+    index: int
+    stage: str
+    t0: float
+    t1: float
+    success: bool = False
+    converged: bool = False
+    error: str = ''
+    t: np.ndarray = None
+    phi: np.ndarray = None
+    phi_dot: np.ndarray = None
+    phi_ddot: np.ndarray = None
+    f: np.ndarray = None
+    tau: np.ndarray = None
+    q: np.ndarray = None
+    q_dot: np.ndarray = None
+    tau_lower: np.ndarray = None
+    tau_upper: np.ndarray = None
+    phi_lower: np.ndarray = None
+    phi_upper: np.ndarray = None
+    initial_phi: np.ndarray = None
+    initial_f_max: np.ndarray = None
+    f_const: float = None
+    margin: float = None
+    objective: float = None
+    verification: Verification = None
+    work: dict = None
+    iterations: list = field(default_factory=list)
+    refined_points: int = 0
+    solve_time_s: float = 0.0
+    explanation: dict = None
+
+    def describe(self):
+        """``window 3 [20.00, 34.00] s``: how failures name a window."""
+        return f'window {self.index} ({self.stage} pass) [{self.t0:.2f}, {self.t1:.2f}] s'
+
+    def summary(self):
+        v = self.verification
+        return {'index': self.index, 'stage': self.stage, 't0': self.t0, 't1': self.t1,
+                'success': self.success, 'error': self.error, 'f_const': self.f_const,
+                'margin': self.margin, 'objective': self.objective,
+                'iterations': len(self.iterations), 'solve_time_s': self.solve_time_s,
+                'max_violation_fraction': None if v is None else v.dense.fraction}
+
+
+@dataclass
+class ProgramProgress:
+    """Progress of a windowed plan, after every finished window."""
+
+    stage: str              # 'overlap' | 'core'
+    done: int               # windows finished (both passes)
+    total: int              # windows to plan (both passes; grows on a P2 retry)
+    elapsed_s: float
+    eta_s: float            # estimated time left, s (None before the first window)
+    window: WindowResult    # the window just finished
+
+    @property
+    def fraction(self):
+        return self.done / self.total if self.total else 1.0
+
+    def as_dict(self):
+        return {'stage': self.stage, 'done': self.done, 'total': self.total,
+                'elapsed_s': self.elapsed_s, 'eta_s': self.eta_s,
+                'window': self.window.index, 'window_t0': self.window.t0,
+                'window_t1': self.window.t1, 'window_ok': self.window.success,
+                'window_error': self.window.error}
+
+
+@dataclass
+class ProgramResult(PlanResult):
+    """A windowed plan: a :class:`PlanResult` over the whole program (grid series, the
+    stitched C2 ``phi(t)``, the verification of all cores) plus the windows' own results."""
+
+    windows: list = field(default_factory=list)      # the core pass, in time order
+    first_pass: list = field(default_factory=list)   # the overlapping pass
+    probes: list = field(default_factory=list)       # P2 cores asked for their force
+    window_seconds: float = None
+    overlap_seconds: float = None
+    workers: int = 1
+    cancelled: bool = False
+    joint_mismatch: float = None   # max |difference| of the windows' states at the joints
+
+    def summary(self):
+        out = super().summary()
+        failed = [w for w in self.first_pass + self.probes + self.windows if w.error]
+        out.update({'windowed': True, 'windows': len(self.windows),
+                    'window_s': self.window_seconds, 'overlap_s': self.overlap_seconds,
+                    'workers': self.workers, 'cancelled': self.cancelled,
+                    'joint_mismatch': self.joint_mismatch,
+                    'failed_windows': [{'index': w.index, 'stage': w.stage, 't0': w.t0,
+                                        't1': w.t1, 'reason': w.error} for w in failed]})
+        return out
+
+    def to_json(self):
+        out = super().to_json()
+        out['window_results'] = [w.summary() for w in self.first_pass + self.probes
+                                 + self.windows]
+        return out
+
+
+class WindowContour(Contour):
+    """The part ``[t0, t0 + duration]`` of ``parent``, in its own time (0 at ``t0``).
+
+    The reference ``phi`` is the parent's, on the program's continuous branch: ``branch`` is
+    the parent's unwrapped reference at ``t0`` (adjacent windows agree on it to 2 pi)."""
+
+    def __init__(self, parent, t0, duration, branch=None):
+        self.parent, self.t0, self.duration = parent, float(t0), float(duration)
+        self.branch = branch
+        if parent.force_profile is not None:
+            self.force_profile = lambda t: parent.force_profile(np.asarray(t) + self.t0)
+        if hasattr(parent, 'cutting_mask'):
+            self.cutting_mask = lambda t: parent.cutting_mask(np.asarray(t) + self.t0)
+
+    def sample(self, t, tool_length):
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        s = self.parent.sample(t + self.t0, tool_length)
+        return MotionSamples(t, s.P, s.P_dot, s.P_ddot, s.R0, s.omega0, s.alpha0, s.u_t)
+
+    def reference_phi(self, t, home=None):
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        if _own_reference(self.parent):
+            return self.parent.reference_phi(t + self.t0, home)
+        phi, pd, pdd = super().reference_phi(t, home)
+        if self.branch is not None:
+            start = super().reference_phi(np.array([0.0]), home)[0][0]
+            phi = phi + 2.0 * np.pi * np.round((self.branch - start) / (2.0 * np.pi))
+        return phi, pd, pdd
+
+    def is_closed(self, tool_length, tol=1e-6):
+        return False
+
+
+def _own_reference(contour):
+    return type(contour).reference_phi is not Contour.reference_phi
+
+
+def reference_branch(contour, times, home, rate=20.0):
+    """The parent's reference ``phi`` unwrapped along the whole program at ``times``: each
+    window's reference is put on this branch (its own unwrapping starts in (-pi, pi])."""
+    if _own_reference(contour):
+        return contour.reference_phi(np.asarray(times, float), home)[0]
+    n = max(2, int(math.ceil(contour.duration * rate)) + 1)
+    fine = np.linspace(0.0, contour.duration, n)
+    raw = np.concatenate([contour._home_angle(chunk, home)[0]
+                          for chunk in np.array_split(fine, max(1, n // 20000))])
+    return np.interp(times, fine, np.unwrap(raw))
+
+
+def _boundary(fields):
+    """An ``optimizer.Boundary`` from a dict of its fields (free where absent)."""
+    return Boundary(**fields)
+
+
+def _cuts(contour, t):
+    """Whether ``contour`` cuts at any of the times ``t``."""
+    mask = getattr(contour, 'cutting_mask', None)
+    return True if mask is None else bool(np.any(mask(t)))

@@ -1,0 +1,211 @@
+"""Worker side of windowed planning: the process pool, one window's plan in a worker, and
+the runner that feeds windows to the pool, reports progress and answers cancel."""
+import inspect
+import multiprocessing
+import re
+import threading
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import replace
+
+import numpy as np
+
+from ..errors import LapPlannerError
+from .map import plan
+from .boundary import Boundary
+from .window_types import WindowContour, WindowResult, ProgramProgress, _boundary, _cuts
+
+# Hz: the overlapping pass only proposes joint states and P2's force (the cores are verified
+# at options.verify_rate); its dense check was a third of a window's time at 1 kHz
+OVERLAP_VERIFY_RATE = 100.0
+POLL = 0.1              # s, how often the caller's cancel() is polled while windows run
+
+
+_WORKER = {}
+
+
+def _init_worker(robot, contour, options, branch_t, branch_phi, home, cancel_event):
+    _WORKER.update(robot=robot, contour=contour, options=options, branch_t=branch_t,
+                   branch_phi=branch_phi, home=home, cancel=cancel_event)
+
+
+def _solve_window(spec):
+    """Plan one window in this process (a worker, or the caller when ``workers == 1``)."""
+    w = _WORKER
+    robot, parent, options = w['robot'], w['contour'], w['options']
+    branch = float(np.interp(spec.t0, w['branch_t'], w['branch_phi']))
+    contour = WindowContour(parent, spec.t0, spec.t1 - spec.t0, branch)
+    opts = replace(options, segments=(spec.stop - spec.start) * spec.refine)
+    if spec.stage == 'overlap':
+        opts = replace(opts, verify_rate=min(options.verify_rate, OVERLAP_VERIFY_RATE))
+    if spec.force is not None:
+        opts = replace(opts, problem='margin', force=None)
+        contour.force_profile = _constant_force(contour, spec.force, opts.segments)
+    elif options.problem == 'p2' and not _cuts(
+            contour, np.linspace(0.0, contour.duration, opts.segments + 1)):
+        opts = replace(opts, problem='margin', force=0.0)    # nothing to cut: no P2 force
+    if spec.boundary and spec.boundary.get('phi0') is not None:
+        opts = replace(opts, phi0=spec.boundary['phi0'])
+    event = w['cancel']
+    cancel = (lambda: event.is_set()) if event is not None else None
+    kwargs = {}
+    if Boundary is not None and 'boundary' in inspect.signature(plan).parameters:
+        kwargs['boundary'] = _boundary(spec.boundary or {})
+    out = WindowResult(index=spec.index, stage=spec.stage, t0=spec.t0, t1=spec.t1)
+    start = time.perf_counter()
+    try:
+        res = plan(robot, contour, opts, cancel=cancel, **kwargs)
+    except LapPlannerError as exc:
+        out.error = str(exc)
+        out.solve_time_s = time.perf_counter() - start
+        return out
+    return _window_result(out, res, spec)
+
+
+def _constant_force(contour, force, segments):
+    """P2's agreed constant force as the margin problem's given force ``f(t)``: ``force`` on
+    the cutting grid points, linear in between (so where a cut ends between two grid points
+    the force falls as P2's own grid force does, and the dense check sees the force the
+    LP's collocation points saw; a plain constant would be applied in full up to the end of
+    the cut, between points the LP never checked at that force)."""
+    mask = getattr(contour, 'cutting_mask', None)
+    if mask is None:
+        return lambda t: np.full(np.shape(t), float(force))
+    grid = np.linspace(0.0, contour.duration, segments + 1)
+    level = force * np.asarray(mask(grid), dtype=float)
+    return lambda t: np.interp(t, grid, level)
+
+
+def _shift(v, t0):
+    return None if v is None else replace(v, time=v.time + t0)
+
+
+def _shift_text(message, t0):
+    """A kinematic failure's ``at t = X s`` in program time."""
+    match = re.search(r'at t = ([0-9.eE+-]+) s', message)
+    if not match:
+        return message
+    return message.replace(match.group(0), f'at t = {float(match.group(1)) + t0:.4f} s')
+
+
+def _window_result(out, res, spec):
+    out.success, out.converged, out.error = res.success, res.converged, res.error
+    out.iterations, out.solve_time_s = res.iterations, res.solve_time_s
+    out.f_const, out.margin, out.objective = res.f_const, res.margin, res.objective
+    out.explanation, out.refined_points, out.work = res.explanation, res.refined_points, res.work
+    if res.t is not None:
+        out.t = res.t + spec.t0
+        out.phi_lower, out.phi_upper = res.phi_lower, res.phi_upper
+    if res.phi is not None:
+        for key in ('phi', 'phi_dot', 'phi_ddot', 'f', 'tau', 'q', 'q_dot', 'tau_lower',
+                    'tau_upper'):
+            setattr(out, key, getattr(res, key))
+    if res.initial is not None:
+        out.initial_phi, out.initial_f_max = res.initial['phi'], res.initial['f_max']
+    v = res.verification
+    if v is not None:
+        out.verification = replace(v, grid=_shift(v.grid, spec.t0),
+                                   dense=_shift(v.dense, spec.t0),
+                                   kinematics_error=_shift_text(v.kinematics_error, spec.t0))
+        if out.error.startswith('verification failed'):     # name program time, not local
+            out.error = 'verification failed: ' + out.verification.failure()
+    return out
+
+
+class _Runner:
+    """Runs window specs on a process pool (or inline), reports progress, honours cancel."""
+
+    def __init__(self, robot, contour, options, workers, branch, home, progress, cancel,
+                 start_method):
+        self.progress, self.cancel = progress, cancel or (lambda: False)
+        self.start, self.done, self.total = time.perf_counter(), 0, 0
+        self.cancelled = False
+        self.pool = None
+        self.event = None
+        args = (robot, contour, options, branch[0], branch[1], home)
+        if workers > 1:
+            mp = multiprocessing.get_context(start_method or _start_method())
+            self.event = mp.Event()
+            self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp,
+                                            initializer=_init_worker,
+                                            initargs=args + (self.event,))
+        else:
+            self.event = threading.Event()
+            self.saved = dict(_WORKER)
+            _init_worker(*args, _CallerCancel(self))
+
+    def run(self, specs):
+        """Results of ``specs`` in their order; a cancel stops the remaining ones (they come
+        back with ``error = 'cancelled'``)."""
+        results = {}
+        if self.pool is None:
+            for spec in specs:
+                if self._check_cancel():
+                    results[spec.index] = _cancelled(spec)
+                    continue
+                results[spec.index] = self._finished(_solve_window(spec))
+            return [results[s.index] for s in specs]
+        futures = {self.pool.submit(_solve_window, s): s for s in specs}
+        pending = set(futures)
+        while pending:
+            finished, pending = wait(pending, timeout=POLL, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                spec = futures[fut]
+                try:
+                    res = fut.result()
+                except Exception as exc:        # a worker died or raised: that window fails
+                    res = WindowResult(index=spec.index, stage=spec.stage, t0=spec.t0,
+                                       t1=spec.t1, error=f'worker failed: {exc!r}')
+                results[spec.index] = self._finished(res)
+            if pending and self._check_cancel():
+                for fut in pending:
+                    if fut.cancel():
+                        results[futures[fut].index] = _cancelled(futures[fut])
+                pending = {f for f in pending if not f.cancelled()}
+        return [results[s.index] for s in specs]
+
+    def _check_cancel(self):
+        if not self.cancelled and self.cancel():
+            self.cancelled = True
+            self.event.set()
+        return self.cancelled
+
+    def _finished(self, res):
+        self.done += 1
+        if self.progress is not None:
+            elapsed = time.perf_counter() - self.start
+            eta = elapsed * (self.total - self.done) / self.done if self.done else None
+            self.progress(ProgramProgress(stage=res.stage, done=self.done, total=self.total,
+                                          elapsed_s=elapsed, eta_s=eta, window=res))
+        return res
+
+    def close(self):
+        if self.pool is not None:
+            self.pool.shutdown(wait=True, cancel_futures=True)
+        else:
+            _WORKER.clear()
+            _WORKER.update(self.saved)
+
+
+class _CallerCancel:
+    """Inline windows poll the caller's ``cancel()`` itself (no process to signal)."""
+
+    def __init__(self, runner):
+        self.runner = runner
+
+    def is_set(self):
+        return self.runner._check_cancel()
+
+
+def _cancelled(spec):
+    return WindowResult(index=spec.index, stage=spec.stage, t0=spec.t0, t1=spec.t1,
+                        error='planning cancelled')
+
+
+def _start_method():
+    """``fork`` (no pickling, no re-import) where the platform has it and the caller runs a
+    single thread; ``forkserver`` otherwise (a ROS node's executor threads)."""
+    methods = multiprocessing.get_all_start_methods()
+    if 'fork' in methods and threading.active_count() == 1:
+        return 'fork'
+    return 'forkserver' if 'forkserver' in methods else 'spawn'
