@@ -151,11 +151,16 @@ def contour_to_path(t, positions, axes, frame_id='base', start=0.0):
 def trajectory_samples(robot, contour, result, rate):
     """The plan at ``rate`` Hz: times, phi derivatives, f, and the exact q, q_dot, q_ddot,
     tau, platform pose and twist (full nonlinear model), as arrays."""
-    from ..dynamics import actuator_forces
     n = max(2, int(np.floor(contour.duration * rate + 1e-9)) + 1)
     t = np.arange(n) / rate
     if t[-1] < contour.duration - 1e-12:
         t = np.append(t, contour.duration)
+    return samples_at(robot, contour, result, t)
+
+
+def samples_at(robot, contour, result, t):
+    """The plan at the times ``t`` (see :func:`trajectory_samples`)."""
+    from ..dynamics import actuator_forces
     phi, phi_dot, phi_ddot, f = result.sample(t)
     s = contour.sample(t, robot.config.tool_length)
     motion = robot.motion(s, phi, phi_dot, phi_ddot)

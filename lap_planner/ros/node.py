@@ -257,6 +257,9 @@ class PlannerNode(ProgramMixin, ParameterHandling, ContourIntake, StatusReportin
                 for key, msg in msgs.items():
                     recorder.write(self.topics[key], msg, LATCHED_YAML)
                 recorder.write(self.topics['result'], result_msg, LATCHED_YAML)
+                recorder.flush()
+                if recorder.error is not None:    # met by a status write or the flusher:
+                    raise RecordingError(str(recorder.error))   # the session is not on disk
             if result.success:
                 for key, msg in msgs.items():
                     self.pub[key].publish(msg)
@@ -269,6 +272,7 @@ class PlannerNode(ProgramMixin, ParameterHandling, ContourIntake, StatusReportin
                  if k not in ('explanation', 'robot', 'contour')})
             return report
         except RecordingError as exc:
+            report['success'] = False
             report['error'] = f'recording failed: {exc}'
             reason = 'failed: recording'
             self._status('plan', ERROR, f'plan {plan_id}: {report["error"]}',
@@ -318,6 +322,9 @@ def main(args=None):
             node.cancel(f'node shutting down ({signal.Signals(signum).name})')
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
+    # a file-size limit (or a quota) must be an error the recorder reports (EFBIG), not a
+    # signal that kills the node mid-plan
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
     try:
         try:
             node = PlannerNode()

@@ -23,18 +23,12 @@ CHUNK_SECONDS = 10.0
 
 def chunk_samples(robot, contour, result, rate, t0, t1):
     """:func:`messages.trajectory_samples` on ``[t0, t1]`` of the program (global time)."""
-    from ..dynamics import actuator_forces
     first = int(np.ceil(t0 * rate - 1e-9))
     last = int(np.floor(t1 * rate + 1e-9))
     t = np.arange(first, last + 1) / rate
     if t1 >= contour.duration - 1e-12 and (len(t) == 0 or t[-1] < contour.duration - 1e-12):
         t = np.append(t, contour.duration)
-    phi, phi_dot, phi_ddot, f = result.sample(t)
-    s = contour.sample(t, robot.config.tool_length)
-    motion = robot.motion(s, phi, phi_dot, phi_ddot)
-    tau = actuator_forces(robot, s, phi, phi_dot, phi_ddot, f, motion=motion)
-    return {'t': t, 'phi': phi, 'phi_dot': phi_dot, 'phi_ddot': phi_ddot, 'f': f,
-            'q': motion.q, 'q_dot': motion.q_dot, 'q_ddot': motion.q_ddot, 'tau': tau}
+    return rm.samples_at(robot, contour, result, t)
 
 
 def program_chunks(robot, contour, result, rate=100.0, chunk_seconds=CHUNK_SECONDS,
