@@ -64,14 +64,20 @@ class ContourIntake:
     def _drain_contours(self):
         """Take and apply every contour message already delivered to the subscription (or
         being handled by a callback), so a plan never runs on a superseded contour."""
-        if not self._contour_group.acquire(self._contour_sub, DRAIN_WAIT_S):
-            raise LapPlannerError('a contour callback did not finish in time')
+        self._drain(self._contour_sub, PathMsg, self._accept_contour, MAX_PENDING_CONTOURS,
+                    'contour')
+
+    def _drain(self, sub, msg_type, accept, limit, what):
+        """Hold ``sub``'s callback group, then ``accept`` each of at most ``limit`` messages
+        of ``msg_type`` still waiting in ``sub`` (shared by the contour and program inputs)."""
+        if not self._contour_group.acquire(sub, DRAIN_WAIT_S):
+            raise LapPlannerError(f'a {what} callback did not finish in time')
         try:
-            for _ in range(MAX_PENDING_CONTOURS):
-                with self._contour_sub.handle:
-                    taken = self._contour_sub.handle.take_message(PathMsg, False)
+            for _ in range(limit):
+                with sub.handle:
+                    taken = sub.handle.take_message(msg_type, False)
                 if taken is None:
                     break
-                self._accept_contour(taken[0])
+                accept(taken[0])
         finally:
-            self._contour_group.ending_execution(self._contour_sub)
+            self._contour_group.ending_execution(sub)

@@ -131,17 +131,8 @@ class ProgramMixin:
 
     def _drain_programs(self):
         """Apply every ``~/program`` message already delivered (as ``_drain_contours``)."""
-        if not self._contour_group.acquire(self._program_sub, 5.0):
-            raise LapPlannerError('a program callback did not finish in time')
-        try:
-            for _ in range(MAX_PENDING_PROGRAMS):
-                with self._program_sub.handle:
-                    taken = self._program_sub.handle.take_message(String, False)
-                if taken is None:
-                    break
-                self._accept_program(taken[0])
-        finally:
-            self._contour_group.ending_execution(self._program_sub)
+        self._drain(self._program_sub, String, self._accept_program, MAX_PENDING_PROGRAMS,
+                    'program')
 
     @staticmethod
     def _use_windows(contour, options):
