@@ -20,14 +20,6 @@ class PlanCancelled(LapPlannerError):
     """The caller's ``cancel()`` returned true."""
 
 
-def checker(cancel):
-    """A function that raises :class:`PlanCancelled` when ``cancel()`` is true."""
-    def check():
-        if cancel():
-            raise PlanCancelled('planning cancelled')
-    return check
-
-
 @contextlib.contextmanager
 def stop_when(cancel):
     """Solves in this thread stop at their next iteration once ``cancel()`` is true (the

@@ -2,6 +2,7 @@
 much, and whether a smaller force or another ``phi(0)`` would help."""
 import numpy as np
 
+from .evaluation import newtons
 from .iteration import iterate
 from .results import State
 from .stages import PHASE1
@@ -19,7 +20,7 @@ def _residual(ctx, ev, state, f, phi0=None):
     the force ``f`` (starting at ``phi0``, default the plan's)."""
     trial, _, _ = iterate(ctx, ev, PHASE1, state, f_fixed=f, phi0=phi0)
     ex = ev.exact(State(trial.phi, trial.phi_dot, trial.phi_ddot, f))
-    return float(np.max(ex.violation * (ex.upper - ex.lower))), trial
+    return newtons(ex), trial
 
 
 def explain(ctx, ev, state, f, ex):

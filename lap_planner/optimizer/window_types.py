@@ -8,7 +8,6 @@ import numpy as np
 from ..contours import Contour, MotionSamples
 from ..verification import Verification
 from .map import PlanResult
-from .boundary import Boundary
 
 
 @dataclass
@@ -186,11 +185,6 @@ def reference_branch(contour, times, home, rate=20.0):
     raw = np.concatenate([contour._home_angle(chunk, home)[0]
                           for chunk in np.array_split(fine, max(1, n // 20000))])
     return np.interp(times, fine, np.unwrap(raw))
-
-
-def _boundary(fields):
-    """An ``optimizer.Boundary`` from a dict of its fields (free where absent)."""
-    return Boundary(**fields)
 
 
 def _cuts(contour, t):

@@ -1,6 +1,5 @@
 """Worker side of windowed planning: the process pool, one window's plan in a worker, and
 the runner that feeds windows to the pool, reports progress and answers cancel."""
-import inspect
 import multiprocessing
 import re
 import threading
@@ -13,7 +12,7 @@ import numpy as np
 from ..errors import LapPlannerError
 from .map import plan
 from .boundary import Boundary
-from .window_types import WindowContour, WindowResult, ProgramProgress, _boundary, _cuts
+from .window_types import WindowContour, WindowResult, ProgramProgress, _cuts
 
 # Hz: the overlapping pass only proposes joint states and P2's force (the cores are verified
 # at options.verify_rate); its dense check was a third of a window's time at 1 kHz
@@ -48,13 +47,11 @@ def _solve_window(spec):
         opts = replace(opts, phi0=spec.boundary['phi0'])
     event = w['cancel']
     cancel = (lambda: event.is_set()) if event is not None else None
-    kwargs = {}
-    if Boundary is not None and 'boundary' in inspect.signature(plan).parameters:
-        kwargs['boundary'] = _boundary(spec.boundary or {})
     out = WindowResult(index=spec.index, stage=spec.stage, t0=spec.t0, t1=spec.t1)
     start = time.perf_counter()
     try:
-        res = plan(robot, contour, opts, cancel=cancel, **kwargs)
+        res = plan(robot, contour, opts, cancel=cancel,
+                   boundary=Boundary(**(spec.boundary or {})))
     except LapPlannerError as exc:
         out.error = str(exc)
         out.solve_time_s = time.perf_counter() - start

@@ -45,7 +45,7 @@ from ..verification import Verification, Violation
 from .discretisation import interpolate
 from .options import PlanOptions
 from .window_types import (ProgramProgress, ProgramResult, WindowContour,  # noqa: F401
-                           WindowResult, WindowSpec, _boundary, _cuts, _own_reference,
+                           WindowResult, WindowSpec, _cuts, _own_reference,
                            reference_branch)
 from .window_workers import (OVERLAP_VERIFY_RATE, POLL, _CallerCancel, _Runner,  # noqa: F401
                              _cancelled, _constant_force, _init_worker, _shift,
@@ -77,7 +77,7 @@ def layout(duration, options, workers):
     workers)`` clamped to [WINDOW_MIN, WINDOW_MAX] s; cores are equal (``duration / K``);
     ``options.segments`` is the grid of one core (the PlanOptions default 200 is read as
     SEGMENTS_PER_WINDOW, 0.1 s steps on a 10 s core)."""
-    window = getattr(options, 'window', None)
+    window = options.window
     if window is None:
         window = min(WINDOW_MAX, max(WINDOW_MIN, duration / (WINDOWS_PER_WORKER * workers)))
     elif not (isinstance(window, (int, float)) and math.isfinite(window) and window > 0):
@@ -112,7 +112,7 @@ def plan_program(robot, contour, options=None, progress=None, cancel=None, worke
         raise ConfigError('method', 'windowed planning needs the default method (the '
                           "paper's condensed LPs are O(m^2) and have no boundary states)")
     if workers is None:
-        workers = getattr(options, 'workers', None) or default_workers()
+        workers = options.workers or default_workers()
     if not (isinstance(workers, int) and 1 <= workers <= 1024):
         raise ConfigError('workers', f'must be an integer in [1, 1024], got {workers!r}')
     start = time.perf_counter()
@@ -326,7 +326,7 @@ def memory_estimate_program(contour, options, workers=None):
     two passes' results)."""
     from .memory import memory_estimate
     if workers is None:
-        workers = getattr(options, 'workers', None) or default_workers()
+        workers = options.workers or default_workers()
     cores, S, overlap, h = layout(contour.duration, options, workers)
     segments = min(cores * S, S + 2 * overlap)
     one = memory_estimate(WindowContour(contour, 0.0, segments * h),
@@ -337,7 +337,7 @@ def memory_estimate_program(contour, options, workers=None):
 def wants_windows(contour, options):
     """Whether ``lap-planner plan`` plans ``contour`` in windows: longer than THRESHOLD
     seconds, or a window length given."""
-    return contour.duration > THRESHOLD or getattr(options, 'window', None) is not None
+    return contour.duration > THRESHOLD or options.window is not None
 
 
 __all__ = ['plan_program', 'ProgramResult', 'ProgramProgress', 'WindowResult',
