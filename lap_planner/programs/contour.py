@@ -63,8 +63,7 @@ class ProgramContour(Contour):
 
     def cutting_mask(self, t):
         """True where the cutting force acts: a cutting move (spindle on, not a rapid)."""
-        s = self.time_law.sigma(np.atleast_1d(np.asarray(t, dtype=float)), order=0)[0]
-        return self.time_law.cutting[self.time_law.move_at(s)]
+        return self.time_law.cutting[self.move_at(t)]
 
     def move_at(self, t):
         """Index of the executed (kept) move at times ``t``; ``time_law.line`` gives its line."""
@@ -159,14 +158,12 @@ def job_contour(job, reference=None, roots=None, robot=None):
     """A job's program, read, placed and executed under its ``time_law:`` settings;
     ``placement: auto`` is resolved on ``robot`` (a robot model), else the job's robot,
     else the default robot."""
-    from .placement import place
     settings = TimeLawSettings.from_mapping(job.time_law, 'job.time_law')
-    toolpath = job.toolpath(roots)
     if job.placement == 'auto' and robot is None:
         from .. import paths
         from ..robots import load_robot
         robot = load_robot(job.robot or paths.default_robot())
-    toolpath = place(toolpath, job.resolve_placement(toolpath, robot))
+    toolpath, _ = job.machine_toolpath(robot, roots)
     return ProgramContour(toolpath, settings, reference or 'tool_tip')
 
 

@@ -22,7 +22,7 @@ from .. import inputs
 from ..errors import ConfigError
 from ._builder import CHORD_TOLERANCE
 from .placement import Placement, auto_placement, parse_placement, place
-from .reader import check_format, program_extension, read_program, read_program_text
+from .reader import check_format, read_program, read_program_text
 from .rotary import check_kinematics
 
 KEYS = ('program', 'format', 'kinematics', 'chord_tolerance', 'robot', 'placement',
@@ -115,11 +115,6 @@ def parse_job(data, base=None, name='<job>', roots=None):
 
 def is_job_file(path):
     return str(path).lower().endswith(('.yaml', '.yml'))
-
-
-def is_program_file(path):
-    """Whether ``path`` names a part program by its extension (.apt .cls .ngc .nc ...)."""
-    return program_extension(path) is not None
 
 
 def open_job(path, roots=None, format=None, kinematics=None, placement='auto'):

@@ -22,10 +22,11 @@ class TimeLawReport:
             s, sd = self.sigma(t[a:a + 200_000], order=1)
             k = self.path.piece(s)
             speed = np.linalg.norm(self.path.evaluate(s, 1, k)[1][:, :3], axis=1) * sd
-            np.maximum.at(out, self.move_at(s), speed)
+            move = self.move_at(s)
+            np.maximum.at(out, move, speed)
             # a boundary instant belongs to both moves
-            before = np.clip(self.move_at(s) - 1, 0, n - 1)
-            at_start = np.isclose(s, self.S[self.move_at(s)], rtol=0, atol=1e-12)
+            before = np.clip(move - 1, 0, n - 1)
+            at_start = np.isclose(s, self.S[move], rtol=0, atol=1e-12)
             np.maximum.at(out, before[at_start], speed[at_start])
         return out
 
