@@ -283,35 +283,6 @@ def program_contour(program):
                             program['cutting'])
 
 
-def program_toolpath(program):
-    """The program as a machine-frame ``Toolpath`` (the readers' and time law's seam): one
-    linear move per CL point of a pass at the programmed feed, the retract and plunge at the
-    feed without cutting, the rapid as one RAPID move. For ``ProgramContour`` (the time law
-    of h7-timelaw) instead of this module's own stop-at-every-move timing."""
-    from lap_planner.programs.toolpath import LINEAR, RAPID as RAPID_MOVE, Toolpath
-    flip = np.array([1.0, -1.0, -1.0])
-    points, axes, feed, kind, cutting = [], [], [], [], []
-    for name, tips, cam_axes in program['moves']:
-        tips, cam_axes = np.asarray(tips), np.asarray(cam_axes)
-        if name != 'cut':
-            tips, cam_axes = tips[-1:], cam_axes[-1:]
-        for i, (p, a) in enumerate(zip(tips, cam_axes)):
-            if not points:
-                points.append(p * flip + CENTRE)
-                axes.append(-(a * flip))
-                continue
-            points.append(p * flip + CENTRE)
-            axes.append(-(a * flip))
-            feed.append(np.nan if name == 'rapid' else program['feed'])
-            kind.append(RAPID_MOVE if name == 'rapid' else LINEAR)
-            cutting.append(name == 'cut' and i > 0)
-    n = len(feed)
-    return Toolpath(points=np.array(points), axes=np.array(axes), feed=np.array(feed),
-                    block_time=np.full(n, np.nan), kind=np.array(kind),
-                    cutting=np.array(cutting), line=np.arange(1, n + 1),
-                    source='make_program', frame='machine')
-
-
 def write_csv(program, path):
     """The CL table, ``t,x,y,z,wx,wy,wz,cutting`` (machine frame, m, s)."""
     data = np.column_stack([program['t'], program['positions'], program['axes'],

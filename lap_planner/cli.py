@@ -349,12 +349,7 @@ def _run(argv):
         return node_main(['lap-planner-node'] + argv[1:])
     if argv[:1] in (['replay'], ['report']):
         replay = _ros(argv[0], 'replay')
-        try:
-            return replay.main(argv, parser_class=_Parser)
-        except TypeError as exc:    # a replay.main without parser_class (older ROS wing)
-            if 'parser_class' not in str(exc):
-                raise
-            return replay.main(argv)
+        return replay.main(argv, parser_class=_Parser)
     args = build_parser().parse_args(argv)
     return args.func(args) or 0
 

@@ -312,8 +312,6 @@ def parse_robot(data, name=''):
     if max_cond <= 1:
         raise ConfigError('singularity.max_condition', 'must be greater than 1')
     axisym = kind == 'stewart'
-    if not isinstance(limits, dict):
-        raise ConfigError('joint_limits', 'must be a mapping')
     axes = {}
     for key in ('base_joint_axes', 'platform_joint_axes'):
         raw = limits.get(key)

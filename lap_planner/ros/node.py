@@ -118,7 +118,7 @@ class PlannerNode(ProgramMixin, ParameterHandling, ContourIntake, StatusReportin
         first ~/plan. A ~/plan arriving meanwhile runs at once (it builds its own problems)."""
         try:
             options = self._options(p)
-            if _memory_estimate_mb(self.contour, options) > p['memory_budget_mb']:
+            if self._plan_memory_mb(self.contour, options) > p['memory_budget_mb']:
                 raise ConfigError('memory_budget_mb', 'the start-up plan would exceed it')
             result = plan(self.robot, self.contour, options,
                           cancel=self._stop_warm_up.is_set)

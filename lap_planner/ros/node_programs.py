@@ -11,8 +11,8 @@
       UNITS/MM
       ...
 
-  It is read (h6-programs' readers), placed, given the time law (h7-timelaw's
-  ``ProgramContour``) and becomes the contour the next ``~/plan`` plans (the latest
+  It is read (``programs.reader``), placed, given the time law (``programs.contour.
+  ProgramContour``) and becomes the contour the next ``~/plan`` plans (the latest
   ``~/contour`` or ``~/program`` wins; pending ones are applied before a plan starts).
 - Part programs longer than 60 s (``windows.THRESHOLD``), and any contour when the ``window``
   parameter is set, are planned by ``windows.plan_program`` over ``workers`` processes (a
@@ -34,7 +34,7 @@ from ..errors import ConfigError, LapPlannerError
 from ..optimizer import plan
 from ..optimizer.windows import (ProgramResult, memory_estimate_program, plan_program,
                                  wants_windows)
-from .program_output import CHUNK_SECONDS, program_chunks
+from .program_output import CHUNK_SECONDS, program_chunks, progress_values
 from .recording import qos_yaml
 from .node_status import ERROR, OK
 from .parameters import _memory_estimate_mb
@@ -139,9 +139,8 @@ class ProgramMixin:
         """Windows for part programs longer than ``windows.THRESHOLD`` and for any contour
         when the ``window`` parameter is set; a ``~/contour`` Path is planned in one piece
         otherwise, as before (its segments count the whole contour)."""
-        if getattr(options, 'window', None) is not None:
-            return True
-        return hasattr(contour, 'time_law') and wants_windows(contour, options)
+        return options.window is not None or (hasattr(contour, 'time_law')
+                                              and wants_windows(contour, options))
 
     def _plan_memory_mb(self, contour, options):
         if self._use_windows(contour, options):
@@ -160,7 +159,7 @@ class ProgramMixin:
         eta = '' if p.eta_s is None else f', about {p.eta_s:.0f} s left'
         self._status('progress', OK, f'{p.stage} pass: window {p.window.index} done '
                      f'({p.done}/{p.total}{eta})',
-                     {k: v for k, v in p.as_dict().items() if v is not None})
+                     progress_values(p))
 
     @staticmethod
     def _windowed(result):

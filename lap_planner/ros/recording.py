@@ -118,9 +118,3 @@ class OfflineSession:
         if not self.bag.closed:
             self.bag.close('cancelled' if exc_type is not None and
                            issubclass(exc_type, KeyboardInterrupt) else 'failed')
-
-
-def record_offline_plan(bag_dir, robot, contour, options, result, rate=100.0):
-    """A finished plan as ``lap-planner plan --bag`` records it (see :class:`OfflineSession`)."""
-    with OfflineSession(bag_dir, robot, contour, options) as session:
-        return session.finish(result, rate)
