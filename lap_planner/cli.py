@@ -8,11 +8,9 @@ import argparse
 import contextlib
 import importlib
 import json
-import math
 import os
 import sys
 import textwrap
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +22,6 @@ from .summary import format_plan, json_safe
 
 PREFIX = 'lap-planner: error: '
 MAX_MODEL_SEGMENTS = 20000       # the model summary's grid (as PlanOptions.segments)
-MAX_ITERATIONS = 10000           # iterations per MAP loop (as the node's parameter)
 MAX_CLOSURE_PLANS = 8            # segment counts in one --closure list
 MAX_FORCE = 1e8                  # N, --force / --f (as a contour's force)
 GRID_PER_VERIFICATION = 2        # verification samples per optimisation segment, at least
@@ -130,20 +127,12 @@ def output_directory(path, flag):
 
 
 def check_plan_request(options, contour, closure=()):
-    """Bounds the CLI adds to PlanOptions' own, so that no request runs for ever: finite
-    tolerances, at most MAX_ITERATIONS iterations, and an optimisation grid no finer than
+    """Bounds the CLI adds to PlanOptions' own (which already refuse non-finite tolerances,
+    more than 10 000 iterations and forces beyond 1e6 N), so that no request runs for ever:
+    an optimisation grid no finer than
     GRID_PER_VERIFICATION samples of the verification grid per segment (a finer grid only
     costs time: m = 3000 plans in ~27 s, m = 20000 in > 300 s), and for the paper's
     condensed method at most PAPER_MAX_SEGMENTS (its P2 took 284 s at m = 100)."""
-    for name in ('tolerance', 'force_step', 'force_tolerance', 'trust_region'):
-        value = getattr(options, name, None)
-        if name != 'trust_region' and value is not None and not math.isfinite(value):
-            raise ConfigError(name, f'must be a finite positive number, got {value!r}')
-    if options.max_iterations > MAX_ITERATIONS:
-        raise ConfigError('max_iterations', f'must be at most {MAX_ITERATIONS}, got '
-                          f'{options.max_iterations}')
-    if options.force is not None and options.force > MAX_FORCE:
-        raise ConfigError('force', f'must be at most {MAX_FORCE:g} N')
     finest = max(4, int(contour.duration * options.verify_rate / GRID_PER_VERIFICATION))
     for m in (options.segments, *closure):
         if m > finest:
@@ -161,17 +150,14 @@ def check_plan_request(options, contour, closure=()):
 
 
 def _closure(robot, contour, options, segments, progress):
-    """:func:`energy_closure`'s plans, one progress line per plan (and per iteration)."""
-    from .optimizer import plan
-    out = []
-    for i, m in enumerate(segments, 1):
-        if progress:
-            print(f'[energy closure] plan {i} of {len(segments)}: {m} segments',
-                  file=sys.stderr, flush=True)
-        res = plan(robot, contour, replace(options, segments=int(m)), progress=progress)
-        if res.work is not None:
-            out.append((int(m), res.work['total_J'], res.work['dense_total_J']))
-    return out
+    """:func:`energy_closure`, one progress line per plan (and per iteration)."""
+    from .optimizer.map import energy_closure
+
+    def on_plan(i, count, m):
+        print(f'[energy closure] plan {i} of {count}: {m} segments', file=sys.stderr,
+              flush=True)
+    return energy_closure(robot, contour, options, segments, progress,
+                          on_plan if progress else None)
 
 
 def _progress_to(quiet, session, windowed=False):

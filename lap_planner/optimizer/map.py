@@ -121,15 +121,19 @@ def _finish(ctx, ev, result, state):
     return result
 
 
-def energy_closure(robot, contour, options, segments=(25, 50, 100, 200)):
+def energy_closure(robot, contour, options, segments=(25, 50, 100, 200), progress=None,
+                   on_plan=None):
     """Total work of actuators and cutting force (J) of the same plan at several grid sizes:
     on a closed contour it should vanish, and the residual shows the discretisation error
     (the paper's Fig. 15). Returns ``[(m, grid_total_J, dense_total_J), ...]``: the first
     from the grid values (the paper's measure), the second from the interpolated trajectory
-    at the verification rate (what the controllers execute)."""
+    at the verification rate (what the controllers execute). ``on_plan(i, count, m)`` is
+    called before each plan, ``progress`` is each plan's iteration callback."""
     out = []
-    for m in segments:
-        res = plan(robot, contour, replace(options, segments=int(m)))
+    for i, m in enumerate(segments, 1):
+        if on_plan is not None:
+            on_plan(i, len(segments), m)
+        res = plan(robot, contour, replace(options, segments=int(m)), progress=progress)
         if res.work is not None:
             out.append((int(m), res.work['total_J'], res.work['dense_total_J']))
     return out
