@@ -41,13 +41,14 @@ class ContourIntake:
         reference = self.get_parameter('contour_reference').value
         poses = len(msg.poses)
         try:
-            contour = rm.path_to_contour(msg, reference)
+            arrays = rm.pose_arrays(msg)         # one walk over the poses, for both
+            contour = rm.path_to_contour(msg, reference, arrays)
             with self._lock:
                 robot = self.robot
             samples = contour.grid(100, robot.config.tool_length)
             check_workspace(robot, samples,
                             contour.reference_phi(samples.t, robot.home_rotation())[0])
-            ident = rm.contour_identity(msg, self.topics['contour'])
+            ident = rm.contour_identity(msg, self.topics['contour'], arrays)
             ident['reference'] = reference
         except LapPlannerError as exc:
             self._status('contour', ERROR, f'contour rejected: {exc}', {'poses': poses})

@@ -43,38 +43,47 @@ MAX_DURATION_S = 4 * 3600.0  # s, the time span of one contour
 MAX_COORDINATE_M = 100.0     # m, |x|, |y|, |z| of a cutter-location point
 
 
-def path_to_contour(path, reference='tool_tip'):
-    """A ``nav_msgs/Path`` of cutter-location points as a contour.
+def pose_arrays(path, limit=MAX_POSES):
+    """``(stamps, positions, quaternions)`` of a Path's poses in one walk over them: (n, 2)
+    int64 (sec, nanosec), (n, 3) and (n, 4) float64; refused beyond ``limit`` poses (before
+    any pose is read; ``None``: no limit)."""
+    n = len(path.poses)
+    if limit is not None and n > limit:
+        raise ConfigError('contour', f'the path has {n} poses, more than the limit of '
+                          f'{limit}')
+    # float64 holds int32 seconds and nanoseconds exactly
+    rows = np.array([(s.sec, s.nanosec, q.x, q.y, q.z, o.x, o.y, o.z, o.w)
+                     for s, q, o in ((p.header.stamp, p.pose.position, p.pose.orientation)
+                                     for p in path.poses)], dtype='<f8').reshape(n, 9)
+    return rows[:, :2].astype('<i8'), rows[:, 2:5].copy(), rows[:, 5:].copy()
+
+
+def path_to_contour(path, reference='tool_tip', arrays=None):
+    """A ``nav_msgs/Path`` of cutter-location points as a contour (``arrays``: its
+    :func:`pose_arrays`, if the caller has them already).
 
     Time along the contour is ``pose.header.stamp - path.header.stamp``; the orientation's
     Z axis is the spindle axis (its rotation about Z is ignored: it is the redundant DOF).
     Bounded: at most :data:`MAX_POSES` poses over at most :data:`MAX_DURATION_S`, finite
     coordinates within :data:`MAX_COORDINATE_M`, quaternions of any finite scale.
     """
-    n = len(path.poses)
-    if n == 0:
+    if len(path.poses) == 0:
         raise ConfigError('contour', 'the path has no poses')
-    if n > MAX_POSES:
-        raise ConfigError('contour', f'the path has {n} poses, more than the limit of '
-                          f'{MAX_POSES}')
+    stamps, pos, quat = pose_arrays(path) if arrays is None else arrays
     t0 = stamp_seconds(path.header.stamp)
-    t = np.array([stamp_seconds(p.header.stamp) for p in path.poses]) - t0
+    t = (stamps[:, 0].astype(float) + 1e-9 * stamps[:, 1].astype(float)) - t0
     if np.any(t < 0.0):
         raise ConfigError('contour.t', f'pose {int(np.argmax(t < 0))} is stamped before the '
                           'path header')
     if t[-1] > MAX_DURATION_S:
         raise ConfigError('contour.t', f'the path spans {t[-1]:.6g} s, more than the limit of '
                           f'{MAX_DURATION_S:g} s')
-    pos = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z]
-                    for p in path.poses])
     if not np.all(np.isfinite(pos)) or np.any(np.abs(pos) > MAX_COORDINATE_M):
         bad = int(np.argmax(~np.isfinite(pos).all(axis=1) |
                             (np.abs(np.nan_to_num(pos, nan=np.inf)) > MAX_COORDINATE_M).any(
                                 axis=1)))
         raise ConfigError('contour.positions', f'pose {bad} is not finite or lies beyond '
                           f'{MAX_COORDINATE_M:g} m')
-    quat = np.array([[p.pose.orientation.x, p.pose.orientation.y, p.pose.orientation.z,
-                      p.pose.orientation.w] for p in path.poses])
     if not np.all(np.isfinite(quat)):
         bad = int(np.argmax(~np.isfinite(quat).all(axis=1)))
         raise ConfigError('contour.axes', f'the orientation of pose {bad} is not finite')
@@ -90,25 +99,24 @@ def path_to_contour(path, reference='tool_tip'):
     return CutterLocationContour(t, pos, axes, reference=reference)
 
 
-def path_digest(path):
+def path_digest(path, arrays=None):
     """SHA-256 of a Path's content, independent of serialisation (CDR padding bytes are not
     deterministic): UTF-8 header frame_id, NUL, then little-endian int64 (sec, nanosec) of
     the header and of every pose, the poses' frame_ids each followed by NUL, float64
-    positions (x, y, z) and orientations (x, y, z, w) of every pose."""
+    positions (x, y, z) and orientations (x, y, z, w) of every pose (``arrays``: the
+    Path's :func:`pose_arrays`, if the caller has them already)."""
+    stamps, pos, quat = pose_arrays(path, None) if arrays is None else arrays
     h = hashlib.sha256()
     h.update(path.header.frame_id.encode() + b'\0')
-    stamps = [(path.header.stamp.sec, path.header.stamp.nanosec)]
-    stamps += [(p.header.stamp.sec, p.header.stamp.nanosec) for p in path.poses]
-    h.update(np.array(stamps, dtype='<i8').tobytes())
+    header = np.array([[path.header.stamp.sec, path.header.stamp.nanosec]], dtype='<i8')
+    h.update(np.concatenate([header, stamps]).tobytes())
     h.update(b''.join(p.header.frame_id.encode() + b'\0' for p in path.poses))
-    h.update(np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z]
-                       for p in path.poses], dtype='<f8').tobytes())
-    h.update(np.array([[p.pose.orientation.x, p.pose.orientation.y, p.pose.orientation.z,
-                        p.pose.orientation.w] for p in path.poses], dtype='<f8').tobytes())
+    h.update(pos.tobytes())
+    h.update(quat.tobytes())
     return h.hexdigest()
 
 
-def contour_identity(path, topic):
+def contour_identity(path, topic, arrays=None):
     """What a supervisor needs to check the plan is for the contour it sent: source topic,
     the Path's header stamp and frame, pose count, duration and :func:`path_digest`."""
     n = len(path.poses)
@@ -118,7 +126,7 @@ def contour_identity(path, topic):
             'stamp': {'sec': int(path.header.stamp.sec),
                       'nanosec': int(path.header.stamp.nanosec)},
             'frame_id': path.header.frame_id, 'poses': n, 'duration_s': duration,
-            'sha256': path_digest(path)}
+            'sha256': path_digest(path, arrays)}
 
 
 def contour_to_path(t, positions, axes, frame_id='base', start=0.0):
