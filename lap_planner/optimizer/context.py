@@ -13,7 +13,7 @@ from ..contours import MotionSamples
 from ..errors import ConfigError
 from .boundary import DEFAULT_MODES, Boundary
 from .cancellation import PlanCancelled
-from .formulations import collocation_maps, subpoints
+from .sparse_problems import collocation_maps, subpoints
 from .pool import POOL
 from .results import Iteration
 
@@ -121,7 +121,8 @@ class PlanContext:
         return row if row < self.n else int(self.sub_seg[row - self.n])
 
     def problem(self, stage):
-        """The compiled LP/QP of ``stage`` for this plan (from the pool)."""
+        """The LP/QP of ``stage`` for this plan (from the pool): the direct sparse problem
+        for the default method, the cvxpy formulation for the paper's."""
         if stage.name not in self.problems:
             paper = self.options.method == 'paper'
             # structure beyond the paper's only where asked for: the pool keys (and so the
@@ -133,8 +134,8 @@ class PlanContext:
             if self.cutting is not None and stage.chooses_force:
                 more['masked'] = True
             self.problems[stage.name] = POOL.acquire(
-                self.n, self.h, self.options.scheme, stage.name, condensed=paper,
-                trust_region=True, step_penalty=not paper and stage.step_penalty,
+                self.n, self.h, self.options.scheme, stage.name, direct=not paper,
+                condensed=paper, trust_region=True, step_penalty=not paper and stage.step_penalty,
                 force_rate=self.options.force_rate if stage.force_rate else None,
                 midpoints=self.midpoints, closed=self.phi_end is not None, extra=self.extra,
                 **more)

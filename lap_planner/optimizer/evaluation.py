@@ -14,7 +14,7 @@ from ..dynamics import (Linearisation, actuator_forces, cutting_force_coefficien
 from ..verification import dense_check
 from .context import mask_force
 from .discretisation import interpolate
-from .formulations import SMOOTHING
+from .sparse_problems import SMOOTHING
 from .results import Exact, State
 
 PENALTY = 1e3      # merit penalty per unit of normalised bound violation

@@ -1,4 +1,6 @@
-r"""The linearised problems of one MAP iteration, each built once with cvxpy Parameters.
+r"""The linearised problems of one MAP iteration, each built once with cvxpy Parameters: the
+paper's method (``condensed``) and the independent formulation the default method's direct
+sparse problems (:mod:`.sparse_problems`) are tested against.
 
 Every problem shares the linearised dynamics (Eq. 32) and the actuator constraint in the
 normalised form
@@ -27,69 +29,11 @@ import scipy.sparse as sp
 from ..constraints.actuator_forces import linearised_rows
 from .boundary import DEFAULT_MODES, GIVEN, ZERO
 from .discretisation import difference_matrices, recursion_constraints
+from .sparse_problems import (ACTUATORS, SMOOTHING, collocation_maps,  # noqa: F401
+                              grid_differences, subpoints, tile)
 from .stages import CONSTANT, PER_POINT, STAGES
 
-ACTUATORS = 6
 KINDS = tuple(STAGES)
-# weight of the squared jerk (rad/s^3)^2 s in P2's force-distribution QP: the QP objective is
-# flat in phi_ddot (A4 is small); this tie-breaker picks the smooth trajectory among the
-# near-optimal ones (Stewart m = 200: 37 -> 22 iterations, same force, smaller violations)
-SMOOTHING = 1e-6
-
-
-def collocation_maps(n, h, midpoints, p1, extra=None):
-    """Constant sparse maps from the grid values to the collocation rows.
-
-    Returns ``(Mp, Mv, Ma, Mf)``: ``phi_r = Mp @ [phi; phi_dot; phi_ddot]`` and likewise for
-    ``phi_dot`` (Mv) and ``phi_ddot`` (Ma), each ``(R, 3n)``; ``f_r = Mf @ f`` (``(R, n)``).
-    Rows: the ``n`` grid points, then the sub-points inside segments — the ``n - 1``
-    midpoints and any ``extra = (segment, fraction)`` points added where a verification
-    failed — with the cubic scheme's exact values. For P1 the sub-points come once more: P1's
-    force is linear between grid points and is feasible at a sub-point if it is with the
-    force of either end there (the feasible forces at a point form ``[0, f_max]``).
-    """
-    eye = sp.identity(n, format='csr')
-    zero = sp.csr_matrix((n, n))
-    grid = [sp.hstack([eye, zero, zero]), sp.hstack([zero, eye, zero]),
-            sp.hstack([zero, zero, eye])]
-    if not midpoints:
-        return (*grid, eye)
-    seg, frac = subpoints(n, extra)
-    m = len(seg)
-    rows = np.arange(m)
-    left = sp.csr_matrix((np.ones(m), (rows, seg)), shape=(m, n))
-    right = sp.csr_matrix((np.ones(m), (rows, seg + 1)), shape=(m, n))
-    s = sp.diags(frac * h)
-    s2, s3 = sp.diags((frac * h) ** 2 / 2), sp.diags((frac * h) ** 3 / (6 * h))
-    z = sp.csr_matrix((m, n))
-    sub_p = sp.hstack([left, s @ left, s2 @ left + s3 @ (right - left)])
-    sub_v = sp.hstack([z, left, s @ left + sp.diags((frac * h) ** 2 / (2 * h)) @ (right - left)])
-    sub_a = sp.hstack([z, z, left + sp.diags(frac) @ (right - left)])
-    copies = 2 if p1 else 1
-    stack = (lambda g, mm: sp.vstack([g] + [mm] * copies, format='csr'))
-    mf = [left, right] if p1 else [left + sp.diags(frac) @ (right - left)]
-    return (stack(grid[0], sub_p), stack(grid[1], sub_v), stack(grid[2], sub_a),
-            sp.vstack([eye] + mf, format='csr'))
-
-
-def _tile(M):
-    """``M`` once per actuator, stacked: rows actuator-major like the coefficient Parameters."""
-    return sp.vstack([M] * ACTUATORS, format='csr')
-
-
-def _grid_differences(n, R):
-    """``(6 (n - 1), 6 R)``: differences between consecutive grid rows of every actuator."""
-    diff = sp.diags([-np.ones(n - 1), np.ones(n - 1)], [0, 1], shape=(n - 1, R))
-    return sp.block_diag([diff] * ACTUATORS, format='csr')
-
-
-def subpoints(n, extra=None):
-    """Segments and fractions of the sub-points: every midpoint, then ``extra``."""
-    seg, frac = np.arange(n - 1), np.full(n - 1, 0.5)
-    if extra is not None and len(extra[0]):
-        seg = np.concatenate([seg, np.asarray(extra[0], dtype=int)])
-        frac = np.concatenate([frac, np.asarray(extra[1], dtype=float)])
-    return seg, frac
 
 
 class LinearisedProblem:
@@ -186,7 +130,7 @@ class LinearisedProblem:
         cons += more
         if force_rate:
             tau = self._rows(('Bt', 'Ct', 'Dt', 'Kt'))
-            rate = _grid_differences(n, R) @ tau
+            rate = grid_differences(n, R) @ tau
             cons += [rate <= force_rate * h, rate >= -force_rate * h]
         if trust_region and step_penalty:
             # mean |delta phi_ddot| at the price step_weight (objective units per rad/s^2)
@@ -262,14 +206,14 @@ class LinearisedProblem:
         the coefficient Parameters ``names``."""
         col, z, (Mp, Mv, Ma, _) = self.columns, self.z, self.maps
         b, c, d, k = names
-        return (cp.multiply(col[b], _tile(Ma) @ z) + cp.multiply(col[c], _tile(Mv) @ z)
-                + cp.multiply(col[d], _tile(Mp) @ z) + col[k])
+        return (cp.multiply(col[b], tile(Ma) @ z) + cp.multiply(col[c], tile(Mv) @ z)
+                + cp.multiply(col[d], tile(Mp) @ z) + col[k])
 
     def _normalised_rows(self, as_variable):
         """``g`` of Eq. 26 for all actuators at every row (linearised, Eq. 32)."""
         g = self._rows(('B', 'C', 'D', 'K'))
         if self.f is not None:
-            g = g + cp.multiply(self.columns['E'], _tile(self.maps[3]) @ self.f)
+            g = g + cp.multiply(self.columns['E'], tile(self.maps[3]) @ self.f)
         if not as_variable:
             return g, []
         # g as a variable: the QP's squares act on a plain variable (a diagonal P), and a
@@ -285,7 +229,7 @@ class LinearisedProblem:
         self.s = None
         if stage.objective == 'margin':
             self.s = cp.Variable(n, name='margin')
-            s_r = _tile(self.maps[3]) @ self.s
+            s_r = tile(self.maps[3]) @ self.s
             return cp.Maximize(self.s[0]), [self.s[1:] == self.s[:-1], g <= 1 - 2 * s_r,
                                             g >= -1 + 2 * s_r]
         if stage.objective == 'excess':
@@ -346,6 +290,15 @@ class LinearisedProblem:
         if 'rho' in p:
             p['phi_ddot_ref'].value = phi_ddot_ref
             p['rho'].value = rho
+
+    def forget_solver(self):
+        """Drop the solvers' own state (a Clarabel factorisation, a HiGHS basis): a plan does
+        not depend on the plans before it."""
+        self.problem._solver_cache.clear()
+
+    def compiled(self):
+        """Whether cvxpy has compiled the problem (its sizes no longer change)."""
+        return self.problem._cache.param_prog is not None
 
     def objective_value(self):
         """The last solve's objective without the step penalty: the linear model's

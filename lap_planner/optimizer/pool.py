@@ -4,16 +4,17 @@ import threading
 import numpy as np
 import scipy.sparse as sp
 
-from .formulations import LinearisedProblem
+from .sparse_problems import SparseProblem
 
 
 class ProblemPool:
     """Built problems kept for reuse across plans, keyed by their structure.
 
-    Building and compiling a :class:`LinearisedProblem` costs about one of its solves (cvxpy
-    canonicalisation: 0.03-0.06 s at m = 200, 0.1-0.3 s at m = 1600, linear in m with
-    :mod:`.canonicalisation`); a node that plans the same grid size again takes the compiled
-    problem from here. A problem is handed to one plan at a time
+    Building a problem costs a fraction of one of its solves for the default method's
+    :class:`.sparse_problems.SparseProblem` (``direct``) and about one solve for a cvxpy
+    :class:`.formulations.LinearisedProblem` (canonicalisation: 0.03-0.06 s at m = 200,
+    0.1-0.3 s at m = 1600, linear in m with :mod:`.canonicalisation`); a node that plans the
+    same grid size again takes the built problem from here. A problem is handed to one plan at a time
     (taken out while in use, returned by :meth:`release`), so concurrent plans never share
     one. At most ``size`` idle problems are kept, holding at most ``budget`` bytes
     (:func:`problem_nbytes`), the least recently returned dropped first.
@@ -24,23 +25,29 @@ class ProblemPool:
         self._idle = []            # [(key, problem)], oldest first
         self._lock = threading.Lock()
 
-    def acquire(self, n, h, scheme, kind, **options):
-        key = (n, float(h), scheme, kind, _hashable(options))
+    def acquire(self, n, h, scheme, kind, direct=False, **options):
+        """A problem of this structure: an idle one, or a new one (``direct``: a
+        :class:`.sparse_problems.SparseProblem`, else the cvxpy formulation)."""
+        key = (n, float(h), scheme, kind, direct, _hashable(options))
         with self._lock:
             for i, (k, problem) in enumerate(self._idle):
                 if k == key:
                     del self._idle[i]
                     # no warm start from another plan: the same request gives the same plan
-                    problem.problem._solver_cache.clear()
+                    problem.forget_solver()
                     return problem
-        problem = LinearisedProblem(n, h, scheme, kind, **options)
+        if direct:
+            problem = SparseProblem(n, h, scheme, kind, **options)
+        else:
+            from .formulations import LinearisedProblem     # cvxpy: the paper's method only
+            problem = LinearisedProblem(n, h, scheme, kind, **options)
         problem.pool_key = key
         return problem
 
     def release(self, problem):
         # the solver's own state (a Clarabel KKT factorisation) is not reused by the next
         # plan (acquire clears it): free it now
-        problem.problem._solver_cache.clear()
+        problem.forget_solver()
         problem.nbytes = problem_nbytes(problem)
         with self._lock:
             self._idle.append((problem.pool_key, problem))
@@ -58,11 +65,12 @@ class ProblemPool:
 
 def problem_nbytes(problem):
     """Bytes of the arrays a built (and compiled) problem holds: every numpy array and
-    scipy sparse matrix reachable from it (its maps, cvxpy's expression constants and the
-    compiled parameter tensors, which dominate: about 19 kB per grid point for P2's LP).
-    Python objects' own overhead is not counted. Memoised once compiled (the sizes no
-    longer change)."""
-    compiled = problem.problem._cache.param_prog is not None
+    scipy sparse matrix reachable from it (its maps; a direct problem's pattern, value maps
+    and loaded data; cvxpy's expression constants and compiled parameter tensors, which
+    dominate a cvxpy problem: about 19 kB per grid point for P2's LP). The solvers' own
+    state is freed on release and not counted; Python objects' own overhead is not either.
+    Memoised once compiled (the sizes no longer change)."""
+    compiled = problem.compiled()
     if compiled and getattr(problem, '_nbytes_compiled', None) is not None:
         return problem._nbytes_compiled
     seen, total, stack = set(), 0, [problem]

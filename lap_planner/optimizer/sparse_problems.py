@@ -1,0 +1,453 @@
+r"""The default method's LP/QPs as scipy.sparse data, solved through the solvers' own APIs.
+
+The same problems as :class:`.formulations.LinearisedProblem` (``condensed=False``; that
+module's docstring states them), without cvxpy in the loop: the constraint matrix ``A``,
+right-hand side ``b`` and objective ``q`` (``P`` for the QP) are built **once per structure**
+as a fixed sparsity pattern, with every entry affine in the iteration's data (Eq. 32's
+coefficients, the band, the trust region, ...). The build records, per data vector ``X``, a
+sparse map ``W_X`` from ``X`` to the entries it touches, so an iteration's values are
+``A.data = A0 + sum_X W_X X`` (and likewise ``b``): a few sparse products, no Python loop over
+rows, and the pattern the solver analysed stays the same (Clarabel's ``update`` keeps its
+symbolic factorisation, HiGHS restarts from the last basis).
+
+Variables, in order: ``phi, phi_dot, phi_ddot`` (``n`` each), then as the stage needs them
+``move`` (trust region), ``f`` (force-choosing stages), ``level`` (masked constant force),
+``s`` (margin), ``excess`` (phase 1), ``g`` (the QP's normalised forces, Eq. 26). Rows:
+equalities (Clarabel's zero cone) then ``<=`` inequalities (nonnegative cone).
+
+Also here, free of cvxpy: the collocation maps shared with the cvxpy formulation.
+"""
+import numpy as np
+import scipy.sparse as sp
+
+from ..constraints.actuator_forces import linearised_rows
+from .boundary import DEFAULT_MODES, GIVEN, RATES, ZERO
+from .stages import CONSTANT, PER_POINT, STAGES
+
+ACTUATORS = 6
+KINDS = tuple(STAGES)
+# weight of the squared jerk (rad/s^3)^2 s in P2's force-distribution QP: the QP objective is
+# flat in phi_ddot (A4 is small); this tie-breaker picks the smooth trajectory among the
+# near-optimal ones (Stewart m = 200: 37 -> 22 iterations, same force, smaller violations)
+SMOOTHING = 1e-6
+
+
+def collocation_maps(n, h, midpoints, p1, extra=None):
+    """Constant sparse maps from the grid values to the collocation rows.
+
+    Returns ``(Mp, Mv, Ma, Mf)``: ``phi_r = Mp @ [phi; phi_dot; phi_ddot]`` and likewise for
+    ``phi_dot`` (Mv) and ``phi_ddot`` (Ma), each ``(R, 3n)``; ``f_r = Mf @ f`` (``(R, n)``).
+    Rows: the ``n`` grid points, then the sub-points inside segments — the ``n - 1``
+    midpoints and any ``extra = (segment, fraction)`` points added where a verification
+    failed — with the cubic scheme's exact values. For P1 the sub-points come once more: P1's
+    force is linear between grid points and is feasible at a sub-point if it is with the
+    force of either end there (the feasible forces at a point form ``[0, f_max]``).
+    """
+    eye = sp.identity(n, format='csr')
+    zero = sp.csr_matrix((n, n))
+    grid = [sp.hstack([eye, zero, zero]), sp.hstack([zero, eye, zero]),
+            sp.hstack([zero, zero, eye])]
+    if not midpoints:
+        return (*grid, eye)
+    seg, frac = subpoints(n, extra)
+    m = len(seg)
+    rows = np.arange(m)
+    left = sp.csr_matrix((np.ones(m), (rows, seg)), shape=(m, n))
+    right = sp.csr_matrix((np.ones(m), (rows, seg + 1)), shape=(m, n))
+    s = sp.diags(frac * h)
+    s2, s3 = sp.diags((frac * h) ** 2 / 2), sp.diags((frac * h) ** 3 / (6 * h))
+    z = sp.csr_matrix((m, n))
+    sub_p = sp.hstack([left, s @ left, s2 @ left + s3 @ (right - left)])
+    sub_v = sp.hstack([z, left, s @ left + sp.diags((frac * h) ** 2 / (2 * h)) @ (right - left)])
+    sub_a = sp.hstack([z, z, left + sp.diags(frac) @ (right - left)])
+    copies = 2 if p1 else 1
+    stack = (lambda g, mm: sp.vstack([g] + [mm] * copies, format='csr'))
+    mf = [left, right] if p1 else [left + sp.diags(frac) @ (right - left)]
+    return (stack(grid[0], sub_p), stack(grid[1], sub_v), stack(grid[2], sub_a),
+            sp.vstack([eye] + mf, format='csr'))
+
+
+def subpoints(n, extra=None):
+    """Segments and fractions of the sub-points: every midpoint, then ``extra``."""
+    seg, frac = np.arange(n - 1), np.full(n - 1, 0.5)
+    if extra is not None and len(extra[0]):
+        seg = np.concatenate([seg, np.asarray(extra[0], dtype=int)])
+        frac = np.concatenate([frac, np.asarray(extra[1], dtype=float)])
+    return seg, frac
+
+
+def tile(M):
+    """``M`` once per actuator, stacked: rows actuator-major like the coefficient vectors."""
+    return sp.vstack([M] * ACTUATORS, format='csr')
+
+
+def grid_differences(n, R):
+    """``(6 (n - 1), 6 R)``: differences between consecutive grid rows of every actuator."""
+    diff = sp.diags([-np.ones(n - 1), np.ones(n - 1)], [0, 1], shape=(n - 1, R))
+    return sp.block_diag([diff] * ACTUATORS, format='csr')
+
+
+def recursion_matrix(n, h, scheme):
+    """The difference equations (``discretisation.recursion_constraints``) as a sparse
+    ``(2 (n - 1), 3 n)`` matrix on ``[phi; phi_dot; phi_ddot]``: rows ``= 0``."""
+    left = sp.eye(n - 1, n, 0, format='csr')
+    right = sp.eye(n - 1, n, 1, format='csr')
+    d = right - left
+    z = sp.csr_matrix((n - 1, n))
+    if scheme == 'euler':
+        return sp.vstack([sp.hstack([d, -h * left, z]), sp.hstack([z, d, -h * left])],
+                         format='csr')
+    return sp.vstack([sp.hstack([z, d, -(h / 2) * (left + right)]),
+                      sp.hstack([d, -h * left, -(h * h / 6) * (2 * left + right)])],
+                     format='csr')
+
+
+class _Rows:
+    """Rows of ``A x (=, <=) b`` whose entries are affine in named data vectors.
+
+    ``A`` terms are triplets ``(row, col, weight, name, index)``: the entry gets
+    ``weight`` (``name`` None) or ``weight * X_name[index]``; ``b`` terms are a constant plus
+    ``L_name @ X_name``.
+    """
+
+    def __init__(self):
+        self.count = 0
+        self.a = []
+        self.b0 = []
+        self.b = []
+
+    def add(self, terms, rhs=0.0, data=()):
+        """Append rows: ``terms`` a list of ``(col0, M, name, sign)`` (``diag(X_name) M`` or
+        ``M`` for ``name`` None, at columns ``col0 + M``'s), or ``(col0, (L, M), name, sign)``
+        for ``L diag(X_name) M``; ``rhs`` a constant, ``data`` ``(name, L)`` pairs."""
+        rows = None
+        for col0, M, name, sign in terms:
+            if isinstance(M, tuple):
+                i, c, w, k = _product(*M)
+                rows = M[0].shape[0]
+            else:
+                M = sp.coo_matrix(M)
+                i, c, w, k = M.row, M.col, M.data, M.row
+                rows = M.shape[0]
+            self.a.append((i + self.count, c + col0, sign * w, name, k))
+        for name, L in data:
+            rows = L.shape[0]
+        rows = rows if rows is not None else np.size(rhs)
+        self.b0.append(np.broadcast_to(np.asarray(rhs, float), (rows,)))
+        for name, L in data:
+            L = sp.coo_matrix(L)
+            self.b.append((name, L.row + self.count, L.col, L.data))
+        self.count += rows
+
+
+def _product(L, M):
+    """Triplets of ``L diag(X) M``: ``(row, col, L_ir M_rc, r)`` for every pair of entries."""
+    L, M = sp.coo_matrix(L), sp.csr_matrix(M)
+    counts = np.diff(M.indptr)[L.col]
+    which = np.repeat(np.arange(L.nnz), counts)
+    first = np.repeat(M.indptr[L.col] - np.cumsum(counts) + counts, counts)
+    pos = first + np.arange(len(which))
+    return L.row[which], M.indices[pos], L.data[which] * M.data[pos], L.col[which]
+
+
+class _Affine:
+    """A CSC matrix (and vector) of fixed pattern, affine in named data vectors."""
+
+    def __init__(self, groups, columns, sizes):
+        offsets = np.cumsum([0] + [g.count for g in groups])
+        rows = int(offsets[-1])
+        parts = [(i + off, c, w, name, k) for g, off in zip(groups, offsets)
+                 for i, c, w, name, k in g.a]
+        i = np.concatenate([p[0] for p in parts]).astype(np.int64)
+        c = np.concatenate([p[1] for p in parts]).astype(np.int64)
+        keys, inverse = np.unique(c * rows + i, return_inverse=True)
+        nnz = len(keys)
+        self.shape = (rows, columns)
+        self.indices = (keys % rows).astype(np.int64)
+        self.indptr = np.concatenate(
+            [[0], np.cumsum(np.bincount(keys // rows, minlength=columns))]).astype(np.int64)
+        start, self.data0, self.maps = 0, np.zeros(nnz), {}
+        for row, col, w, name, k in parts:
+            pos = inverse[start:start + len(row)]
+            start += len(row)
+            if name is None:
+                self.data0 += np.bincount(pos, weights=w, minlength=nnz)
+            else:
+                self.maps.setdefault(name, []).append((pos, k, w))
+        self.maps = {name: sp.csr_matrix((np.concatenate([w for _, _, w in t]),
+                                          (np.concatenate([p for p, _, _ in t]),
+                                           np.concatenate([k for _, k, _ in t]))),
+                                         shape=(nnz, sizes[name]))
+                     for name, t in self.maps.items()}
+        self.b0 = np.concatenate([np.concatenate(g.b0) if g.b0 else np.zeros(0)
+                                  for g in groups])
+        bmaps = {}
+        for g, off in zip(groups, offsets):
+            for name, r, k, w in g.b:
+                bmaps.setdefault(name, []).append((r + off, k, w))
+        self.bmaps = {name: sp.csr_matrix((np.concatenate([w for _, _, w in t]),
+                                           (np.concatenate([r for r, _, _ in t]),
+                                            np.concatenate([k for _, k, _ in t]))),
+                                          shape=(rows, sizes[name]))
+                      for name, t in bmaps.items()}
+
+    def values(self, data):
+        """``(A.data, b)`` for the data vectors ``data`` (name -> array)."""
+        values = self.data0.copy()
+        for name, W in self.maps.items():
+            values += W @ data[name]
+        b = self.b0.copy()
+        for name, W in self.bmaps.items():
+            b += W @ data[name]
+        return values, b
+
+    def matrix(self, values):
+        return sp.csc_matrix((values, self.indices, self.indptr), shape=self.shape)
+
+
+class SparseProblem:
+    """The default method's LP/QP of one stage, with the interface of
+    :class:`.formulations.LinearisedProblem` (``set``, ``solution``, ``objective_value``,
+    ``params['step_weight']``, ``rows``, ``row_points``, ``maps``, ``stage``); ``problem`` is
+    the problem itself, what :func:`.solverwrapper.solve` is given.
+
+    Options as :class:`.formulations.LinearisedProblem` (``condensed`` is not: that is the
+    paper's method, kept in cvxpy).
+    """
+
+    direct = True
+
+    def __init__(self, n, h, scheme, kind, condensed=False, trust_region=True, force_rate=None,
+                 midpoints=False, closed=False, extra=None, step_penalty=False, boundary=None,
+                 masked=False):
+        if kind not in KINDS:
+            raise ValueError(f'unknown problem kind {kind!r}')
+        if condensed:
+            raise ValueError('the condensed (paper) problems are cvxpy formulations')
+        if midpoints and scheme != 'cubic':
+            raise ValueError('midpoints need the cubic scheme')
+        stage = self.stage = STAGES[kind]
+        self.kind, self.n, self.h = kind, n, h
+        self.maps = collocation_maps(n, h, midpoints, stage.force == PER_POINT, extra)
+        R = self.rows = self.maps[0].shape[0]
+        self.points = points = n + len(subpoints(n, extra)[0]) if midpoints else n
+        self.row_points = np.concatenate([np.arange(points), np.arange(n, points)])[:R]
+        self.trust_region, self.force_rate = trust_region, force_rate
+        self.modes = dict(DEFAULT_MODES if boundary is None else boundary)
+        self.problem, self.abandoned = self, False
+        self.solver_stats = None
+        self._solvers = {}
+        # step_weight as in LinearisedProblem (a dict of objects with a .value)
+        self.params = {}
+        if trust_region and step_penalty:
+            self.params['step_weight'] = _Value(0.0)
+        self._build(stage, h, scheme, closed, masked, force_rate)
+        self._data = None
+
+    # -- structure ---------------------------------------------------------------------------
+    def _build(self, stage, h, scheme, closed, masked, force_rate):
+        n, R, points = self.n, self.rows, self.points
+        cols, names = {}, ['phi', 'phi_dot', 'phi_ddot']
+        if self.trust_region:
+            names.append('move')
+        if stage.chooses_force:
+            names.append('f')
+        if stage.force == CONSTANT and masked:
+            names.append('level')
+        if stage.objective == 'margin':
+            names.append('s')
+        sizes = {name: n for name in names}
+        if stage.objective == 'excess':
+            names.append('excess')
+            sizes['excess'] = ACTUATORS * R
+        if stage.quadratic:
+            names.append('g')
+            sizes['g'] = ACTUATORS * R
+        start = 0
+        for name in names:
+            cols[name] = start
+            start += sizes[name]
+        self.cols, self.sizes, self.columns = cols, sizes, start
+        z, eye_n = cols['phi'], sp.identity(n, format='csr')
+        unit = (lambda j, size=n: sp.csr_matrix(([1.0], ([0], [j % size])), shape=(1, size)))
+        one = sp.csr_matrix(np.ones((1, 1)))
+        chain = sp.eye(n - 1, n, 1) - sp.eye(n - 1, n)
+        data = dict(B=6 * R, C=6 * R, D=6 * R, E=6 * R, K=6 * R, Bt=6 * R, Ct=6 * R, Dt=6 * R,
+                    Kt=6 * R, lower=points, upper=points, phi0=1, phi_end=1, ref=n, rho=1,
+                    cutting=n, idle=n, **{name: 1 for name in RATES})
+        eq, le = _Rows(), _Rows()
+        # the trajectory (Eq. 28-31 / the cubic scheme) and its boundary conditions
+        eq.add([(z, recursion_matrix(n, h, scheme), None, 1.0)])
+        eq.add([(cols['phi'], unit(0), None, 1.0)], data=[('phi0', one)])
+        for name, var, j in (('phi_ddot_end', 'phi_ddot', -1), ('phi_dot0', 'phi_dot', 0),
+                             ('phi_dot_end', 'phi_dot', -1), ('phi_ddot0', 'phi_ddot', 0)):
+            if self.modes[name] == ZERO:
+                eq.add([(cols[var], unit(j), None, 1.0)])
+            elif self.modes[name] == GIVEN:
+                eq.add([(cols[var], unit(j), None, 1.0)], data=[(name, one)])
+        if closed:
+            eq.add([(cols['phi'], unit(-1), None, 1.0)], data=[('phi_end', one)])
+        self.given = [name for name in RATES if self.modes[name] == GIVEN]
+        self.closed = closed
+        if self.trust_region:
+            for sign in (1.0, -1.0):     # |phi_ddot - ref| <= move
+                le.add([(cols['phi_ddot'], eye_n, None, sign), (cols['move'], eye_n, None, -1.0)],
+                       data=[('ref', sign * eye_n)])
+            le.add([(cols['move'], eye_n, None, 1.0)], data=[('rho', sp.csr_matrix(
+                np.ones((n, 1))))])
+            le.add([(cols['move'], eye_n, None, -1.0)], np.zeros(n))
+        Mp, Mv, Ma, Mf = self.maps
+        band = Mp[:points]
+        le.add([(z, band, None, 1.0)], data=[('upper', sp.identity(points))])
+        le.add([(z, band, None, -1.0)], data=[('lower', -sp.identity(points))])
+        # the cutting force
+        if stage.chooses_force:
+            le.add([(cols['f'], eye_n, None, -1.0)], np.zeros(n))
+        if stage.force == CONSTANT and masked:
+            le.add([(cols['level'], eye_n, None, -1.0)], np.zeros(n))
+            eq.add([(cols['level'], chain, None, 1.0)])
+            eq.add([(cols['f'], eye_n, None, 1.0), (cols['level'], eye_n, 'cutting', -1.0)])
+        elif stage.force == CONSTANT:
+            eq.add([(cols['f'], chain, None, 1.0)])
+        if stage.force == PER_POINT and masked:
+            eq.add([(cols['f'], eye_n, 'idle', 1.0)])
+        # g = B phi_ddot + C phi_dot + D phi + E f + K at every row (Eq. 32 in Eq. 26)
+        TMa, TMv, TMp = tile(Ma), tile(Mv), tile(Mp)
+
+        def g_terms(sign):
+            terms = [(z, TMa, 'B', sign), (z, TMv, 'C', sign), (z, TMp, 'D', sign)]
+            if stage.chooses_force:
+                terms.append((cols['f'], tile(Mf), 'E', sign))
+            return terms
+        eye_g = sp.identity(6 * R, format='csr')
+        if stage.quadratic:
+            eq.add([(cols['g'], eye_g, None, 1.0)] + g_terms(-1.0), data=[('K', eye_g)])
+            le.add([(cols['g'], eye_g, None, 1.0)], 1.0)
+            le.add([(cols['g'], eye_g, None, -1.0)], 1.0)
+        elif stage.objective == 'margin':
+            eq.add([(cols['s'], chain, None, 1.0)])
+            s_r = 2.0 * tile(Mf)
+            le.add(g_terms(1.0) + [(cols['s'], s_r, None, 1.0)], 1.0, [('K', -eye_g)])
+            le.add(g_terms(-1.0) + [(cols['s'], s_r, None, 1.0)], 1.0, [('K', eye_g)])
+        elif stage.objective == 'excess':
+            le.add(g_terms(1.0) + [(cols['excess'], eye_g, None, -1.0)], 1.0, [('K', -eye_g)])
+            le.add(g_terms(-1.0) + [(cols['excess'], eye_g, None, -1.0)], 1.0, [('K', eye_g)])
+            le.add([(cols['excess'], eye_g, None, -1.0)], np.zeros(6 * R))
+        else:
+            le.add(g_terms(1.0), 1.0, [('K', -eye_g)])
+            le.add(g_terms(-1.0), 1.0, [('K', eye_g)])
+        if force_rate:
+            G = grid_differences(n, R)
+            rate = [(z, (G, TMa), 'Bt', 1.0), (z, (G, TMv), 'Ct', 1.0), (z, (G, TMp), 'Dt', 1.0)]
+            le.add(rate, force_rate * h, [('Kt', -G)])
+            le.add([(c, M, name, -1.0) for c, M, name, _ in rate], force_rate * h, [('Kt', G)])
+        self.equalities = eq.count
+        self.data_names = data
+        self.affine = _Affine([eq, le], self.columns, data)
+        self._objective(stage, h)
+
+    def _objective(self, stage, h):
+        """``min 1/2 x'Px + q'x (+ w q_move'x)``; ``sign`` -1 for maximised stages."""
+        cols, n, R = self.cols, self.n, self.rows
+        q = np.zeros(self.columns)
+        self.sign = -1.0 if stage.maximise else 1.0
+        P = sp.csc_matrix((self.columns, self.columns))
+        self.P_full = P       # symmetric, for the objective's value (the solvers take triu)
+        if stage.objective == 'margin':
+            q[cols['s']] = -1.0
+        elif stage.objective == 'excess':
+            q[cols['excess']:cols['excess'] + 6 * R] = 1.0 / R
+        elif stage.objective == 'distribution':
+            g0, a0 = cols['g'], cols['phi_ddot']
+            jerk = (sp.eye(n - 1, n, 1) - sp.eye(n - 1, n)) / h
+            diag = sp.coo_matrix(sp.identity(6 * R) * (2.0 / R))
+            smooth = sp.coo_matrix(jerk.T @ jerk * (2.0 * SMOOTHING * h))
+            P = sp.coo_matrix((np.concatenate([diag.data, smooth.data]),
+                               (np.concatenate([diag.row + g0, smooth.row + a0]),
+                                np.concatenate([diag.col + g0, smooth.col + a0]))),
+                              shape=(self.columns, self.columns))
+            self.P_full = P.tocsr()
+            P = sp.triu(P).tocsc()
+        elif stage.force == PER_POINT:
+            q[cols['f']:cols['f'] + n] = -1.0 / n
+        else:
+            q[cols['level'] if 'level' in cols else cols['f']] = -1.0
+        self.q, self.P = q, P
+        self.q_move = np.zeros(self.columns)
+        if 'step_weight' in self.params:
+            self.q_move[cols['move']:cols['move'] + n] = 1.0 / n
+
+    # -- data --------------------------------------------------------------------------------
+    def set(self, lin, force_limit, speed_coefficient, lower, upper, phi0, phi_r, phi_dot_r,
+            f_fixed=None, phi_ddot_ref=None, rho=None, frozen_speed=False, phi_end=None,
+            boundary_values=None, cutting=None):
+        """Load one iteration's data (the arguments of ``LinearisedProblem.set``)."""
+        rows, K = linearised_rows(lin, force_limit, speed_coefficient, phi_r, phi_dot_r,
+                                  f_fixed, frozen_speed)
+        data = {name: value.T.ravel() for name, value in rows.items()}
+        if self.force_rate:
+            data.update(Bt=lin.B.T.ravel(), Ct=lin.C.T.ravel(), Dt=lin.D.T.ravel(),
+                        Kt=K.T.ravel())
+        data.update(lower=np.asarray(lower, float), upper=np.asarray(upper, float),
+                    phi0=np.atleast_1d(float(phi0)))
+        if self.closed:
+            data['phi_end'] = np.atleast_1d(float(phi_end))
+        for name in self.given:
+            data[name] = np.atleast_1d(float((boundary_values or {})[name]))
+        if 'cutting' in self.affine.maps or 'idle' in self.affine.maps:
+            mask = np.asarray(cutting, float)
+            data.update(cutting=mask, idle=1.0 - mask)
+        if self.trust_region:
+            data.update(ref=np.asarray(phi_ddot_ref, float), rho=np.atleast_1d(float(rho)))
+        self._values = self.affine.values(data)
+
+    def data(self):
+        """``(P, q, A, b, equalities)`` of the loaded iteration (minimisation form)."""
+        values, b = self._values
+        q = self.q
+        if 'step_weight' in self.params:
+            q = q + float(self.params['step_weight'].value) * self.q_move
+        return self.P, q, self.affine.matrix(values), b, self.equalities
+
+    def load_solution(self, x, status, value, solve_time):
+        self.x, self.status = x, status
+        self.value = value
+        self.solver_stats = _Stats(solve_time)
+
+    def objective_value(self):
+        """The last solve's objective without the step penalty: the linear model's
+        prediction of the stage objective."""
+        x = self.x
+        return self.sign * float(self.q @ x + 0.5 * x @ (self.P_full @ x))
+
+    def solution(self):
+        """``phi, phi_dot, phi_ddot`` and ``f`` (or ``None``) of the last solve."""
+        x, n, c = self.x, self.n, self.cols
+        f = None if 'f' not in c else x[c['f']:c['f'] + n].copy()
+        return (x[:n].copy(), x[n:2 * n].copy(), x[2 * n:3 * n].copy(), f)
+
+    # -- the pool's view ---------------------------------------------------------------------
+    def forget_solver(self):
+        """Drop the solvers' own state (factorisation, basis): a plan does not depend on the
+        plans before it."""
+        self._solvers.clear()
+
+    def solvers(self):
+        """The solver objects of this plan's solves, by back-end (kept between iterations)."""
+        return self._solvers
+
+    def compiled(self):
+        """Built is compiled: the pattern and its maps are made once, in the constructor."""
+        return True
+
+
+class _Value:
+    """A settable value, like a cvxpy Parameter's ``.value``."""
+
+    def __init__(self, value):
+        self.value = value
+
+
+class _Stats:
+    def __init__(self, solve_time):
+        self.solve_time = solve_time
