@@ -157,10 +157,11 @@ def test_a_plan_leaves_its_compiled_problems_for_the_next_plan_of_that_size(robo
     plan(robots['hexaglide'], circle, PlanOptions(problem='p2', segments=30))
     kinds = {key[3] for key, _ in POOL._idle if key[0] == 31}
     assert {'p2_force', 'p2_distribution'} <= kinds
-    problem = POOL.acquire(31, circle.duration / 30, 'cubic', 'p2_force', condensed=False,
-                           trust_region=True, step_penalty=True, force_rate=None,
-                           midpoints=True, closed=True, extra=None)
-    assert problem.problem._cache.param_prog is not None    # compiled, not rebuilt
+    idle = [p for _, p in POOL._idle]
+    problem = POOL.acquire(31, circle.duration / 30, 'cubic', 'p2_force', direct=True,
+                           condensed=False, trust_region=True, step_penalty=True,
+                           force_rate=None, midpoints=True, closed=True, extra=None)
+    assert any(problem is p for p in idle)        # the built problem, not a new one
     POOL.release(problem)
 
 

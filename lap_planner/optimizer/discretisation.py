@@ -20,12 +20,12 @@ Two schemes link ``phi``, ``phi_dot``, ``phi_ddot`` on ``m + 1`` grid points, st
 Boundary conditions (the paper's): ``phi_0`` given, ``phi_dot_0 = 0``, ``phi_dot_m = 0``,
 ``phi_ddot_m = 0``.
 """
-import cvxpy as cp
+import clarabel
 import numpy as np
+import scipy.sparse as sp
 from scipy.interpolate import CubicHermiteSpline, CubicSpline
 
-from .cancellation import PlanCancelled, run_cancellable, stop_when
-from .solverwrapper import CLARABEL_SOLVER
+from .cancellation import PlanCancelled, should_stop, stop_when
 
 SCHEMES = ('euler', 'cubic')
 
@@ -51,13 +51,29 @@ def difference_matrices(m, h, scheme):
 
 
 def recursion_constraints(phi, phi_dot, phi_ddot, h, scheme):
-    """The difference equations as cvxpy constraints on variables of length ``m + 1``."""
+    """The difference equations as cvxpy constraints on variables of length ``m + 1`` (the
+    cvxpy formulation's; :func:`recursion_matrix` is the same as a sparse matrix)."""
     if scheme == 'euler':
         return [phi[1:] == phi[:-1] + h * phi_dot[:-1],
                 phi_dot[1:] == phi_dot[:-1] + h * phi_ddot[:-1]]
     return [phi_dot[1:] == phi_dot[:-1] + (h / 2) * (phi_ddot[:-1] + phi_ddot[1:]),
             phi[1:] == phi[:-1] + h * phi_dot[:-1]
             + (h * h / 6) * (2 * phi_ddot[:-1] + phi_ddot[1:])]
+
+
+def recursion_matrix(n, h, scheme):
+    """The difference equations (:func:`recursion_constraints`) as a sparse
+    ``(2 (n - 1), 3 n)`` matrix on ``[phi; phi_dot; phi_ddot]``: rows ``= 0``."""
+    left = sp.eye(n - 1, n, 0, format='csr')
+    right = sp.eye(n - 1, n, 1, format='csr')
+    d = right - left
+    z = sp.csr_matrix((n - 1, n))
+    if scheme == 'euler':
+        return sp.vstack([sp.hstack([d, -h * left, z]), sp.hstack([z, d, -h * left])],
+                         format='csr')
+    return sp.vstack([sp.hstack([z, d, -(h / 2) * (left + right)]),
+                      sp.hstack([d, -h * left, -(h * h / 6) * (2 * left + right)])],
+                     format='csr')
 
 
 def interpolate(t, phi, phi_dot, scheme):
@@ -80,46 +96,51 @@ def initial_trajectory(reference, lower, upper, h, scheme, phi0, margin=0.05, ph
     difference equations and boundary conditions and stays inside the phi band (shrunk by
     ``margin`` of its width, except where a given ``phi0`` / ``phi_end`` lies nearer the
     edge), ending at ``phi_end`` if given. The rate conditions (``phi_dot0`` ...) are fixed
-    where given, free where ``None``. A small QP; the paper's Appendix B is lost (docs/method.md
-    §8). ``cancel()`` is answered during its compilation and solve (:mod:`.cancellation`).
+    where given, free where ``None``. A small QP, built as sparse data and solved by Clarabel
+    directly (the paper's Appendix B is lost, docs/method.md §8); ``cancel()`` stops the solve
+    at its next iteration (:mod:`.cancellation`).
 
     Returns ``(phi, phi_dot, phi_ddot)`` or raises ``ValueError`` if no such trajectory.
     """
     n = len(reference)
-    phi, phid, phidd = cp.Variable(n), cp.Variable(n), cp.Variable(n)
+    reference = np.asarray(reference, float)
     width = upper - lower
     lo, hi = lower + margin * width, upper - margin * width
     lo[0], hi[0] = min(lo[0], phi0), max(hi[0], phi0)
     if phi_end is not None:
         lo[-1], hi[-1] = min(lo[-1], phi_end), max(hi[-1], phi_end)
-    cons = recursion_constraints(phi, phid, phidd, h, scheme) + [phi[0] == phi0]
-    for expr, value in ((phid[0], phi_dot0), (phid[-1], phi_dot_end),
-                        (phidd[-1], phi_ddot_end), (phidd[0], phi_ddot0)):
+    # equalities: the difference equations, phi_0, the given rate conditions, phi_end
+    unit = (lambda j: sp.csr_matrix(([1.0], ([0], [j % (3 * n)])), shape=(1, 3 * n)))
+    rows, rhs = [recursion_matrix(n, h, scheme), unit(0)], [np.zeros(2 * (n - 1)), [phi0]]
+    for column, value in ((n, phi_dot0), (2 * n - 1, phi_dot_end), (3 * n - 1, phi_ddot_end),
+                          (2 * n, phi_ddot0), (n - 1, phi_end)):
         if value is not None:
-            cons.append(expr == value)
-    cons += [phi >= lo, phi <= hi]
-    if phi_end is not None:
-        cons.append(phi[-1] == phi_end)
+            rows.append(unit(column))
+            rhs.append([value])
+    n_eq = sum(r.shape[0] for r in rows)
+    band = sp.eye(n, 3 * n, format='csr')
+    A = sp.vstack(rows + [band, -band], format='csc')
+    b = np.concatenate([np.concatenate(rhs), hi, -lo])
+    # sum (phi - reference)^2 / scale^2 + 1e-8 h sum phi_ddot^2, as 1/2 x'Px + q'x
     scale = max(1.0, float(np.max(np.abs(reference))))
-    objective = cp.sum_squares(phi - reference) / scale**2 + 1e-8 * h * cp.sum_squares(phidd)
-    problem = cp.Problem(cp.Minimize(objective), cons)
+    P = sp.diags(np.concatenate([np.full(n, 2.0 / scale**2), np.zeros(n),
+                                 np.full(n, 2e-8 * h)]), format='csc')
+    q = np.concatenate([-2.0 * reference / scale**2, np.zeros(2 * n)])
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    solver = clarabel.DefaultSolver(P, q, A, b, [clarabel.ZeroConeT(n_eq),
+                                                 clarabel.NonnegativeConeT(2 * n)], settings)
     cancel = cancel or (lambda: False)
     with stop_when(cancel):
-        # compiled in a worker thread (cancellable), solved here (Clarabel's callback)
-        data = run_cancellable(lambda: problem.get_problem_data(CLARABEL_SOLVER,
-                                                                canon_backend='COO'), cancel)
-        del data
-        try:
-            problem.solve(solver=CLARABEL_SOLVER, canon_backend='COO')
-        except cp.error.SolverError as exc:
-            if cancel():          # stopped by the callback: not a solver failure
-                raise PlanCancelled('planning cancelled') from exc
-            raise ValueError(f'no smooth trajectory inside the phi band ({exc})') from exc
+        solver.set_termination_callback(lambda info: should_stop())
+        out = solver.solve()
     if cancel():
         raise PlanCancelled('planning cancelled')
-    if problem.status not in ('optimal', 'optimal_inaccurate'):
-        raise ValueError(f'no smooth trajectory inside the phi band ({problem.status})')
-    return phi.value, phid.value, phidd.value
+    status = str(out.status)
+    if status not in ('Solved', 'AlmostSolved'):
+        raise ValueError(f'no smooth trajectory inside the phi band ({status})')
+    x = np.array(out.x)
+    return x[:n], x[n:2 * n], x[2 * n:]
 
 
 def midpoint_values(phi, phi_dot, phi_ddot, h):

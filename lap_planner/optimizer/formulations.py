@@ -24,7 +24,6 @@ burden for sparse factorisations; for HiGHS's simplex no difference was measured
 """
 import cvxpy as cp
 import numpy as np
-import scipy.sparse as sp
 
 from ..constraints.actuator_forces import linearised_rows
 from .boundary import DEFAULT_MODES, GIVEN, ZERO

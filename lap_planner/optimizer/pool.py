@@ -14,9 +14,9 @@ class ProblemPool:
     :class:`.sparse_problems.SparseProblem` (``direct``) and about one solve for a cvxpy
     :class:`.formulations.LinearisedProblem` (canonicalisation: 0.03-0.06 s at m = 200,
     0.1-0.3 s at m = 1600, linear in m with :mod:`.canonicalisation`); a node that plans the
-    same grid size again takes the built problem from here. A problem is handed to one plan at a time
-    (taken out while in use, returned by :meth:`release`), so concurrent plans never share
-    one. At most ``size`` idle problems are kept, holding at most ``budget`` bytes
+    same grid size again takes the built problem from here. A problem is handed to one plan
+    at a time (taken out while in use, returned by :meth:`release`), so concurrent plans never
+    share one. At most ``size`` idle problems are kept, holding at most ``budget`` bytes
     (:func:`problem_nbytes`), the least recently returned dropped first.
     """
 

@@ -33,7 +33,7 @@ OK = ('optimal', 'optimal_inaccurate')
 # HiGHS occasionally fails on a re-solve that succeeds from scratch; Clarabel serves as the
 # second attempt for both LPs and QPs.
 FALLBACK = {'highs': 'clarabel', 'clarabel': 'osqp', 'osqp': 'clarabel'}
-OSQP_SETTINGS = dict(eps_abs=1e-8, eps_rel=1e-8, max_iter=200000, polish=True, verbose=False)
+OSQP_SETTINGS = dict(eps_abs=1e-8, eps_rel=1e-8, max_iter=200000, polishing=True, verbose=False)
 # cvxpy's names of the solvers' statuses (clarabel_conif, highs_conif, osqp_qpif)
 CLARABEL_STATUS = {'Solved': 'optimal', 'AlmostSolved': 'optimal_inaccurate',
                    'PrimalInfeasible': 'infeasible', 'DualInfeasible': 'unbounded',
@@ -225,7 +225,7 @@ def _osqp(problem):
     solver = osqp.OSQP()
     try:
         solver.setup(P, q, A, lower, b, **OSQP_SETTINGS)
-        out = solver.solve()
+        out = solver.solve(raise_error=False)
     except Exception as exc:
         return _failed(problem, 'osqp', str(exc).splitlines()[0] if str(exc) else exc)
     status = OSQP_STATUS.get(str(out.info.status))

@@ -22,6 +22,7 @@ import scipy.sparse as sp
 
 from ..constraints.actuator_forces import linearised_rows
 from .boundary import DEFAULT_MODES, GIVEN, RATES, ZERO
+from .discretisation import recursion_matrix
 from .stages import CONSTANT, PER_POINT, STAGES
 
 ACTUATORS = 6
@@ -85,21 +86,6 @@ def grid_differences(n, R):
     """``(6 (n - 1), 6 R)``: differences between consecutive grid rows of every actuator."""
     diff = sp.diags([-np.ones(n - 1), np.ones(n - 1)], [0, 1], shape=(n - 1, R))
     return sp.block_diag([diff] * ACTUATORS, format='csr')
-
-
-def recursion_matrix(n, h, scheme):
-    """The difference equations (``discretisation.recursion_constraints``) as a sparse
-    ``(2 (n - 1), 3 n)`` matrix on ``[phi; phi_dot; phi_ddot]``: rows ``= 0``."""
-    left = sp.eye(n - 1, n, 0, format='csr')
-    right = sp.eye(n - 1, n, 1, format='csr')
-    d = right - left
-    z = sp.csr_matrix((n - 1, n))
-    if scheme == 'euler':
-        return sp.vstack([sp.hstack([d, -h * left, z]), sp.hstack([z, d, -h * left])],
-                         format='csr')
-    return sp.vstack([sp.hstack([z, d, -(h / 2) * (left + right)]),
-                      sp.hstack([d, -h * left, -(h * h / 6) * (2 * left + right)])],
-                     format='csr')
 
 
 class _Rows:
