@@ -22,10 +22,11 @@ discretised problem as our default method:
 The peer's plan is verified like ours (``lap_planner.verification`` at 1 kHz). Our plans
 run in the same process, first and repeat; their time is split by wrapping the optimizer's
 functions with timers from here (the optimizer is not edited): setup (workspace check, phi
-band, initial guess), LP/QP solves (cvxpy's parameter update, its problem-data round trip
-and the solver's own time), model evaluations (linearisation, exact scoring) and
-verification. Absolute times on the shared 2-core VM are noisy; compare the ratios of one
-run.
+band, initial guess), parameter update (the LP/QP's values from the linearisation: the
+direct sparse problems' or cvxpy's Parameters), LP/QP solves (the problem data handed to the
+solver, for cvxpy its problem-data round trip, and the solver's own time), model
+evaluations (linearisation, exact scoring) and verification. Absolute times on the shared
+2-core VM are noisy; compare the ratios of one run.
 """
 import argparse
 import cProfile
@@ -50,7 +51,7 @@ import casadi_model  # noqa: E402
 from lap_planner.contours import load_contour  # noqa: E402
 from lap_planner.dynamics import actuator_forces  # noqa: E402
 from lap_planner.optimizer import (PlanOptions, context, evaluation, formulations,  # noqa
-                                   iteration, map as map_module, plan)
+                                   iteration, map as map_module, plan, sparse_problems)
 from lap_planner.optimizer.context import PlanContext  # noqa: E402
 from lap_planner.optimizer.discretisation import initial_trajectory, interpolate  # noqa
 from lap_planner.optimizer.formulations import collocation_maps  # noqa: E402
@@ -212,7 +213,9 @@ class Timers:
     TARGETS = {
         'setup': [(context, 'check_workspace'), (context, 'phi_bounds'),
                   (map_module, 'initial_trajectory'), (PlanContext, '_band')],
-        'parameter update': [(formulations.LinearisedProblem, 'set')],
+        # the default method's direct problems; the paper's (cvxpy) ones
+        'parameter update': [(sparse_problems.SparseProblem, 'set'),
+                             (formulations.LinearisedProblem, 'set')],
         'solves': [(iteration, 'solve')],
         'model': [(evaluation, 'linearise'), (evaluation.Evaluator, 'exact')],
         # the dense check (1 kHz model and kinematics, with its work integral), the verdict
@@ -381,7 +384,7 @@ def main():
                      'solves': tm_rep.solves},
         })
     print()
-    print('Our plan time split (s; "solves" includes cvxpy\'s problem-data round trip, '
+    print('Our plan time split (s; "solves" includes handing the data to the solver, '
           '"solver own" is the solver\'s reported time inside it):')
     print()
     keys = ['setup', 'parameter update', 'solves', 'solver own', 'model', 'verification',

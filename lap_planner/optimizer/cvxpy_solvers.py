@@ -1,6 +1,12 @@
 """The solver back-ends of the cvxpy problems (the paper's method, :mod:`.formulations`):
 HiGHS for LPs, Clarabel or OSQP for QPs, through cvxpy. Imported on first use by
-:func:`.solverwrapper.solve` (the default method's problems do not need cvxpy)."""
+:func:`.solverwrapper.solve` (the default method's problems do not need cvxpy).
+
+The private short cut through cvxpy's COO backend that made compiling the default method's
+problems linear in m (``canonicalisation.py``) is gone with them: the paper's condensed
+problems, dominated by their dense rows, compile about as fast without it (m = 100 / 200 /
+400 / 800: 0.04 / 0.14 / 1.2-1.3 / 4-7.4 s without, 0.03-0.05 / 0.09-0.12 / 0.9-1.0 /
+3.6-7.9 s with it; ``bench/bench_solves.py`` era measurement, load average 3.7)."""
 import time
 import warnings
 
@@ -14,7 +20,6 @@ from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import CLARABEL, dims
 from cvxpy.reductions.solvers.conic_solvers.conic_solver import ConicSolver, dims_to_solver_dict
 from cvxpy.reductions.solvers.conic_solvers.highs_conif import HIGHS
 
-from . import canonicalisation
 from .cancellation import PlanCancelled, active, run_cancellable, should_stop, stop_when
 from .solverwrapper import FALLBACK, OK, SolveResult, interrupt_on_cancel, quiet_highs_banner
 
@@ -150,8 +155,7 @@ def _attempt(problem, backend):
             with warnings.catch_warnings():
                 # 'optimal_inaccurate' is a status we handle (every plan is verified exactly)
                 warnings.filterwarnings('ignore', message='Solution may be inaccurate')
-                with canonicalisation.patched():    # a fallback solver compiles anew
-                    problem.solve(**options)
+                problem.solve(**options)
             status = problem.status
         except (cp.error.SolverError, ValueError) as exc:
             status = f'solver_error ({backend}): {str(exc).splitlines()[0]}'
@@ -170,8 +174,7 @@ def compile_problem(problem, backend, cancel):
     options.pop('warm_start', None)
 
     def compile_it():
-        with canonicalisation.patched():
-            problem.get_problem_data(solver, canon_backend=backend_name, solver_opts=options)
+        problem.get_problem_data(solver, canon_backend=backend_name, solver_opts=options)
     try:
         run_cancellable(compile_it, cancel)
     except PlanCancelled:

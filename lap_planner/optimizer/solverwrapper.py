@@ -107,6 +107,7 @@ def solve(problem, backend, cancel=None):
         return cvxpy_solvers.solve(problem, backend, cancel)
     start = time.perf_counter()
     status = ''
+    problem.solver_stats = None
     with stop_when(cancel):
         for attempt in (backend, FALLBACK[backend]):
             status = _attempt(problem, attempt)

@@ -396,9 +396,11 @@ class SparseProblem:
         return self.P, q, self.affine.matrix(values), b, self.equalities
 
     def load_solution(self, x, status, value, solve_time):
-        self.x, self.status = x, status
-        self.value = value
-        self.solver_stats = _Stats(solve_time)
+        """A solver's answer (:mod:`.solverwrapper`); ``solver_stats.solve_time`` sums the
+        solver's own time over the attempts of one :func:`.solverwrapper.solve`."""
+        self.x, self.status, self.value = x, status, value
+        spent = self.solver_stats.solve_time if self.solver_stats is not None else 0.0
+        self.solver_stats = _Stats(spent + solve_time)
 
     def objective_value(self):
         """The last solve's objective without the step penalty: the linear model's

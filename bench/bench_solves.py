@@ -1,0 +1,157 @@
+"""Benchmark: the default method's plans through the direct sparse LP/QPs
+(``optimizer.sparse_problems``) against the same plans through cvxpy (``formulations``), in
+one process: plan time (first and best repeat), LP/QP count, time in ``solverwrapper.solve``
+and the solvers' own time, and the force of both.
+
+    .venv/bin/python bench/bench_solves.py [--cases stewart:p2:50,stewart:p2:200,...]
+        [--repeats 3] [--lp-solvers clarabel,highs] [--fresh]
+
+``--fresh`` also times, for Stewart P2 m = 200, a first plan in a new process (imports
+reported separately), as ``lap-planner plan`` and a node's first request see it. Run on an
+idle machine (``taskset -c 1``); on a loaded one only the ratios within a row mean anything,
+so ``uptime`` is printed with the table.
+"""
+import argparse
+import contextlib
+import os
+import subprocess
+import sys
+import time
+
+os.environ.setdefault('OMP_NUM_THREADS', '1')
+os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
+
+from lap_planner.contours import load_contour  # noqa: E402
+from lap_planner.optimizer import PlanOptions, iteration, plan  # noqa: E402
+from lap_planner.optimizer import pool as pool_module  # noqa: E402
+from lap_planner.paths import config_dir  # noqa: E402
+from lap_planner.robots import load_robot  # noqa: E402
+
+CASES = 'stewart:p2:50,stewart:p2:200,stewart:p2:800,hexaglide:p2:200,stewart:p1:200,' \
+        'hexaglide:p1:200'
+FRESH = r'''
+import time
+t0 = time.perf_counter()
+from lap_planner.contours import load_contour
+from lap_planner.optimizer import PlanOptions, plan
+from lap_planner.paths import config_dir
+from lap_planner.robots import load_robot
+t1 = time.perf_counter()
+robot = load_robot(config_dir() / 'stewart.yaml')
+contour = load_contour(config_dir() / 'contours' / 'paper_circle.yaml')
+t2 = time.perf_counter()
+res = plan(robot, contour, PlanOptions(problem='p2', segments=200))
+t3 = time.perf_counter()
+res2 = plan(robot, contour, PlanOptions(problem='p2', segments=200))
+t4 = time.perf_counter()
+import sys
+print(f'{t1 - t0:.3f} {t2 - t1:.3f} {t3 - t2:.3f} {t4 - t3:.3f} {res.success} '
+      f'{"cvxpy" in sys.modules}')
+'''
+
+
+@contextlib.contextmanager
+def formulation(direct):
+    """Plans in this block build the direct problems (``direct``) or cvxpy's."""
+    acquire = pool_module.POOL.acquire
+    pool_module.POOL.acquire = (lambda *a, **k: acquire(*a, **{**k, 'direct': direct}))
+    try:
+        yield
+    finally:
+        pool_module.POOL.acquire = acquire
+
+
+class SolveTimer:
+    """Wall time in ``solverwrapper.solve`` (as ``iteration`` calls it), the solvers' own
+    reported time inside it and the count."""
+
+    def __init__(self):
+        self.seconds = self.own = 0.0
+        self.count = 0
+
+    @contextlib.contextmanager
+    def installed(self):
+        solve = iteration.solve
+
+        def timed(problem, *args, **kw):
+            start = time.perf_counter()
+            try:
+                return solve(problem, *args, **kw)
+            finally:
+                self.seconds += time.perf_counter() - start
+                self.count += 1
+                stats = problem.solver_stats
+                self.own += (stats.solve_time or 0.0) if stats else 0.0
+        iteration.solve = timed
+        try:
+            yield self
+        finally:
+            iteration.solve = solve
+
+
+def run(robot, contour, options, direct, repeats):
+    """First plan of this grid size through this formulation, then the best of ``repeats``."""
+    out = []
+    with formulation(direct):
+        for _ in range(1 + repeats):
+            timer = SolveTimer()
+            with timer.installed():
+                start = time.perf_counter()
+                res = plan(robot, contour, options)
+                total = time.perf_counter() - start
+            out.append((total, timer, res))
+    first = out[0]
+    best = min(out[1:], key=lambda r: r[0]) if repeats else first
+    return first, best
+
+
+def fresh():
+    """Stewart P2 m = 200 in a new process: imports, set-up, first plan, repeat."""
+    done = subprocess.run([sys.executable, '-c', FRESH], capture_output=True, text=True,
+                          check=True)
+    imports, load, first, repeat, ok, cvxpy = done.stdout.split()
+    print(f'\nFresh process, Stewart P2 m = 200: imports {imports} s, robot + contour {load} s, '
+          f'first plan {first} s, repeat {repeat} s (success {ok}; cvxpy imported: {cvxpy})')
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--cases', default=CASES, help='robot:problem:m, comma-separated')
+    ap.add_argument('--repeats', type=int, default=3)
+    ap.add_argument('--lp-solvers', default='clarabel',
+                    help='LP solvers of the direct path to time (clarabel, highs)')
+    ap.add_argument('--fresh', action='store_true', help='also a first plan in a new process')
+    args = ap.parse_args()
+    contour = load_contour(config_dir() / 'contours' / 'paper_circle.yaml')
+    robots = {k: load_robot(config_dir() / f'{k}.yaml') for k in ('stewart', 'hexaglide')}
+    lp_solvers = [s for s in args.lp_solvers.split(',') if s]
+    print(os.popen('uptime').read().strip())
+    head = ['robot', 'problem', 'm', 'path', 'LP/QPs', 'first (s)', 'repeat (s)', 'solves (s)',
+            'solver own (s)', 'force (N)', 'ok', 'repeat cvxpy / direct']
+    print('| ' + ' | '.join(head) + ' |')
+    print('|' + '---|' * len(head))
+    for case in args.cases.split(','):
+        name, problem, m = case.split(':')
+        robot = robots[name]
+        base = dict(problem=problem, segments=int(m))
+        rows = {}
+        for path, direct, lp in [('cvxpy', False, None)] + [
+                (f'direct {s}', True, s) for s in lp_solvers]:
+            options = PlanOptions(**base, lp_solver=lp)
+            rows[path] = run(robot, contour, options, direct, args.repeats)
+        ref = rows['cvxpy'][1][0]
+        for path, (first, best) in rows.items():
+            total, timer, res = best
+            force = res.f_const if problem == 'p2' else res.objective
+            print(f'| {name} | {problem} | {m} | {path} | {timer.count} | {first[0]:.3f} | '
+                  f'{total:.3f} | {timer.seconds:.3f} | {timer.own:.3f} | '
+                  f'{force:.6f} | {"ok" if res.success else "FAILED"} | '
+                  f'{ref / total:.2f} |')
+        sys.stdout.flush()
+    print(os.popen('uptime').read().strip())
+    if args.fresh:
+        fresh()
+
+
+if __name__ == '__main__':
+    main()
