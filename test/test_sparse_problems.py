@@ -2,6 +2,9 @@
 (optimizer.formulations), the independent reference: the same linearisation loaded into both
 gives the same optimum, stage by stage and option by option, and whole plans give the same
 forces."""
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -13,6 +16,7 @@ from lap_planner.optimizer.discretisation import initial_trajectory
 from lap_planner.optimizer.evaluation import Evaluator
 from lap_planner.optimizer.formulations import LinearisedProblem
 from lap_planner.optimizer.iteration import _load
+from lap_planner.optimizer.pool import ProblemPool, problem_nbytes
 from lap_planner.optimizer.results import State
 from lap_planner.optimizer.solverwrapper import solve
 from lap_planner.optimizer.sparse_problems import SparseProblem
@@ -243,3 +247,43 @@ def test_a_masked_program_contour_and_a_window_give_the_cvxpy_forces(
     assert direct.phi[0] == pytest.approx(boundary.phi0, abs=1e-9)
     assert direct.phi_dot[0] == pytest.approx(boundary.phi_dot0, abs=1e-9)
     assert np.allclose(direct.f, reference.f, rtol=1e-6, atol=1e-6 * np.abs(reference.f).max())
+
+
+def test_the_default_method_does_not_import_cvxpy():
+    """cvxpy (1-3 s to import on a loaded machine) is for the paper's method only."""
+    code = ('import sys\n'
+            'from lap_planner.contours import PaperCircle\n'
+            'from lap_planner.optimizer import PlanOptions, plan\n'
+            'from lap_planner.paths import config_dir\n'
+            'from lap_planner.robots import load_robot\n'
+            'assert "cvxpy" not in sys.modules\n'
+            "res = plan(load_robot(config_dir() / 'stewart.yaml'), PaperCircle(),\n"
+            "           PlanOptions(problem='p1', segments=30))\n"
+            'print(res.success, "cvxpy" in sys.modules)\n')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         check=True, timeout=120)
+    assert out.stdout.split() == ['True', 'False']
+
+
+def test_the_pool_counts_a_direct_problem_by_its_arrays():
+    """problem_nbytes sees the pattern, the value maps and the loaded values (grows with m)
+    and a pool of direct problems keeps to its byte budget."""
+    sizes = []
+    for n in (21, 81):
+        lp = SparseProblem(n, 10.0 / (n - 1), 'cubic', 'p1', midpoints=True, closed=True,
+                           step_penalty=True)
+        low = (lp.affine.data0.nbytes + lp.affine.indices.nbytes
+               + sum(W.data.nbytes for W in lp.affine.maps.values()))
+        sizes.append(problem_nbytes(lp))
+        assert sizes[-1] >= low
+    assert 3.0 < sizes[1] / sizes[0] < 5.0       # about linear in the grid
+    pool = ProblemPool(budget=int(2.5 * sizes[1]))
+    held = [pool.acquire(81, 0.125, 'cubic', 'p1', direct=True, midpoints=True, closed=True,
+                         step_penalty=True) for _ in range(4)]
+    assert all(isinstance(p, SparseProblem) for p in held)
+    for problem in held:
+        pool.release(problem)
+    assert pool.nbytes() <= pool.budget and len(pool) == 2
+    again = pool.acquire(81, 0.125, 'cubic', 'p1', direct=True, midpoints=True, closed=True,
+                         step_penalty=True)
+    assert any(again is p for p in held[2:])       # a kept one, not a new one
