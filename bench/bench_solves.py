@@ -9,7 +9,11 @@ and the solvers' own time, and the force of both.
 ``--fresh`` also times, for Stewart P2 m = 200, a first plan in a new process (imports
 reported separately), as ``lap-planner plan`` and a node's first request see it. Run on an
 idle machine (``taskset -c 1``); on a loaded one only the ratios within a row mean anything,
-so ``uptime`` is printed with the table.
+so ``uptime`` is printed with the table. Columns: the first plan of the grid size in the
+process (cvxpy: with its compilation), the best repeat, the LP/QP count and, in the repeat,
+the wall time in ``solverwrapper.solve`` and the solvers' own time inside it (cvxpy's path
+reports only the last attempt of a solve that was retried with refinement, the direct path
+all attempts), and the ratios of the cvxpy path's times to this row's.
 """
 import argparse
 import contextlib
@@ -127,7 +131,7 @@ def main():
     lp_solvers = [s for s in args.lp_solvers.split(',') if s]
     print(os.popen('uptime').read().strip())
     head = ['robot', 'problem', 'm', 'path', 'LP/QPs', 'first (s)', 'repeat (s)', 'solves (s)',
-            'solver own (s)', 'force (N)', 'ok', 'repeat cvxpy / direct']
+            'solver own (s)', 'force (N)', 'ok', 'cvxpy / this: first', 'repeat', 'solves']
     print('| ' + ' | '.join(head) + ' |')
     print('|' + '---|' * len(head))
     for case in args.cases.split(','):
@@ -139,14 +143,15 @@ def main():
                 (f'direct {s}', True, s) for s in lp_solvers]:
             options = PlanOptions(**base, lp_solver=lp)
             rows[path] = run(robot, contour, options, direct, args.repeats)
-        ref = rows['cvxpy'][1][0]
+        ref_first, (ref, ref_timer, _) = rows['cvxpy'][0][0], rows['cvxpy'][1]
         for path, (first, best) in rows.items():
             total, timer, res = best
             force = res.f_const if problem == 'p2' else res.objective
             print(f'| {name} | {problem} | {m} | {path} | {timer.count} | {first[0]:.3f} | '
                   f'{total:.3f} | {timer.seconds:.3f} | {timer.own:.3f} | '
                   f'{force:.6f} | {"ok" if res.success else "FAILED"} | '
-                  f'{ref / total:.2f} |')
+                  f'{ref_first / first[0]:.2f} | {ref / total:.2f} | '
+                  f'{ref_timer.seconds / timer.seconds:.2f} |')
         sys.stdout.flush()
     print(os.popen('uptime').read().strip())
     if args.fresh:

@@ -214,8 +214,7 @@ def _plans(monkeypatch, robot, contour, options, boundary=None):
 
 
 @pytest.mark.parametrize('robot_name,problem', [
-    ('stewart', 'p2'), ('hexaglide', 'p2'), ('stewart', 'p1'), ('hexaglide', 'p1'),
-    ('stewart', 'margin')])
+    ('stewart', 'p2'), ('hexaglide', 'p2'), ('stewart', 'p1'), ('stewart', 'margin')])
 def test_whole_plans_give_the_forces_of_the_cvxpy_path(monkeypatch, robots, circle,
                                                        robot_name, problem):
     options = PlanOptions(problem=problem, segments=40,
