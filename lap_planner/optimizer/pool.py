@@ -11,9 +11,9 @@ class ProblemPool:
     """Built problems kept for reuse across plans, keyed by their structure.
 
     Building a problem costs a fraction of one of its solves for the default method's
-    :class:`.sparse_problems.SparseProblem` (``direct``) and about one solve for a cvxpy
-    :class:`.formulations.LinearisedProblem` (canonicalisation: 0.03-0.06 s at m = 200,
-    0.1-0.3 s at m = 1600, linear in m with :mod:`.canonicalisation`); a node that plans the
+    :class:`.sparse_problems.SparseProblem` (``direct``: about 20 ms at m = 200) and a
+    compilation for a cvxpy :class:`.formulations.LinearisedProblem` (the paper's condensed
+    problems: 0.04-0.14 s at m = 100-200, seconds at m = 400-800); a node that plans the
     same grid size again takes the built problem from here. A problem is handed to one plan
     at a time (taken out while in use, returned by :meth:`release`), so concurrent plans never
     share one. At most ``size`` idle problems are kept, holding at most ``budget`` bytes
