@@ -22,9 +22,7 @@ import time
 from dataclasses import dataclass
 
 import clarabel
-import highspy as hp
 import numpy as np
-import osqp
 
 from .cancellation import PlanCancelled, active, should_stop, stop_when
 
@@ -51,6 +49,15 @@ OSQP_STATUS = {'solved': 'optimal', 'solved inaccurate': 'optimal_inaccurate',
                'maximum iterations reached': 'user_limit', 'run time limit reached':
                'user_limit'}
 
+
+def _highspy():
+    """highspy, imported on first use: with osqp (:func:`_osqp`), 0.1 s of a fresh process's
+    imports (``python -X importtime``: osqp 73 ms, highspy 30 ms at load average 5) that a
+    default-method plan on Clarabel never needs."""
+    import highspy
+    return highspy
+
+
 _banner = {'shown': False}
 _banner_lock = threading.Lock()
 
@@ -63,6 +70,7 @@ def quiet_highs_banner():
     with _banner_lock:
         if _banner['shown']:
             return
+        hp = _highspy()
         sys.stdout.flush()
         saved = os.dup(1)
         null = os.open(os.devnull, os.O_WRONLY)
@@ -78,6 +86,8 @@ def quiet_highs_banner():
 
 def interrupt_on_cancel(solver):
     """HiGHS stops its simplex / interior-point iterations once the plan is cancelled."""
+    hp = _highspy()
+
     def callback(kind, message, data_out, data_in, user_data):
         data_in.user_interrupt = should_stop()
     solver.setCallback(callback, None)
@@ -171,6 +181,7 @@ def _clarabel(problem, refined):
 def _highs(problem):
     """HiGHS on the problem's data, from the basis of its last optimal solve (if any; a
     warm start that fails is retried cold). QPs get the Hessian."""
+    hp = _highspy()
     P, q, A, b, n_eq = problem.data()
     solvers = problem.solvers()
     inf = hp.kHighsInf
@@ -221,6 +232,7 @@ def _highs(problem):
 
 def _osqp(problem):
     """OSQP (a new setup per solve: it is the fallback, and a QP back-end on request)."""
+    import osqp      # on first use, see _highspy
     P, q, A, b, n_eq = problem.data()
     lower = np.concatenate([b[:n_eq], np.full(len(b) - n_eq, -np.inf)])
     solver = osqp.OSQP()
