@@ -93,20 +93,28 @@ class SolveTimer:
             iteration.solve = solve
 
 
-def run(robot, contour, options, direct, repeats):
-    """First plan of this grid size through this formulation, then the best of ``repeats``."""
-    out = []
-    with formulation(direct):
-        for _ in range(1 + repeats):
-            timer = SolveTimer()
-            with timer.installed():
-                start = time.perf_counter()
-                res = plan(robot, contour, options)
-                total = time.perf_counter() - start
-            out.append((total, timer, res))
-    first = out[0]
-    best = min(out[1:], key=lambda r: r[0]) if repeats else first
-    return first, best
+def one_plan(robot, contour, options, direct):
+    """``(seconds, SolveTimer, result)`` of one plan through this formulation."""
+    timer = SolveTimer()
+    with formulation(direct), timer.installed():
+        start = time.perf_counter()
+        res = plan(robot, contour, options)
+        total = time.perf_counter() - start
+    return total, timer, res
+
+
+def run(robot, contour, paths, repeats):
+    """Per path ``{name: (direct, options)}``: its first plan of this grid size, then the best
+    of ``repeats``, the paths' repeats interleaved (the load of a shared machine drifts)."""
+    first = {name: one_plan(robot, contour, options, direct)
+             for name, (direct, options) in paths.items()}
+    best = {}
+    for _ in range(repeats):
+        for name, (direct, options) in paths.items():
+            out = one_plan(robot, contour, options, direct)
+            if name not in best or out[0] < best[name][0]:
+                best[name] = out
+    return {name: (first[name], best.get(name, first[name])) for name in paths}
 
 
 def fresh():
@@ -138,11 +146,10 @@ def main():
         name, problem, m = case.split(':')
         robot = robots[name]
         base = dict(problem=problem, segments=int(m))
-        rows = {}
-        for path, direct, lp in [('cvxpy', False, None)] + [
-                (f'direct {s}', True, s) for s in lp_solvers]:
-            options = PlanOptions(**base, lp_solver=lp)
-            rows[path] = run(robot, contour, options, direct, args.repeats)
+        paths = {'cvxpy': (False, PlanOptions(**base))}
+        paths.update({f'direct {s}': (True, PlanOptions(**base, lp_solver=s))
+                      for s in lp_solvers})
+        rows = run(robot, contour, paths, args.repeats)
         ref_first, (ref, ref_timer, _) = rows['cvxpy'][0][0], rows['cvxpy'][1]
         for path, (first, best) in rows.items():
             total, timer, res = best
