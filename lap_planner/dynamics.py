@@ -56,8 +56,34 @@ def actuator_forces(robot, samples, phi, phi_dot, phi_ddot, f, motion=None):
     if motion is None:
         motion = robot.motion(samples, phi, phi_dot, phi_ddot)
     wrench = cutting_wrench(robot.config, samples, np.broadcast_to(f, (len(samples),)))
-    gen = generalised_force(motion, wrench)
+    gen = wrench + motion.inertial
     return -np.linalg.solve(np.swapaxes(motion.jacobian, -1, -2), gen[..., None])[..., 0]
+
+
+@dataclass
+class ForceSplit:
+    """``tau = tau0 + a1 f`` at the points (Eq. 25's ``A1``, and ``tau0`` at ``f = 0``), with
+    the pose's ``q``, ``R`` and the speeds ``q_dot``; each (N, 6) (``R`` (N, 3, 3))."""
+
+    tau0: np.ndarray
+    a1: np.ndarray
+    q: np.ndarray
+    q_dot: np.ndarray
+    R: np.ndarray
+
+
+def force_split(robot, samples, phi, phi_dot, phi_ddot):
+    """``tau0`` and ``A1 = d tau / d f`` of Eq. 16 from one pose, one rate level and one
+    ``J_p^T`` solve for both right-hand sides (:class:`ForceSplit`)."""
+    pose = robot.pose(samples, phi)
+    n = len(samples)
+    rates = robot.rate_level(pose, samples, *(np.broadcast_to(x, (n,))
+                                              for x in (phi_dot, phi_ddot)))
+    unit = cutting_wrench(robot.config, samples, np.ones(n))
+    x = np.linalg.solve(np.swapaxes(pose.geometry.jacobian, -1, -2),
+                        np.stack([rates.inertial, unit], axis=-1))
+    return ForceSplit(tau0=-x[..., 0], a1=-x[..., 1], q=pose.geometry.q, q_dot=rates.q_dot,
+                      R=pose.R)
 
 
 def _tile(samples, k):
@@ -137,30 +163,36 @@ class Linearisation:
 def linearise(robot, samples, phi, phi_dot, phi_ddot, f):
     """Linearise Eq. 25 about ``(phi, phi_dot, phi_ddot, f)`` on the grid (Eq. 32).
 
-    ``B = A4``, ``C = 2 A3 phi_dot + A2`` come exactly from four evaluations of Eq. 16
-    (``tau`` is affine in ``phi_ddot``, quadratic in ``phi_dot``), ``E = A1`` from the pose
-    alone (:func:`cutting_force_coefficient`); ``D`` by complex step; ``K`` makes the model
-    exact at the iterate.
+    One pose (:meth:`Robot.pose`) carries four rate levels ``(phi_dot, phi_ddot)``,
+    ``(phi_dot +- 1, phi_ddot)``, ``(phi_dot, phi_ddot + 1)``: ``tau`` is affine in
+    ``phi_ddot`` and quadratic in ``phi_dot``, so ``B``, ``C = (tau+ - tau-) / 2`` are exact;
+    ``E = A1`` is the unit cutting wrench's response. ``J_p^-T`` is formed once per point
+    for all of them. ``D`` by complex step of the generalised force and of ``J_p``
+    (``J_p^T tau = -F`` differentiated: ``D = -J_p^-T (F' + J_p'^T tau)``), so no complex
+    solve; ``K`` makes the model exact at the iterate.
     """
     n = len(samples)
     phi, phi_dot, phi_ddot, f = (np.broadcast_to(np.asarray(x, dtype=float), (n,))
                                  for x in (phi, phi_dot, phi_ddot, f))
-    batch_pd = np.concatenate([phi_dot, phi_dot + 1, phi_dot - 1, phi_dot])
-    batch_pdd = np.concatenate([phi_ddot, phi_ddot, phi_ddot, phi_ddot + 1])
-    tiled = _tile(samples, 4)
-    motion = robot.motion(tiled, np.tile(phi, 4), batch_pd, batch_pdd)
-    tau, tp, tm, ta = actuator_forces(robot, tiled, None, None, None, np.tile(f, 4),
-                                      motion=motion).reshape(4, n, 6)
-    B, C = ta - tau, (tp - tm) / 2.0
-    E = cutting_force_coefficient(robot, samples, motion.R[:n])
-    cs = robot.motion(samples, phi + 1j * COMPLEX_STEP, phi_dot.astype(complex),
-                      phi_ddot.astype(complex))
-    D = actuator_forces(robot, samples, None, None, None, f, motion=cs).imag / COMPLEX_STEP
+    pose = robot.pose(samples, phi)
+    rates = robot.rate_level(pose, samples,
+                             np.stack([phi_dot, phi_dot + 1, phi_dot - 1, phi_dot]),
+                             np.stack([phi_ddot, phi_ddot, phi_ddot, phi_ddot + 1]))
+    unit = cutting_wrench(robot.config, samples, np.ones(n))
+    g0, gp, gm, ga = rates.inertial
+    inv_t = np.linalg.inv(np.swapaxes(pose.geometry.jacobian, -1, -2))       # J_p^-T
+    x = -(inv_t @ np.stack([g0 + f[:, None] * unit, (gp - gm) / 2.0, ga - g0, unit], axis=-1))
+    tau, C, B, E = (x[..., k] for k in range(4))
+    h = COMPLEX_STEP
+    cs_pose = robot.pose(samples, phi + 1j * h)
+    cs = robot.rate_level(cs_pose, samples, phi_dot, phi_ddot)
+    jac_dphi = cs_pose.geometry.jacobian.imag / h
+    rhs = cs.inertial.imag / h + np.einsum('nji,nj->ni', jac_dphi, tau)
+    D = -(inv_t @ rhs[..., None])[..., 0]
     K = tau - B * phi_ddot[:, None] - C * phi_dot[:, None] - D * phi[:, None] - E * f[:, None]
-    qd = motion.q_dot.reshape(4, n, 6)
-    return Linearisation(tau=tau, B=B, C=C, D=D, E=E, K=K, q=motion.q[:n], q_dot=qd[0],
-                         q_dot_dphi=cs.q_dot.imag / COMPLEX_STEP,
-                         q_dot_dphi_dot=(qd[1] - qd[2]) / 2.0)
+    qd = rates.q_dot
+    return Linearisation(tau=tau, B=B, C=C, D=D, E=E, K=K, q=pose.geometry.q, q_dot=qd[0],
+                         q_dot_dphi=cs.q_dot.imag / h, q_dot_dphi_dot=(qd[1] - qd[2]) / 2.0)
 
 
 def energy(robot, motion):
@@ -187,8 +219,10 @@ def spindle_motor_power(robot, motion):
     return cfg.spindle.inertia[2, 2] * cfg.spindle_speed * dot(motion.alpha, motion.R[..., :, 2])
 
 
-def cutting_force_coefficient(robot, samples, R):
-    """``A1 = d tau / d f = -J_p^{-T} F_f(f=1)`` (N, 6): depends on the pose alone."""
-    geo = robot.geometry(samples.P, R)
+def cutting_force_coefficient(robot, samples, R, jacobian=None):
+    """``A1 = d tau / d f = -J_p^{-T} F_f(f=1)`` (N, 6): depends on the pose alone (pass
+    its ``jacobian`` ``J_p`` if known)."""
+    if jacobian is None:
+        jacobian = robot.geometry(samples.P, R).jacobian
     wrench = cutting_wrench(robot.config, samples, np.ones(len(samples)))
-    return -np.linalg.solve(np.swapaxes(geo.jacobian, -1, -2), wrench[..., None])[..., 0]
+    return -np.linalg.solve(np.swapaxes(jacobian, -1, -2), wrench[..., None])[..., 0]

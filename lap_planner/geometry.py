@@ -37,6 +37,19 @@ def dot(a, b):
     return np.einsum('...i,...i->...', a, b)
 
 
+def cross(a, b):
+    """Cross product over the last axis (broadcasting), componentwise: ``np.cross`` spends
+    most of its time on axis bookkeeping for the model's (N, 6, 3) arrays."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
+def matvec(M, v):
+    """``M v`` for matrices ``M`` (..., 3, 3) and vectors ``v`` (..., 3), broadcasting."""
+    return (M @ v[..., None])[..., 0]
+
+
 def norm(a):
     """Euclidean norm over the last axis (complex-step safe)."""
     return np.sqrt(dot(a, a))

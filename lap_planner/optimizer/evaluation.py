@@ -9,8 +9,8 @@ import numpy as np
 
 from ..constraints.actuator_forces import (force_bounds, normalised_excess, normalised_force,
                                            normalised_margin, pointwise_max_force)
-from ..dynamics import (Linearisation, actuator_forces, cutting_force_coefficient, cutting_wrench,
-                        linearise, spindle_motor_power)
+from ..dynamics import (Linearisation, cutting_wrench, force_split, linearise,
+                        spindle_motor_power)
 from ..verification import dense_check
 from .context import mask_force
 from .discretisation import interpolate
@@ -85,15 +85,14 @@ class Evaluator:
         """Exact evaluation of ``s`` at every collocation point (rows: grid, then midpoints)."""
         robot, samples = self.ctx.robot, self.ctx.points
         phi, phid, phidd, f = self.collocation(s)
-        motion = robot.motion(samples, phi, phid, phidd)
-        tau0 = actuator_forces(robot, samples, None, None, None, 0.0, motion=motion)
-        a1 = cutting_force_coefficient(robot, samples, motion.R)
-        lower, upper = force_bounds(robot.config, motion.q_dot)
+        split = force_split(robot, samples, phi, phid, phidd)    # one pose, one solve
+        tau0, a1 = split.tau0, split.a1
+        lower, upper = force_bounds(robot.config, split.q_dot)
         tau = tau0 + a1 * f[:, None]
         viol = normalised_excess(tau, lower, upper)
-        return Exact(tau=tau, q=motion.q, q_dot=motion.q_dot, lower=lower, upper=upper,
+        return Exact(tau=tau, q=split.q, q_dot=split.q_dot, lower=lower, upper=upper,
                      f_max=pointwise_max_force(tau0, a1, lower, upper), violation=viol,
-                     R=motion.R, tau0=tau0, a1=a1)
+                     R=split.R, tau0=tau0, a1=a1)
 
     def merit(self, stage, s, project=True):
         """Score ``s`` exactly: ``(s, merit, objective, exact)``. With ``project``, a stage

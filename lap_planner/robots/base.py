@@ -9,8 +9,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..config import GRAVITY
 from ..errors import KinematicsError
-from ..geometry import axis_angle, dot, rot_z, skew
+from ..geometry import axis_angle, cross, dot, matvec, rot_z, skew
 
 
 @dataclass
@@ -78,16 +79,53 @@ class LegGeometry:
 
 
 @dataclass
-class RobotMotion:
-    """Everything the dynamics needs along a grid."""
+class Pose:
+    """The position level along a grid for one ``phi(t)``: what every rate level shares.
 
-    R: np.ndarray             # (N, 3, 3)
-    omega: np.ndarray         # (N, 3)
-    alpha: np.ndarray         # (N, 3)
+    Computed once per point by :meth:`Robot.pose` (the orientation, the legs' geometry with
+    ``J_p``, the platform's and the spindle's inertias in the fixed frame); the rate level
+    (:meth:`Robot.rate_level`) may then be evaluated for a batch of ``(phi_dot, phi_ddot)``.
+    """
+
+    R: np.ndarray                 # (N, 3, 3), Eq. 17
     geometry: LegGeometry
-    q_dot: np.ndarray         # (N, 6)
-    q_ddot: np.ndarray        # (N, 6)
-    bodies: list              # BodyMotion: platform, spindle, link1, link2
+    platform_inertia: np.ndarray  # (N, 3, 3) about the mass centre, fixed frame
+    spindle_inertia: np.ndarray   # (N, 3, 3)
+
+
+@dataclass
+class Rates:
+    """The rate level for a batch of ``(phi_dot, phi_ddot)`` at one :class:`Pose`: leading
+    axes ``(..., N)`` (the batch's, then the grid's)."""
+
+    omega: np.ndarray        # (..., N, 3) platform, Eq. 18
+    alpha: np.ndarray        # (..., N, 3) Eq. 19
+    p_dot: np.ndarray        # (..., N, 6, 3) platform joints
+    p_ddot: np.ndarray       # (..., N, 6, 3)
+    q_dot: np.ndarray        # (..., N, 6)
+    q_ddot: np.ndarray       # (..., N, 6)
+    inertial: np.ndarray     # (..., N, 6) sum_b J_b^T F_b over the 14 bodies (Eq. 16)
+
+
+class RobotMotion:
+    """Everything the dynamics needs along a grid: a :class:`Pose` and its :class:`Rates`.
+
+    ``bodies`` (the 14 bodies' own motion, :class:`BodyMotion`: energy, kinematic tests) is
+    built on first use; Eq. 16 needs only ``inertial``.
+    """
+
+    def __init__(self, robot, samples, pose, rates):
+        self._robot, self._samples = robot, samples
+        self.pose, self.rates = pose, rates
+        self._bodies = None
+
+    R = property(lambda self: self.pose.R)
+    geometry = property(lambda self: self.pose.geometry)
+    omega = property(lambda self: self.rates.omega)
+    alpha = property(lambda self: self.rates.alpha)
+    q_dot = property(lambda self: self.rates.q_dot)
+    q_ddot = property(lambda self: self.rates.q_ddot)
+    inertial = property(lambda self: self.rates.inertial)
 
     @property
     def q(self):
@@ -96,6 +134,13 @@ class RobotMotion:
     @property
     def jacobian(self):
         return self.geometry.jacobian
+
+    @property
+    def bodies(self):
+        """BodyMotion: platform, spindle, link1, link2 (built once, on first use)."""
+        if self._bodies is None:
+            self._bodies = self._robot.bodies(self._samples, self.pose, self.rates)
+        return self._bodies
 
 
 def platform_orientation(R0, phi):
@@ -166,6 +211,52 @@ class Robot:
         """``q_dot, q_ddot`` and the two link bodies. Subclasses implement."""
         raise NotImplementedError
 
+    def pose(self, samples, phi):
+        """The position level (:class:`Pose`) for ``phi`` (N,) along the grid; complex
+        ``phi`` for complex-step differentiation."""
+        cfg = self.config
+        R = platform_orientation(samples.R0, np.broadcast_to(phi, (len(samples),)))
+        Rt = np.swapaxes(R, -1, -2)
+        return Pose(R=R, geometry=self.geometry(samples.P, R),
+                    platform_inertia=R @ cfg.platform.inertia @ Rt,
+                    spindle_inertia=R @ cfg.spindle.inertia @ Rt)
+
+    def leg_rates(self, pose, p_dot, p_ddot):
+        """``q_dot, q_ddot`` (..., N, 6) and ``y`` (..., N, 6, 3): the two links' wrenches on
+        ``dp_i``, ``J_k^T F_k = [y; s x y]`` summed over the links. Subclasses implement."""
+        raise NotImplementedError
+
+    def rate_level(self, pose, samples, phi_dot, phi_ddot):
+        """:class:`Rates` at ``pose`` for ``phi_dot``, ``phi_ddot`` of shape ``(..., N)``
+        (a batch of rate sets shares the pose), with the generalised inertial force
+        ``sum_b J_b^T F_b`` (Eq. 7, 16) of all 14 bodies, each summed in closed form."""
+        cfg = self.config
+        w = samples.w
+        pd, pdd = (np.asarray(x)[..., None] for x in (phi_dot, phi_ddot))
+        omega = samples.omega0 + pd * w                                   # Eq. 18
+        alpha = samples.alpha0 + pd * cross(samples.omega0, w) + pdd * w     # Eq. 19
+        s = pose.geometry.arms
+        om, al = omega[..., None, :], alpha[..., None, :]
+        om_s = cross(om, s)
+        p_dot = samples.P_dot[:, None, :] + om_s
+        p_ddot = samples.P_ddot[:, None, :] + cross(al, s) + cross(om, om_s)
+        q_dot, q_ddot, y = self.leg_rates(pose, p_dot, p_ddot)
+        # platform (J = I) and spindle (J_s^T F = [f; rho_w x f + n]), Eq. 7, 20-23
+        Ip, Is = pose.platform_inertia, pose.spindle_inertia
+        rho_w = float(cfg.spindle.offset) * w
+        spin = cfg.spindle_speed
+        om_rho = cross(omega, rho_w)
+        acc_s = samples.P_ddot + cross(alpha, rho_w) + cross(omega, om_rho)
+        f_s = -cfg.spindle.mass * (acc_s - GRAVITY)
+        omega_s = omega + spin * w
+        alpha_s = alpha + spin * cross(omega, w)
+        moment = -(matvec(Ip, alpha) + cross(omega, matvec(Ip, omega))
+                   + matvec(Is, alpha_s) + cross(omega_s, matvec(Is, omega_s)))
+        force = -cfg.platform.mass * (samples.P_ddot - GRAVITY) + f_s + y.sum(axis=-2)
+        moment = moment + cross(rho_w, f_s) + cross(s, y).sum(axis=-2)
+        return Rates(omega=omega, alpha=alpha, p_dot=p_dot, p_ddot=p_ddot, q_dot=q_dot,
+                     q_ddot=q_ddot, inertial=np.concatenate([force, moment], axis=-1))
+
     def motion(self, samples, phi, phi_dot=0.0, phi_ddot=0.0):
         """Full motion of all 14 bodies along the grid, for the redundant angle ``phi(t)``.
 
@@ -180,25 +271,22 @@ class Robot:
         n = len(samples)
         phi, phi_dot, phi_ddot = (np.broadcast_to(np.asarray(x), (n,)) for x in
                                   (phi, phi_dot, phi_ddot))
-        cfg = self.config
-        R = platform_orientation(samples.R0, phi)
-        w = samples.w
-        omega = samples.omega0 + phi_dot[:, None] * w
-        alpha = (samples.alpha0 + phi_dot[:, None] * np.cross(samples.omega0, w)
-                 + phi_ddot[:, None] * w)
-        geo = self.geometry(samples.P, R)
-        s = geo.arms
-        om, al = omega[:, None, :], alpha[:, None, :]
-        p_dot = samples.P_dot[:, None, :] + np.cross(om, s)
-        p_ddot = (samples.P_ddot[:, None, :] + np.cross(al, s)
-                  + np.cross(om, np.cross(om, s)))
-        q_dot, q_ddot, links = self.leg_motion(geo, p_dot, p_ddot)
+        pose = self.pose(samples, phi)
+        return RobotMotion(self, samples, pose,
+                           self.rate_level(pose, samples, phi_dot, phi_ddot))
 
+    def bodies(self, samples, pose, rates):
+        """The 14 bodies' own motion (:class:`BodyMotion`: platform, spindle, link1, link2)
+        at one rate set (leading axis ``N``): positions, velocities, Jacobians, inertias."""
+        cfg = self.config
+        n = len(samples)
+        geo, omega, alpha = pose.geometry, rates.omega, rates.alpha
+        links = self.leg_motion(geo, rates.p_dot, rates.p_ddot)[2]
         eye6 = np.broadcast_to(np.eye(6), (n, 6, 6))
         platform = BodyMotion('platform', np.asarray(cfg.platform.mass), samples.P,
                               samples.P_dot, samples.P_ddot, omega, alpha,
-                              inertia_matrix=R @ cfg.platform.inertia @ np.swapaxes(R, -1, -2),
-                              jacobian_matrix=eye6)
+                              inertia_matrix=pose.platform_inertia, jacobian_matrix=eye6)
+        w = samples.w
         rho_w = float(cfg.spindle.offset) * w
         spin = cfg.spindle_speed
         js = np.zeros((n, 6, 6), dtype=rho_w.dtype)
@@ -210,9 +298,8 @@ class Robot:
             samples.P_dot + np.cross(omega, rho_w),
             samples.P_ddot + np.cross(alpha, rho_w) + np.cross(omega, np.cross(omega, rho_w)),
             omega + spin * w, alpha + spin * np.cross(omega, w),     # Eq. 20-23
-            inertia_matrix=R @ cfg.spindle.inertia @ np.swapaxes(R, -1, -2), jacobian_matrix=js)
-        return RobotMotion(R=R, omega=omega, alpha=alpha, geometry=geo, q_dot=q_dot,
-                           q_ddot=q_ddot, bodies=[platform, spindle] + links)
+            inertia_matrix=pose.spindle_inertia, jacobian_matrix=js)
+        return [platform, spindle] + links
 
     # -- kinematic limits ----------------------------------------------------------------
     def joint_angles(self, geo, R):

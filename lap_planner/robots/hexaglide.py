@@ -1,6 +1,7 @@
 """Hexaglide (6-PUS): sliders on straight rails, fixed-length rods to the platform."""
 import numpy as np
 
+from ..config import GRAVITY
 from ..geometry import dot, skew
 from .base import LegGeometry, Robot, leg_body
 
@@ -38,6 +39,29 @@ class Hexaglide(Robot):
         jac = np.concatenate([lhat, np.cross(arms, lhat)], axis=-1) / le     # Eq. 10
         return LegGeometry(q=q, joints=joints, lower=sliders, direction=lhat, arms=arms,
                            jacobian=jac)
+
+    def leg_rates(self, pose, p_dot, p_ddot):
+        """``q_dot, q_ddot`` and ``y = S^T f_1 + T^T f_2 + W^T n_2`` per leg without the links'
+        3x3 maps: the slider's ``S = e l^T / (l.e)``, the rod's ``T = E - rho2 M``,
+        ``W = [l]x M``, ``M = (E - e l^T / (l.e)) / l_rod``, its moment ``n = -I_t alpha_k``
+        (its angular velocity is normal to its axis: no gyroscopic moment)."""
+        cfg = self.config
+        e = cfg.rail_directions
+        rod = cfg.rod_lengths[:, None]
+        lhat = pose.geometry.direction
+        le = dot(lhat, e)
+        q_dot = dot(lhat, p_dot) / le
+        v = p_dot - q_dot[..., None] * e
+        q_ddot = (dot(lhat, p_ddot) + dot(v, v) / cfg.rod_lengths) / le
+        a = p_ddot - q_ddot[..., None] * e
+        rho2 = cfg.link2.offset[:, None]
+        f_slider = -cfg.link1.mass * (q_ddot[..., None] * e - GRAVITY)
+        f_rod = -cfg.link2.mass * (p_ddot - rho2 * a / rod - GRAVITY)
+        z = (-cfg.link2.inertia[:, 0, 0][:, None] * (a - dot(lhat, a)[..., None] * lhat) / rod
+             - rho2 * f_rod)                                     # n x l - rho2 f_rod
+        y = (f_rod + (dot(e, f_slider) / le)[..., None] * lhat
+             + (z - (dot(e, z) / le)[..., None] * lhat) / rod)
+        return q_dot, q_ddot, y
 
     def leg_motion(self, geo, p_dot, p_ddot):
         cfg = self.config

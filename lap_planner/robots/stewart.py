@@ -1,6 +1,7 @@
 """Stewart platform (6-UPS): six extensible legs from base joints ``B_i`` to ``p_i``."""
 import numpy as np
 
+from ..config import GRAVITY
 from ..geometry import dot, norm, skew
 from .base import LegGeometry, Robot, leg_body
 
@@ -25,6 +26,31 @@ class StewartPlatform(Robot):
         lower = np.broadcast_to(cfg.base_joints, L.shape)
         return LegGeometry(q=q, joints=joints, lower=lower, direction=lhat, arms=arms,
                            jacobian=jac)
+
+    def leg_rates(self, pose, p_dot, p_ddot):
+        """``q_dot, q_ddot`` and ``y = T_1^T f_1 + T_2^T f_2 + W^T (n_1 + n_2)`` per leg,
+        without the links' 3x3 maps: with ``l_dot = (p_dot - q_dot l) / q`` and
+        ``a = alpha_k x l`` (both normal to ``l``), ``T_1 = rho1 Pi``, ``T_2 = E - rho2 Pi``,
+        ``Pi = (E - l l^T) / q``, ``W = [l]x / q``, and the moments ``n = -I_t alpha_k``:
+        the links' angular velocity is normal to their axis (no gyroscopic moment), their
+        axial moment sees no angular acceleration."""
+        cfg = self.config
+        geo = pose.geometry
+        lhat, q = geo.direction, geo.q[..., None]
+        q_dot = dot(lhat, p_dot)
+        l_dot = (p_dot - q_dot[..., None] * lhat) / q
+        lp = dot(lhat, p_ddot)
+        turn = (p_ddot - lp[..., None] * lhat - 2.0 * q_dot[..., None] * l_dot) / q   # a
+        ld2 = dot(l_dot, l_dot)
+        l_ddot = turn - ld2[..., None] * lhat
+        q_ddot = lp + geo.q * ld2
+        rho1, rho2 = cfg.link1.offset[:, None], cfg.link2.offset[:, None]
+        transverse = (cfg.link1.inertia[:, 0, 0] + cfg.link2.inertia[:, 0, 0])[:, None]
+        f_cyl = -cfg.link1.mass * (rho1 * l_ddot - GRAVITY)
+        f_piston = -cfg.link2.mass * (p_ddot - rho2 * l_ddot - GRAVITY)
+        u = rho1 * f_cyl - rho2 * f_piston - transverse * turn
+        y = f_piston + (u - dot(lhat, u)[..., None] * lhat) / q
+        return q_dot, q_ddot, y
 
     def leg_motion(self, geo, p_dot, p_ddot):
         cfg = self.config
