@@ -15,7 +15,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import GRAVITY
-from .contours import MotionSamples
 from .geometry import dot
 
 
@@ -86,10 +85,6 @@ def force_split(robot, samples, phi, phi_dot, phi_ddot):
                       R=pose.R)
 
 
-def _tile(samples, k):
-    return MotionSamples.concatenate([samples] * k)
-
-
 @dataclass
 class Parametric:
     """Coefficients of Eq. 25, each ``(N, 6)``."""
@@ -111,18 +106,20 @@ def parametric_coefficients(robot, samples, phi):
     """``A0..A4`` of Eq. 25 at ``phi`` (N,), exact.
 
     ``tau`` is affine in ``phi_ddot`` and ``f`` and quadratic in ``phi_dot`` at fixed ``phi``
-    (every velocity is linear in ``omega0 + phi_dot w``), so five evaluations of Eq. 16 at
-    ``(phi_dot, phi_ddot, f) = (0,0,0), (1,0,0), (-1,0,0), (0,1,0), (0,0,1)`` determine it.
+    (every velocity is linear in ``omega0 + phi_dot w``), so the rate levels
+    ``(phi_dot, phi_ddot) = (0, 0), (1, 0), (-1, 0), (0, 1)`` of one pose and the unit
+    cutting wrench determine it.
     """
     n = len(samples)
     one, zero = np.ones(n), np.zeros(n)
-    pd = np.concatenate([zero, one, -one, zero, zero])
-    pdd = np.concatenate([zero, zero, zero, one, zero])
-    ff = np.concatenate([zero, zero, zero, zero, one])
-    tau = actuator_forces(robot, _tile(samples, 5), np.tile(phi, 5), pd, pdd, ff)
-    t0, tp, tm, ta, tf = tau.reshape(5, n, 6)
-    return Parametric(A0=t0, A1=tf - t0, A2=(tp - tm) / 2.0, A3=(tp + tm) / 2.0 - t0,
-                      A4=ta - t0)
+    pose = robot.pose(samples, phi)
+    g0, gp, gm, ga = robot.rate_level(pose, samples, np.stack([zero, one, -one, zero]),
+                                      np.stack([zero, zero, zero, one])).inertial
+    unit = cutting_wrench(robot.config, samples, one)
+    x = -np.linalg.solve(np.swapaxes(pose.geometry.jacobian, -1, -2),
+                         np.stack([g0, unit, (gp - gm) / 2.0, (gp + gm) / 2.0 - g0, ga - g0],
+                                  axis=-1))
+    return Parametric(*(x[..., k] for k in range(5)))
 
 
 COMPLEX_STEP = 1e-30

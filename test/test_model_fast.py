@@ -1,0 +1,173 @@
+"""The fast model paths (issue 11) reproduce the straightforward model to rounding.
+
+``test/reference_model.py`` is the model as it was: every evaluation recomputes the pose,
+each body's wrench goes through its 6x6 (or 3x3 factor) Jacobian, ``B``, ``C`` come from
+four tiled evaluations and ``D`` from a complex-step evaluation with a complex solve. The
+fast paths share one pose between rate levels, sum the links' wrenches in closed form and
+form ``J_p^-T`` once; they must give the same numbers at random states of both robots.
+
+Tolerance: 1e-12 of each quantity's largest magnitude; for the forces and their
+coefficients (``tau``, ``B``, ``C``, ``D``, ``K``, ``A0..A4``), of the largest actuator
+force: ``J_p^-T`` (condition numbers up to ~70 on these states) amplifies the rounding of
+the summed wrenches, so both paths carry ~1e-12 of ``tau`` of float64 rounding, and ``B``,
+``C`` (the reference's differences of forces at unit steps) that rounding too. An extended-precision evaluation
+(:func:`test_fast_path_is_as_accurate_as_the_reference`) shows where the floor is.
+"""
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import ROOT
+from lap_planner.dynamics import (actuator_forces, dtau_dphi, force_split, generalised_force,
+                                  linearise, parametric_coefficients)
+
+sys.path.insert(0, str(ROOT / 'test'))
+import reference_model as ref  # noqa: E402
+
+RTOL = 1e-12
+
+
+def _states(robot, circle, seed, n=80, spread=0.3):
+    rng = np.random.default_rng(seed)
+    t = rng.uniform(0.0, circle.duration, n)
+    s = circle.sample(t, robot.config.tool_length)
+    phi = circle.reference_phi(t)[0] + rng.uniform(-spread, spread, n)
+    return s, phi, rng.normal(0, 2, n), rng.normal(0, 30, n), rng.uniform(0, 400, n)
+
+
+FORCES = ('tau', 'B', 'C', 'D', 'K', 'tau0')
+
+
+def _close(new, old, scale=None, what=''):
+    scale = np.abs(old).max() if scale is None else max(scale, np.abs(old).max())
+    assert scale > 0, what
+    np.testing.assert_allclose(new, old, rtol=0, atol=RTOL * scale, err_msg=what)
+
+
+@pytest.mark.parametrize('seed', [21, 22])
+def test_linearise_equals_the_four_batch_reference(robot, circle, seed):
+    s, phi, pd, pdd, f = _states(robot, circle, seed)
+    new = linearise(robot, s, phi, pd, pdd, f)
+    old = ref.linearise(robot, s, phi, pd, pdd, f)
+    assert np.abs(old.tau).max() > 50.0 and np.abs(old.D).max() > 1.0   # real loads
+    tau_scale = np.abs(old.tau).max()
+    for key in old.__dict__:
+        _close(getattr(new, key), getattr(old, key), tau_scale if key in FORCES else None, key)
+
+
+def test_linearise_at_scalar_and_constant_arguments(robot, circle):
+    """Broadcast arguments (a constant force, phi_dot = 0) take the same path."""
+    s, phi, pd, pdd, f = _states(robot, circle, 23, n=7)
+    new = linearise(robot, s, phi, 0.0, pdd, 150.0)
+    old = ref.linearise(robot, s, phi, np.zeros(7), pdd, np.full(7, 150.0))
+    for key in old.__dict__:
+        _close(getattr(new, key), getattr(old, key),
+               np.abs(old.tau).max() if key in FORCES else None, key)
+
+
+def test_force_split_equals_the_reference_exact_evaluation(robot, circle):
+    s, phi, pd, pdd, f = _states(robot, circle, 24)
+    new = force_split(robot, s, phi, pd, pdd)
+    old = ref.exact(robot, s, phi, pd, pdd, f)
+    scale = np.abs(old['tau']).max()
+    for key in ('tau0', 'a1', 'q', 'q_dot', 'R'):
+        _close(getattr(new, key), old[key], scale if key in FORCES else None, key)
+    _close(new.tau0 + new.a1 * f[:, None], old['tau'], what='tau')
+
+
+def test_actuator_forces_and_motion_equal_the_reference(robot, circle):
+    s, phi, pd, pdd, f = _states(robot, circle, 25)
+    motion = robot.motion(s, phi, pd, pdd)
+    old = ref.motion(robot, s, phi, pd, pdd)
+    _close(actuator_forces(robot, s, phi, pd, pdd, f, motion=motion),
+           ref.actuator_forces(robot, s, phi, pd, pdd, f, mot=old), what='tau')
+    for key in ('q', 'q_dot', 'q_ddot', 'R', 'jacobian'):
+        _close(getattr(motion, key), old[key], what=key)
+
+
+def test_complex_step_derivatives_equal_the_reference(robot, circle):
+    """``dtau_dphi`` (a complex motion through the fast path) = the reference's complex
+    evaluation; and ``linearise``'s ``D`` (no complex solve) = both."""
+    s, phi, pd, pdd, f = _states(robot, circle, 26)
+    h = 1e-30
+    old = ref.actuator_forces(robot, s, phi + 1j * h, pd + 0j, pdd + 0j, f).imag / h
+    new = dtau_dphi(robot, s, phi, pd, pdd, f)
+    scale = np.abs(ref.actuator_forces(robot, s, phi, pd, pdd, f)).max()
+    _close(new, old, scale, 'dtau_dphi')
+    _close(linearise(robot, s, phi, pd, pdd, f).D, old, scale, 'D')
+
+
+def test_closed_form_wrenches_equal_the_bodies_jacobians(robot, circle):
+    """The rate level's ``sum_b J_b^T F_b`` (closed form per leg) = the sum over the 14
+    bodies' own Jacobians and wrenches (Eq. 7), which test_kinematics checks against finite
+    differences of the geometry."""
+    s, phi, pd, pdd, f = _states(robot, circle, 27)
+    motion = robot.motion(s, phi, pd, pdd)
+    _close(motion.inertial, generalised_force(motion, np.zeros((len(s), 6))), what='inertial')
+    assert np.abs(motion.inertial).max() > 10.0
+
+
+def test_a_batch_of_rate_levels_equals_separate_evaluations(robot, circle):
+    s, phi, pd, pdd, f = _states(robot, circle, 28, n=30)
+    pose = robot.pose(s, phi)
+    batch = robot.rate_level(pose, s, np.stack([pd, 2 * pd]), np.stack([pdd, -pdd]))
+    for k, (a, b) in enumerate(((pd, pdd), (2 * pd, -pdd))):
+        one = robot.rate_level(pose, s, a, b)
+        for key in ('omega', 'alpha', 'p_dot', 'p_ddot', 'q_dot', 'q_ddot', 'inertial'):
+            _close(getattr(batch, key)[k], getattr(one, key), what=key)
+
+
+def test_parametric_coefficients_equal_the_reference(robot, circle):
+    """Eq. 25's ``A0..A4`` from one pose = five tiled reference evaluations."""
+    s, phi, pd, pdd, f = _states(robot, circle, 29, n=40)
+    par = parametric_coefficients(robot, s, phi)
+    n = len(s)
+    one, zero = np.ones(n), np.zeros(n)
+    t0, tp, tm, ta, tf = (ref.actuator_forces(robot, s, phi, a, b, c) for a, b, c in
+                          ((zero, zero, zero), (one, zero, zero), (-one, zero, zero),
+                           (zero, one, zero), (zero, zero, one)))
+    scale = np.abs(t0).max()
+    _close(par.A0, t0, scale, 'A0')
+    _close(par.A1, tf - t0, scale, 'A1')
+    _close(par.A2, (tp - tm) / 2.0, scale, 'A2')
+    _close(par.A3, (tp + tm) / 2.0 - t0, scale, 'A3')
+    _close(par.A4, ta - t0, scale, 'A4')
+
+
+def _solve_extended(A, b):
+    """``A x = b`` for (N, 6, 6), (N, 6) in extended precision (Gauss, partial pivoting):
+    numpy's LAPACK has no long double."""
+    A, b = A.astype(np.longdouble), b.astype(np.longdouble)
+    rows, n = np.arange(len(A)), A.shape[-1]
+    for k in range(n):
+        p = k + np.argmax(np.abs(A[:, k:, k]), axis=1)
+        A[rows, k], A[rows, p] = A[rows, p], A[rows, k].copy()
+        b[rows, k], b[rows, p] = b[rows, p], b[rows, k].copy()
+        m = A[:, k + 1:, k] / A[:, k, k][:, None]
+        A[:, k + 1:, :] -= m[..., None] * A[:, k, None, :]
+        b[:, k + 1:] -= m * b[:, k, None]
+    x = np.zeros_like(b)
+    for i in range(n - 1, -1, -1):
+        x[:, i] = (b[:, i] - np.sum(A[:, i, i + 1:] * x[:, i + 1:], axis=1)) / A[:, i, i]
+    return x
+
+
+def test_fast_path_is_as_accurate_as_the_reference(robot, circle):
+    """Against the reference evaluated in extended precision (64-bit mantissa), the fast
+    ``tau`` is within twice the reference's own float64 error and 1e-11 of the force."""
+    s, phi, pd, pdd, f = _states(robot, circle, 30, n=40)
+    mot = ref.motion(robot, s, *(np.asarray(x, dtype=np.longdouble) for x in (phi, pd, pdd)))
+    assert mot['jacobian'].dtype == np.longdouble
+    total = ref.cutting_wrench(robot.config, s, f.astype(np.longdouble))
+    for body in mot['bodies']:
+        c = ref._generalised(body, ref._effective_wrench(body))
+        total = total + (c.sum(axis=1) if c.ndim == 3 else c)
+    truth = -_solve_extended(np.swapaxes(mot['jacobian'], -1, -2), total)
+    scale = float(np.abs(truth).max())
+    old_error = float(np.abs(ref.actuator_forces(robot, s, phi, pd, pdd, f) - truth).max())
+    new_error = float(np.abs(actuator_forces(robot, s, phi, pd, pdd, f) - truth).max())
+    lin_error = float(np.abs(linearise(robot, s, phi, pd, pdd, f).tau - truth).max())
+    assert old_error > 0.0
+    assert max(new_error, lin_error) < max(2.0 * old_error, 1e-14 * scale)
+    assert max(new_error, lin_error) < 1e-11 * scale
