@@ -45,11 +45,6 @@ def cross(a, b):
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
-def matvec(M, v):
-    """``M v`` for matrices ``M`` (..., 3, 3) and vectors ``v`` (..., 3), broadcasting."""
-    return (M @ v[..., None])[..., 0]
-
-
 def norm(a):
     """Euclidean norm over the last axis (complex-step safe)."""
     return np.sqrt(dot(a, a))

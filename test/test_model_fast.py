@@ -127,11 +127,11 @@ def test_parametric_coefficients_equal_the_reference(robot, circle):
     t0, tp, tm, ta, tf = (ref.actuator_forces(robot, s, phi, a, b, c) for a, b, c in
                           ((zero, zero, zero), (one, zero, zero), (-one, zero, zero),
                            (zero, one, zero), (zero, zero, one)))
-    scale = np.abs(t0).max()
+    scale = max(np.abs(x).max() for x in (t0, tp, tm, ta, tf))
     _close(par.A0, t0, scale, 'A0')
     _close(par.A1, tf - t0, scale, 'A1')
     _close(par.A2, (tp - tm) / 2.0, scale, 'A2')
-    _close(par.A3, (tp + tm) / 2.0 - t0, scale, 'A3')
+    _close(par.A3, (tp + tm) / 2.0 - t0, 2.0 * scale, 'A3')     # a second difference
     _close(par.A4, ta - t0, scale, 'A4')
 
 

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..config import GRAVITY
 from ..errors import KinematicsError
-from ..geometry import axis_angle, cross, dot, matvec, rot_z, skew
+from ..geometry import axis_angle, dot, rot_z, skew
 
 
 @dataclass
@@ -85,12 +85,18 @@ class Pose:
     Computed once per point by :meth:`Robot.pose` (the orientation, the legs' geometry with
     ``J_p``, the platform's and the spindle's inertias in the fixed frame); the rate level
     (:meth:`Robot.rate_level`) may then be evaluated for a batch of ``(phi_dot, phi_ddot)``.
+    The ``*_c`` copies are component-first (``(3, 1, N, 6)``, ``(3, 3, 1, N)``), the layout
+    the rate level computes in: numpy's loops then run over ``N`` and the legs, not over 3.
     """
 
     R: np.ndarray                 # (N, 3, 3), Eq. 17
     geometry: LegGeometry
     platform_inertia: np.ndarray  # (N, 3, 3) about the mass centre, fixed frame
     spindle_inertia: np.ndarray   # (N, 3, 3)
+    arms_c: np.ndarray            # (3, 1, N, 6) R r_i
+    direction_c: np.ndarray       # (3, 1, N, 6) l_i
+    platform_inertia_c: np.ndarray  # (3, 3, 1, N)
+    spindle_inertia_c: np.ndarray   # (3, 3, 1, N)
 
 
 @dataclass
@@ -105,6 +111,30 @@ class Rates:
     q_dot: np.ndarray        # (..., N, 6)
     q_ddot: np.ndarray       # (..., N, 6)
     inertial: np.ndarray     # (..., N, 6) sum_b J_b^T F_b over the 14 bodies (Eq. 16)
+
+
+def components(v):
+    """Component-first copy ``(3, 1, ...)`` of vectors ``v`` (..., 3)."""
+    return np.ascontiguousarray(np.moveaxis(v, -1, 0))[:, None]
+
+
+def cross_c(a, b):
+    """Cross product of component-first vectors (3, ...)."""
+    return np.stack([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
+def dot_c(a, b):
+    """Dot product of component-first vectors (3, ...) -> (...)."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def matvec_c(M, v):
+    """``M v`` for component-first matrices (3, 3, ...) and vectors (3, ...)."""
+    return np.stack([M[i, 0] * v[0] + M[i, 1] * v[1] + M[i, 2] * v[2] for i in range(3)])
+
+
+GRAVITY_C = GRAVITY.reshape(3, 1, 1)        # component-first, for (3, K, N) arrays
 
 
 class RobotMotion:
@@ -217,45 +247,63 @@ class Robot:
         cfg = self.config
         R = platform_orientation(samples.R0, np.broadcast_to(phi, (len(samples),)))
         Rt = np.swapaxes(R, -1, -2)
-        return Pose(R=R, geometry=self.geometry(samples.P, R),
-                    platform_inertia=R @ cfg.platform.inertia @ Rt,
-                    spindle_inertia=R @ cfg.spindle.inertia @ Rt)
+        geo = self.geometry(samples.P, R)
+        Ip, Is = R @ cfg.platform.inertia @ Rt, R @ cfg.spindle.inertia @ Rt
+        return Pose(R=R, geometry=geo, platform_inertia=Ip, spindle_inertia=Is,
+                    arms_c=components(geo.arms), direction_c=components(geo.direction),
+                    platform_inertia_c=np.moveaxis(Ip, 0, -1)[:, :, None],
+                    spindle_inertia_c=np.moveaxis(Is, 0, -1)[:, :, None])
 
     def leg_rates(self, pose, p_dot, p_ddot):
-        """``q_dot, q_ddot`` (..., N, 6) and ``y`` (..., N, 6, 3): the two links' wrenches on
-        ``dp_i``, ``J_k^T F_k = [y; s x y]`` summed over the links. Subclasses implement."""
+        """``q_dot, q_ddot`` (K, N, 6) and ``y`` (3, K, N, 6): the two links' wrenches on
+        ``dp_i``, ``J_k^T F_k = [y; s x y]`` summed over the links, from the joints'
+        component-first ``p_dot``, ``p_ddot`` (3, K, N, 6). Subclasses implement."""
         raise NotImplementedError
 
     def rate_level(self, pose, samples, phi_dot, phi_ddot):
-        """:class:`Rates` at ``pose`` for ``phi_dot``, ``phi_ddot`` of shape ``(..., N)``
-        (a batch of rate sets shares the pose), with the generalised inertial force
-        ``sum_b J_b^T F_b`` (Eq. 7, 16) of all 14 bodies, each summed in closed form."""
+        """:class:`Rates` at ``pose`` for ``phi_dot``, ``phi_ddot`` of shape ``(N,)`` or
+        ``(K, N)`` (a batch of rate sets shares the pose), with the generalised inertial force
+        ``sum_b J_b^T F_b`` (Eq. 7, 16) of all 14 bodies, each summed in closed form.
+
+        Computed component-first (``(3, K, N)``, ``(3, K, N, 6)``); the results are views in
+        the usual layout."""
         cfg = self.config
-        w = samples.w
-        pd, pdd = (np.asarray(x)[..., None] for x in (phi_dot, phi_ddot))
-        omega = samples.omega0 + pd * w                                   # Eq. 18
-        alpha = samples.alpha0 + pd * cross(samples.omega0, w) + pdd * w     # Eq. 19
-        s = pose.geometry.arms
-        om, al = omega[..., None, :], alpha[..., None, :]
-        om_s = cross(om, s)
-        p_dot = samples.P_dot[:, None, :] + om_s
-        p_ddot = samples.P_ddot[:, None, :] + cross(al, s) + cross(om, om_s)
+        n = len(samples)
+        pd, pdd = np.broadcast_arrays(np.asarray(phi_dot), np.asarray(phi_ddot))
+        batch = pd.shape[:-1]
+        pd, pdd = pd.reshape(-1, n), pdd.reshape(-1, n)                 # (K, N)
+        w, om0, al0, P_dot, P_ddot = (components(x) for x in (
+            samples.w, samples.omega0, samples.alpha0, samples.P_dot, samples.P_ddot))
+        omega = om0 + pd * w                                             # Eq. 18, (3, K, N)
+        alpha = al0 + pd * cross_c(om0, w) + pdd * w                      # Eq. 19
+        s = pose.arms_c
+        om, al = omega[..., None], alpha[..., None]
+        om_s = cross_c(om, s)
+        p_dot = P_dot[..., None] + om_s                                  # (3, K, N, 6)
+        p_ddot = P_ddot[..., None] + cross_c(al, s) + cross_c(om, om_s)
         q_dot, q_ddot, y = self.leg_rates(pose, p_dot, p_ddot)
         # platform (J = I) and spindle (J_s^T F = [f; rho_w x f + n]), Eq. 7, 20-23
-        Ip, Is = pose.platform_inertia, pose.spindle_inertia
+        Ip, Is = pose.platform_inertia_c, pose.spindle_inertia_c
         rho_w = float(cfg.spindle.offset) * w
         spin = cfg.spindle_speed
-        om_rho = cross(omega, rho_w)
-        acc_s = samples.P_ddot + cross(alpha, rho_w) + cross(omega, om_rho)
-        f_s = -cfg.spindle.mass * (acc_s - GRAVITY)
+        om_rho = cross_c(omega, rho_w)
+        acc_s = P_ddot + cross_c(alpha, rho_w) + cross_c(omega, om_rho)
+        f_s = -cfg.spindle.mass * (acc_s - GRAVITY_C)
         omega_s = omega + spin * w
-        alpha_s = alpha + spin * cross(omega, w)
-        moment = -(matvec(Ip, alpha) + cross(omega, matvec(Ip, omega))
-                   + matvec(Is, alpha_s) + cross(omega_s, matvec(Is, omega_s)))
-        force = -cfg.platform.mass * (samples.P_ddot - GRAVITY) + f_s + y.sum(axis=-2)
-        moment = moment + cross(rho_w, f_s) + cross(s, y).sum(axis=-2)
-        return Rates(omega=omega, alpha=alpha, p_dot=p_dot, p_ddot=p_ddot, q_dot=q_dot,
-                     q_ddot=q_ddot, inertial=np.concatenate([force, moment], axis=-1))
+        alpha_s = alpha + spin * cross_c(omega, w)
+        moment = -(matvec_c(Ip, alpha) + cross_c(omega, matvec_c(Ip, omega))
+                   + matvec_c(Is, alpha_s) + cross_c(omega_s, matvec_c(Is, omega_s)))
+        force = -cfg.platform.mass * (P_ddot - GRAVITY_C) + f_s + y.sum(axis=-1)
+        moment = moment + cross_c(rho_w, f_s) + cross_c(s, y).sum(axis=-1)
+        inertial = np.concatenate([force, moment])
+
+        def out(x, legs=False):
+            x = np.moveaxis(x, 0, -1)
+            return x.reshape(batch + x.shape[1:])
+
+        return Rates(omega=out(omega), alpha=out(alpha), p_dot=out(p_dot), p_ddot=out(p_ddot),
+                     q_dot=q_dot.reshape(batch + q_dot.shape[1:]),
+                     q_ddot=q_ddot.reshape(batch + q_ddot.shape[1:]), inertial=out(inertial))
 
     def motion(self, samples, phi, phi_dot=0.0, phi_ddot=0.0):
         """Full motion of all 14 bodies along the grid, for the redundant angle ``phi(t)``.

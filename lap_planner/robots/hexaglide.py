@@ -2,8 +2,10 @@
 import numpy as np
 
 from ..config import GRAVITY
-from ..geometry import dot, skew
-from .base import LegGeometry, Robot, leg_body
+from ..geometry import cross, dot, skew
+from .base import LegGeometry, Robot, dot_c, leg_body
+
+GRAVITY_LEGS = GRAVITY.reshape(3, 1, 1, 1)      # component-first, for (3, K, N, 6) arrays
 
 
 class Hexaglide(Robot):
@@ -18,7 +20,7 @@ class Hexaglide(Robot):
 
     def _discriminant(self, P, R):
         cfg = self.config
-        arms = np.einsum('...ij,kj->...ki', R, cfg.platform_joints)
+        arms = cfg.platform_joints @ np.swapaxes(R, -1, -2)       # R r_i (4x einsum's speed)
         d = np.asarray(P)[..., None, :] + arms - cfg.base_joints
         de = dot(d, cfg.rail_directions)
         return arms, d, de, de**2 - dot(d, d) + cfg.rod_lengths**2
@@ -36,7 +38,7 @@ class Hexaglide(Robot):
         joints = np.asarray(P)[..., None, :] + arms
         lhat = (joints - sliders) / cfg.rod_lengths[:, None]
         le = dot(lhat, e)[..., None]
-        jac = np.concatenate([lhat, np.cross(arms, lhat)], axis=-1) / le     # Eq. 10
+        jac = np.concatenate([lhat, cross(arms, lhat)], axis=-1) / le     # Eq. 10
         return LegGeometry(q=q, joints=joints, lower=sliders, direction=lhat, arms=arms,
                            jacobian=jac)
 
@@ -44,24 +46,29 @@ class Hexaglide(Robot):
         """``q_dot, q_ddot`` and ``y = S^T f_1 + T^T f_2 + W^T n_2`` per leg without the links'
         3x3 maps: the slider's ``S = e l^T / (l.e)``, the rod's ``T = E - rho2 M``,
         ``W = [l]x M``, ``M = (E - e l^T / (l.e)) / l_rod``, its moment ``n = -I_t alpha_k``
-        (its angular velocity is normal to its axis: no gyroscopic moment)."""
+        (its angular velocity is normal to its axis: no gyroscopic moment).
+        Component-first (3, K, N, 6)."""
         cfg = self.config
-        e = cfg.rail_directions
-        rod = cfg.rod_lengths[:, None]
-        lhat = pose.geometry.direction
-        le = dot(lhat, e)
-        q_dot = dot(lhat, p_dot) / le
-        v = p_dot - q_dot[..., None] * e
-        q_ddot = (dot(lhat, p_ddot) + dot(v, v) / cfg.rod_lengths) / le
-        a = p_ddot - q_ddot[..., None] * e
-        rho2 = cfg.link2.offset[:, None]
-        f_slider = -cfg.link1.mass * (q_ddot[..., None] * e - GRAVITY)
-        f_rod = -cfg.link2.mass * (p_ddot - rho2 * a / rod - GRAVITY)
-        z = (-cfg.link2.inertia[:, 0, 0][:, None] * (a - dot(lhat, a)[..., None] * lhat) / rod
+        e = self._rails_c
+        rod = cfg.rod_lengths
+        lhat = pose.direction_c
+        le = dot_c(lhat, e)
+        q_dot = dot_c(lhat, p_dot) / le
+        v = p_dot - q_dot * e
+        q_ddot = (dot_c(lhat, p_ddot) + dot_c(v, v) / rod) / le
+        a = p_ddot - q_ddot * e
+        rho2 = cfg.link2.offset
+        f_slider = -cfg.link1.mass * (q_ddot * e - GRAVITY_LEGS)
+        f_rod = -cfg.link2.mass * (p_ddot - rho2 * a / rod - GRAVITY_LEGS)
+        z = (-cfg.link2.inertia[:, 0, 0] * (a - dot_c(lhat, a) * lhat) / rod
              - rho2 * f_rod)                                     # n x l - rho2 f_rod
-        y = (f_rod + (dot(e, f_slider) / le)[..., None] * lhat
-             + (z - (dot(e, z) / le)[..., None] * lhat) / rod)
+        y = f_rod + (dot_c(e, f_slider) / le) * lhat + (z - (dot_c(e, z) / le) * lhat) / rod
         return q_dot, q_ddot, y
+
+    @property
+    def _rails_c(self):
+        """The rail directions component-first, (3, 1, 1, 6)."""
+        return self.config.rail_directions.T[:, None, None, :]
 
     def leg_motion(self, geo, p_dot, p_ddot):
         cfg = self.config

@@ -2,8 +2,10 @@
 import numpy as np
 
 from ..config import GRAVITY
-from ..geometry import dot, norm, skew
-from .base import LegGeometry, Robot, leg_body
+from ..geometry import cross, dot, norm, skew
+from .base import LegGeometry, Robot, dot_c, leg_body
+
+GRAVITY_LEGS = GRAVITY.reshape(3, 1, 1, 1)      # component-first, for (3, K, N, 6) arrays
 
 
 class StewartPlatform(Robot):
@@ -17,12 +19,12 @@ class StewartPlatform(Robot):
 
     def geometry(self, P, R):
         cfg = self.config
-        arms = np.einsum('...ij,kj->...ki', R, cfg.platform_joints)
+        arms = cfg.platform_joints @ np.swapaxes(R, -1, -2)       # R r_i (4x einsum's speed)
         joints = np.asarray(P)[..., None, :] + arms
         L = joints - cfg.base_joints
         q = norm(L)
         lhat = L / q[..., None]
-        jac = np.concatenate([lhat, np.cross(arms, lhat)], axis=-1)     # Eq. 10
+        jac = np.concatenate([lhat, cross(arms, lhat)], axis=-1)     # Eq. 10
         lower = np.broadcast_to(cfg.base_joints, L.shape)
         return LegGeometry(q=q, joints=joints, lower=lower, direction=lhat, arms=arms,
                            jacobian=jac)
@@ -33,23 +35,22 @@ class StewartPlatform(Robot):
         ``a = alpha_k x l`` (both normal to ``l``), ``T_1 = rho1 Pi``, ``T_2 = E - rho2 Pi``,
         ``Pi = (E - l l^T) / q``, ``W = [l]x / q``, and the moments ``n = -I_t alpha_k``:
         the links' angular velocity is normal to their axis (no gyroscopic moment), their
-        axial moment sees no angular acceleration."""
+        axial moment sees no angular acceleration. Component-first (3, K, N, 6)."""
         cfg = self.config
-        geo = pose.geometry
-        lhat, q = geo.direction, geo.q[..., None]
-        q_dot = dot(lhat, p_dot)
-        l_dot = (p_dot - q_dot[..., None] * lhat) / q
-        lp = dot(lhat, p_ddot)
-        turn = (p_ddot - lp[..., None] * lhat - 2.0 * q_dot[..., None] * l_dot) / q   # a
-        ld2 = dot(l_dot, l_dot)
-        l_ddot = turn - ld2[..., None] * lhat
-        q_ddot = lp + geo.q * ld2
-        rho1, rho2 = cfg.link1.offset[:, None], cfg.link2.offset[:, None]
-        transverse = (cfg.link1.inertia[:, 0, 0] + cfg.link2.inertia[:, 0, 0])[:, None]
-        f_cyl = -cfg.link1.mass * (rho1 * l_ddot - GRAVITY)
-        f_piston = -cfg.link2.mass * (p_ddot - rho2 * l_ddot - GRAVITY)
+        lhat, q = pose.direction_c, pose.geometry.q
+        q_dot = dot_c(lhat, p_dot)
+        l_dot = (p_dot - q_dot * lhat) / q
+        lp = dot_c(lhat, p_ddot)
+        turn = (p_ddot - lp * lhat - 2.0 * q_dot * l_dot) / q              # a
+        ld2 = dot_c(l_dot, l_dot)
+        l_ddot = turn - ld2 * lhat
+        q_ddot = lp + q * ld2
+        rho1, rho2 = cfg.link1.offset, cfg.link2.offset
+        transverse = cfg.link1.inertia[:, 0, 0] + cfg.link2.inertia[:, 0, 0]
+        f_cyl = -cfg.link1.mass * (rho1 * l_ddot - GRAVITY_LEGS)
+        f_piston = -cfg.link2.mass * (p_ddot - rho2 * l_ddot - GRAVITY_LEGS)
         u = rho1 * f_cyl - rho2 * f_piston - transverse * turn
-        y = f_piston + (u - dot(lhat, u)[..., None] * lhat) / q
+        y = f_piston + (u - dot_c(lhat, u) * lhat) / q
         return q_dot, q_ddot, y
 
     def leg_motion(self, geo, p_dot, p_ddot):
