@@ -16,6 +16,7 @@ import numpy as np
 
 from .config import GRAVITY
 from .geometry import dot
+from .robots.base import BLOCK, blocks
 
 
 def effective_wrench(body):
@@ -73,12 +74,19 @@ class ForceSplit:
 
 def force_split(robot, samples, phi, phi_dot, phi_ddot):
     """``tau0`` and ``A1 = d tau / d f`` of Eq. 16 from one pose, one rate level and one
-    ``J_p^T`` solve for both right-hand sides (:class:`ForceSplit`)."""
-    pose = robot.pose(samples, phi)
+    ``J_p^T`` solve for both right-hand sides (:class:`ForceSplit`), in cache-sized pieces."""
     n = len(samples)
-    rates = robot.rate_level(pose, samples, *(np.broadcast_to(x, (n,))
-                                              for x in (phi_dot, phi_ddot)))
-    unit = cutting_wrench(robot.config, samples, np.ones(n))
+    args = [np.broadcast_to(x, (n,)) for x in (phi, phi_dot, phi_ddot)]
+    parts = [_force_split(robot, samples.take(b) if n > BLOCK else samples,
+                          *(x[b] for x in args)) for b in blocks(n)]
+    return parts[0] if len(parts) == 1 else ForceSplit(
+        **{k: np.concatenate([getattr(p, k) for p in parts]) for k in parts[0].__dict__})
+
+
+def _force_split(robot, samples, phi, phi_dot, phi_ddot):
+    pose = robot.pose(samples, phi)
+    rates = robot.rate_level(pose, samples, phi_dot, phi_ddot)
+    unit = cutting_wrench(robot.config, samples, np.ones(len(samples)))
     x = np.linalg.solve(np.swapaxes(pose.geometry.jacobian, -1, -2),
                         np.stack([rates.inertial, unit], axis=-1))
     return ForceSplit(tau0=-x[..., 0], a1=-x[..., 1], q=pose.geometry.q, q_dot=rates.q_dot,
@@ -166,11 +174,21 @@ def linearise(robot, samples, phi, phi_dot, phi_ddot, f):
     ``E = A1`` is the unit cutting wrench's response. ``J_p^-T`` is formed once per point
     for all of them. ``D`` by complex step of the generalised force and of ``J_p``
     (``J_p^T tau = -F`` differentiated: ``D = -J_p^-T (F' + J_p'^T tau)``), so no complex
-    solve; ``K`` makes the model exact at the iterate.
+    solve; ``K`` makes the model exact at the iterate. Evaluated in pieces of ``BLOCK``
+    points (the rate level's arrays then stay in the cache).
     """
     n = len(samples)
-    phi, phi_dot, phi_ddot, f = (np.broadcast_to(np.asarray(x, dtype=float), (n,))
-                                 for x in (phi, phi_dot, phi_ddot, f))
+    args = [np.broadcast_to(np.asarray(x, dtype=float), (n,))
+            for x in (phi, phi_dot, phi_ddot, f)]
+    parts = [_linearise(robot, samples.take(b) if n > BLOCK else samples,
+                        *(x[b] for x in args)) for b in blocks(n)]
+    return parts[0] if len(parts) == 1 else Linearisation(
+        **{k: np.concatenate([getattr(p, k) for p in parts]) for k in parts[0].__dict__})
+
+
+def _linearise(robot, samples, phi, phi_dot, phi_ddot, f):
+    """:func:`linearise` on one cache-sized piece of the grid."""
+    n = len(samples)
     pose = robot.pose(samples, phi)
     rates = robot.rate_level(pose, samples,
                              np.stack([phi_dot, phi_dot + 1, phi_dot - 1, phi_dot]),

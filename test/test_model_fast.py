@@ -10,8 +10,9 @@ Tolerance: 1e-12 of each quantity's largest magnitude; for the forces and their
 coefficients (``tau``, ``B``, ``C``, ``D``, ``K``, ``A0..A4``), of the largest actuator
 force: ``J_p^-T`` (condition numbers up to ~70 on these states) amplifies the rounding of
 the summed wrenches, so both paths carry ~1e-12 of ``tau`` of float64 rounding, and ``B``,
-``C`` (the reference's differences of forces at unit steps) that rounding too. An extended-precision evaluation
-(:func:`test_fast_path_is_as_accurate_as_the_reference`) shows where the floor is.
+``C`` (the reference's differences of forces at unit steps) that rounding too. An
+extended-precision evaluation (:func:`test_fast_path_is_as_accurate_as_the_reference`)
+shows where the floor is.
 """
 import sys
 
@@ -171,3 +172,24 @@ def test_fast_path_is_as_accurate_as_the_reference(robot, circle):
     assert old_error > 0.0
     assert max(new_error, lin_error) < max(2.0 * old_error, 1e-14 * scale)
     assert max(new_error, lin_error) < 1e-11 * scale
+
+
+def test_pieces_of_a_long_grid_equal_the_whole(robot, circle):
+    """Above ``BLOCK`` points the model is evaluated in pieces (for the cache); the pieces
+    put together are the reference's whole-grid evaluation."""
+    from lap_planner.robots.base import BLOCK, blocks
+    n = BLOCK + 77
+    assert [b.stop - b.start for b in blocks(n)] == [n // 2, n - n // 2]
+    s, phi, pd, pdd, f = _states(robot, circle, 31, n=n)
+    old = ref.linearise(robot, s, phi, pd, pdd, f)
+    new = linearise(robot, s, phi, pd, pdd, f)
+    scale = np.abs(old.tau).max()
+    for key in old.__dict__:
+        _close(getattr(new, key), getattr(old, key), scale if key in FORCES else None, key)
+    split = force_split(robot, s, phi, pd, pdd)
+    _close(split.tau0 + split.a1 * f[:, None], old.tau, what='force_split')
+    motion = robot.motion(s, phi, pd, pdd)
+    _close(actuator_forces(robot, s, phi, pd, pdd, f, motion=motion), old.tau, what='tau')
+    _close(motion.q_dot, old.q_dot, what='q_dot')
+    _close(motion.geometry.joints, ref.geometry(robot, s.P, motion.R)['joints'], what='joints')
+    assert len(motion.bodies) == 4 and motion.bodies[2].position.shape == (n, 6, 3)

@@ -113,6 +113,33 @@ class Rates:
     inertial: np.ndarray     # (..., N, 6) sum_b J_b^T F_b over the 14 bodies (Eq. 16)
 
 
+BLOCK = 1024     # points per piece of the model's evaluations (bench/bench_model.py)
+
+
+def blocks(n, size=BLOCK):
+    """Slices cutting ``range(n)`` into equal pieces of at most ``size`` points."""
+    k = -(-n // size)
+    edges = [n * i // k for i in range(k + 1)]
+    return [slice(a, b) for a, b in zip(edges[:-1], edges[1:])]
+
+
+_GRID_AXIS = {'arms_c': 2, 'direction_c': 2, 'platform_inertia_c': 3, 'spindle_inertia_c': 3}
+
+
+def concatenate(parts):
+    """One :class:`Pose`, :class:`Rates` or :class:`LegGeometry` from pieces along the grid
+    (unbatched: the grid is the leading axis but for the component-first copies)."""
+    first = parts[0]
+    out = {}
+    for key in first.__dataclass_fields__:
+        values = [getattr(p, key) for p in parts]
+        if isinstance(values[0], LegGeometry):
+            out[key] = concatenate(values)
+        else:
+            out[key] = np.concatenate(values, axis=_GRID_AXIS.get(key, 0))
+    return type(first)(**out)
+
+
 def components(v):
     """Component-first copy ``(3, 1, ...)`` of vectors ``v`` (..., 3)."""
     return np.ascontiguousarray(np.moveaxis(v, -1, 0))[:, None]
@@ -319,9 +346,14 @@ class Robot:
         n = len(samples)
         phi, phi_dot, phi_ddot = (np.broadcast_to(np.asarray(x), (n,)) for x in
                                   (phi, phi_dot, phi_ddot))
-        pose = self.pose(samples, phi)
-        return RobotMotion(self, samples, pose,
-                           self.rate_level(pose, samples, phi_dot, phi_ddot))
+        poses, rates = [], []
+        for part in blocks(n):      # cache-sized pieces: 30 % faster at 4000 points
+            sub = samples.take(part) if n > BLOCK else samples
+            poses.append(self.pose(sub, phi[part]))
+            rates.append(self.rate_level(poses[-1], sub, phi_dot[part], phi_ddot[part]))
+        if len(poses) == 1:
+            return RobotMotion(self, samples, poses[0], rates[0])
+        return RobotMotion(self, samples, concatenate(poses), concatenate(rates))
 
     def bodies(self, samples, pose, rates):
         """The 14 bodies' own motion (:class:`BodyMotion`: platform, spindle, link1, link2)
