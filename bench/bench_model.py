@@ -16,8 +16,10 @@ Rows (paper circle, a wobbling ``phi`` about its reference, ``f = 120 N``):
 - ``dense`` at 4000: ``robot.motion`` plus ``actuator_forces``, what the 1 kHz verification
   (``verification.evaluate_dense``) evaluates per chunk. Peer: CasADi's ``tau, q_dot``.
 
-Each cell is the best of ``--repeats`` (old and new interleaved, so they see the same load);
-the load average is printed with the table. The peer runs in CasADi's virtual machine
+Each cell is the best of ``--repeats`` of the process's CPU time (``time.process_time``: other
+processes on a loaded machine then slow it less than the wall clock; all threads are capped
+at one), old and new interleaved so they see the same load; the load average is printed
+with the table. The peer runs in CasADi's virtual machine
 (``--jit``: compiled to C with gcc, which takes a while to build).
 """
 import argparse
@@ -52,13 +54,13 @@ def _state(contour, robot, n):
 
 
 def _best(fns, repeats):
-    """Best time (s) of each callable, calls interleaved ``repeats`` times."""
+    """Best CPU time (s) of each callable, calls interleaved ``repeats`` times."""
     best = [np.inf] * len(fns)
     for _ in range(repeats):
         for k, fn in enumerate(fns):
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             fn()
-            best[k] = min(best[k], time.perf_counter() - t0)
+            best[k] = min(best[k], time.process_time() - t0)
     return best
 
 
