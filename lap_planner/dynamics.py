@@ -172,10 +172,11 @@ def linearise(robot, samples, phi, phi_dot, phi_ddot, f):
     ``(phi_dot +- 1, phi_ddot)``, ``(phi_dot, phi_ddot + 1)``: ``tau`` is affine in
     ``phi_ddot`` and quadratic in ``phi_dot``, so ``B``, ``C = (tau+ - tau-) / 2`` are exact;
     ``E = A1`` is the unit cutting wrench's response. ``J_p^-T`` is formed once per point
-    for all of them. ``D`` by complex step of the generalised force and of ``J_p``
-    (``J_p^T tau = -F`` differentiated: ``D = -J_p^-T (F' + J_p'^T tau)``), so no complex
-    solve; ``K`` makes the model exact at the iterate. Evaluated in pieces of ``BLOCK``
-    points (the rate level's arrays then stay in the cache).
+    for all of them. ``D`` from ``J_p^T tau = -F`` differentiated,
+    ``D = -J_p^-T (F' + J_p'^T tau)``: ``J_p'`` and the pose's ``d/dphi`` analytic
+    (:meth:`Robot.pose_step`), ``F'`` by complex step through the rate level alone, so no
+    complex geometry and no complex solve; ``K`` makes the model exact at the iterate.
+    Evaluated in pieces of ``BLOCK`` points (the rate level's arrays then stay in the cache).
     """
     n = len(samples)
     args = [np.broadcast_to(np.asarray(x, dtype=float), (n,))
@@ -199,9 +200,8 @@ def _linearise(robot, samples, phi, phi_dot, phi_ddot, f):
     x = -(inv_t @ np.stack([g0 + f[:, None] * unit, (gp - gm) / 2.0, ga - g0, unit], axis=-1))
     tau, C, B, E = (x[..., k] for k in range(4))
     h = COMPLEX_STEP
-    cs_pose = robot.pose(samples, phi + 1j * h)
+    cs_pose, jac_dphi = robot.pose_step(samples, pose, h)      # analytic d/dphi of the pose
     cs = robot.rate_level(cs_pose, samples, phi_dot, phi_ddot)
-    jac_dphi = cs_pose.geometry.jacobian.imag / h
     rhs = cs.inertial.imag / h + np.einsum('nji,nj->ni', jac_dphi, tau)
     D = -(inv_t @ rhs[..., None])[..., 0]
     K = tau - B * phi_ddot[:, None] - C * phi_dot[:, None] - D * phi[:, None] - E * f[:, None]

@@ -281,6 +281,35 @@ class Robot:
                     platform_inertia_c=np.moveaxis(Ip, 0, -1)[:, :, None],
                     spindle_inertia_c=np.moveaxis(Is, 0, -1)[:, :, None])
 
+    def geometry_dphi(self, geo, arms_dphi):
+        """``d q / d phi``, ``d l / d phi``, ``d J_p / d phi`` of :meth:`geometry` given
+        ``d s / d phi = w x s``. Subclasses implement."""
+        raise NotImplementedError
+
+    def pose_step(self, samples, pose, h):
+        """The pose at ``phi + i h`` to first order (what the rate level needs of it:
+        ``q``, ``l``, ``s``, ``J_p`` and the inertias), from the analytic ``d/dphi``:
+        ``R' = [w]x R``, so ``s' = w x s`` and ``I' = [w]x I - I [w]x`` (Eq. 17). Complex
+        step through the rate level only, with no complex geometry; returns
+        ``(complex pose, d J_p / d phi)``."""
+        geo = pose.geometry
+        w = samples.w
+        arms_dphi = np.cross(w[:, None, :], geo.arms)
+        q_dphi, dir_dphi, jac_dphi = self.geometry_dphi(geo, arms_dphi)
+        W = skew(w)
+        Ip, Is = pose.platform_inertia, pose.spindle_inertia
+        ih = 1j * h
+        cgeo = LegGeometry(q=geo.q + ih * q_dphi, joints=None, lower=None,
+                           direction=geo.direction + ih * dir_dphi,
+                           arms=geo.arms + ih * arms_dphi, jacobian=None)
+        Ip_c = Ip + ih * (W @ Ip - Ip @ W)
+        Is_c = Is + ih * (W @ Is - Is @ W)
+        cpose = Pose(R=None, geometry=cgeo, platform_inertia=None, spindle_inertia=None,
+                     arms_c=components(cgeo.arms), direction_c=components(cgeo.direction),
+                     platform_inertia_c=np.moveaxis(Ip_c, 0, -1)[:, :, None],
+                     spindle_inertia_c=np.moveaxis(Is_c, 0, -1)[:, :, None])
+        return cpose, jac_dphi
+
     def leg_rates(self, pose, p_dot, p_ddot):
         """``q_dot, q_ddot`` (K, N, 6) and ``y`` (3, K, N, 6): the two links' wrenches on
         ``dp_i``, ``J_k^T F_k = [y; s x y]`` summed over the links, from the joints'

@@ -42,6 +42,24 @@ class Hexaglide(Robot):
         return LegGeometry(q=q, joints=joints, lower=sliders, direction=lhat, arms=arms,
                            jacobian=jac)
 
+    def geometry_dphi(self, geo, arms_dphi):
+        """With ``d = p - B0``: ``q' = d'.e + mode (d.e d'.e - d.d') / sqrt(disc)``,
+        ``l' = (s' - q' e) / l_rod``,
+        ``J_p' = ([l'; s' x l + s x l'] - J_p l'.e) / (l.e)`` (Eq. 10 differentiated)."""
+        cfg = self.config
+        e = cfg.rail_directions
+        d = geo.joints - cfg.base_joints
+        de, de_dphi = dot(d, e), dot(arms_dphi, e)
+        root = cfg.assembly_mode * (geo.q - de)                       # sqrt(disc)
+        q_dphi = de_dphi + cfg.assembly_mode * (de * de_dphi - dot(d, arms_dphi)) / root
+        lhat = geo.direction
+        dir_dphi = (arms_dphi - q_dphi[..., None] * e) / cfg.rod_lengths[:, None]
+        le = dot(lhat, e)[..., None]
+        le_dphi = dot(dir_dphi, e)[..., None]
+        jac = (np.concatenate([dir_dphi, cross(arms_dphi, lhat) + cross(geo.arms, dir_dphi)],
+                              axis=-1) - geo.jacobian * le_dphi) / le
+        return q_dphi, dir_dphi, jac
+
     def leg_rates(self, pose, p_dot, p_ddot):
         """``q_dot, q_ddot`` and ``y = S^T f_1 + T^T f_2 + W^T n_2`` per leg without the links'
         3x3 maps: the slider's ``S = e l^T / (l.e)``, the rod's ``T = E - rho2 M``,

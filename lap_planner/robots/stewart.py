@@ -29,6 +29,16 @@ class StewartPlatform(Robot):
         return LegGeometry(q=q, joints=joints, lower=lower, direction=lhat, arms=arms,
                            jacobian=jac)
 
+    def geometry_dphi(self, geo, arms_dphi):
+        """``L' = s'``, ``q' = l.s'``, ``l' = (s' - q' l) / q``,
+        ``J_p' = [l'; s' x l + s x l']`` (Eq. 10 differentiated)."""
+        lhat = geo.direction
+        q_dphi = dot(lhat, arms_dphi)
+        dir_dphi = (arms_dphi - q_dphi[..., None] * lhat) / geo.q[..., None]
+        jac = np.concatenate([dir_dphi, cross(arms_dphi, lhat) + cross(geo.arms, dir_dphi)],
+                             axis=-1)
+        return q_dphi, dir_dphi, jac
+
     def leg_rates(self, pose, p_dot, p_ddot):
         """``q_dot, q_ddot`` and ``y = T_1^T f_1 + T_2^T f_2 + W^T (n_1 + n_2)`` per leg,
         without the links' 3x3 maps: with ``l_dot = (p_dot - q_dot l) / q`` and
