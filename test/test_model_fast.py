@@ -193,3 +193,23 @@ def test_pieces_of_a_long_grid_equal_the_whole(robot, circle):
     _close(motion.q_dot, old.q_dot, what='q_dot')
     _close(motion.geometry.joints, ref.geometry(robot, s.P, motion.R)['joints'], what='joints')
     assert len(motion.bodies) == 4 and motion.bodies[2].position.shape == (n, 6, 3)
+
+
+def test_analytic_pose_derivatives_equal_the_complex_step(robot, circle):
+    """``Robot.pose_step``'s ``d/dphi`` of ``q``, ``l``, ``s``, ``J_p`` and the inertias
+    (analytic) = the complex step of the whole pose."""
+    s, phi, pd, pdd, f = _states(robot, circle, 32)
+    h = 1e-30
+    step, jac_dphi = robot.pose_step(s, robot.pose(s, phi), h)
+    cs = robot.pose(s, phi + 1j * h)
+    pairs = ((jac_dphi, cs.geometry.jacobian.imag / h),
+             (step.geometry.q.imag / h, cs.geometry.q.imag / h),
+             (step.direction_c.imag / h, cs.direction_c.imag / h),
+             (step.arms_c.imag / h, cs.arms_c.imag / h))
+    for k, (new, old) in enumerate(pairs):
+        assert np.abs(old).max() > 1e-3, k
+        _close(new, old, what=str(k))
+    # an inertia axisymmetric about w does not change with phi: compare at its own scale
+    for new, old in ((step.platform_inertia_c, cs.platform_inertia_c),
+                     (step.spindle_inertia_c, cs.spindle_inertia_c)):
+        _close(new.imag / h, old.imag / h, np.abs(old.real).max(), 'inertia')
