@@ -16,7 +16,7 @@ import numpy as np
 
 from .config import GRAVITY
 from .geometry import dot
-from .robots.base import BLOCK, blocks
+from .robots.base import blocks
 
 
 def effective_wrench(body):
@@ -56,8 +56,10 @@ def actuator_forces(robot, samples, phi, phi_dot, phi_ddot, f, motion=None):
     if motion is None:
         motion = robot.motion(samples, phi, phi_dot, phi_ddot)
     wrench = cutting_wrench(robot.config, samples, np.broadcast_to(f, (len(samples),)))
-    gen = wrench + motion.inertial
-    return -np.linalg.solve(np.swapaxes(motion.jacobian, -1, -2), gen[..., None])[..., 0]
+    return np.concatenate([
+        -np.linalg.solve(np.swapaxes(pose.geometry.jacobian, -1, -2),
+                         (wrench[part] + rates.inertial)[..., None])[..., 0]
+        for part, pose, rates in motion.parts])          # piece by piece, as computed
 
 
 @dataclass
@@ -77,8 +79,9 @@ def force_split(robot, samples, phi, phi_dot, phi_ddot):
     ``J_p^T`` solve for both right-hand sides (:class:`ForceSplit`), in cache-sized pieces."""
     n = len(samples)
     args = [np.broadcast_to(x, (n,)) for x in (phi, phi_dot, phi_ddot)]
-    parts = [_force_split(robot, samples.take(b) if n > BLOCK else samples,
-                          *(x[b] for x in args)) for b in blocks(n)]
+    pieces = blocks(n)
+    parts = [_force_split(robot, samples.take(b) if len(pieces) > 1 else samples,
+                          *(x[b] for x in args)) for b in pieces]
     return parts[0] if len(parts) == 1 else ForceSplit(
         **{k: np.concatenate([getattr(p, k) for p in parts]) for k in parts[0].__dict__})
 
@@ -176,13 +179,15 @@ def linearise(robot, samples, phi, phi_dot, phi_ddot, f):
     ``D = -J_p^-T (F' + J_p'^T tau)``: ``J_p'`` and the pose's ``d/dphi`` analytic
     (:meth:`Robot.pose_step`), ``F'`` by complex step through the rate level alone, so no
     complex geometry and no complex solve; ``K`` makes the model exact at the iterate.
-    Evaluated in pieces of ``BLOCK`` points (the rate level's arrays then stay in the cache).
+    Evaluated in pieces of ``robots.base.BLOCK`` points (the rate level's arrays then stay
+    in the cache).
     """
     n = len(samples)
     args = [np.broadcast_to(np.asarray(x, dtype=float), (n,))
             for x in (phi, phi_dot, phi_ddot, f)]
-    parts = [_linearise(robot, samples.take(b) if n > BLOCK else samples,
-                        *(x[b] for x in args)) for b in blocks(n)]
+    pieces = blocks(n)
+    parts = [_linearise(robot, samples.take(b) if len(pieces) > 1 else samples,
+                        *(x[b] for x in args)) for b in pieces]
     return parts[0] if len(parts) == 1 else Linearisation(
         **{k: np.concatenate([getattr(p, k) for p in parts]) for k in parts[0].__dict__})
 

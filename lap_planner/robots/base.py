@@ -116,9 +116,10 @@ class Rates:
 BLOCK = 1024     # points per piece of the model's evaluations (bench/bench_model.py)
 
 
-def blocks(n, size=BLOCK):
-    """Slices cutting ``range(n)`` into equal pieces of at most ``size`` points."""
-    k = -(-n // size)
+def blocks(n, size=None):
+    """Slices cutting ``range(n)`` into equal pieces of at most ``size`` (:data:`BLOCK`)
+    points."""
+    k = max(1, -(-n // (size or BLOCK)))
     edges = [n * i // k for i in range(k + 1)]
     return [slice(a, b) for a, b in zip(edges[:-1], edges[1:])]
 
@@ -165,24 +166,35 @@ GRAVITY_C = GRAVITY.reshape(3, 1, 1)        # component-first, for (3, K, N) arr
 
 
 class RobotMotion:
-    """Everything the dynamics needs along a grid: a :class:`Pose` and its :class:`Rates`.
+    """Everything the dynamics needs along a grid: a :class:`Pose` and its :class:`Rates`,
+    possibly as pieces of the grid (``parts``: ``(slice, Pose, Rates)``, see :data:`BLOCK`).
 
-    ``bodies`` (the 14 bodies' own motion, :class:`BodyMotion`: energy, kinematic tests) is
-    built on first use; Eq. 16 needs only ``inertial``.
+    Each field is joined from the pieces on first use (the 1 kHz verification reads a few
+    of them); ``bodies`` (the 14 bodies' own motion, :class:`BodyMotion`: energy, kinematic
+    tests) is built on first use too. Eq. 16 needs only ``inertial`` and ``jacobian``.
     """
 
-    def __init__(self, robot, samples, pose, rates):
-        self._robot, self._samples = robot, samples
-        self.pose, self.rates = pose, rates
-        self._bodies = None
+    def __init__(self, robot, samples, parts):
+        self._robot, self._samples, self.parts = robot, samples, parts
+        self._joined = {}
 
-    R = property(lambda self: self.pose.R)
-    geometry = property(lambda self: self.pose.geometry)
-    omega = property(lambda self: self.rates.omega)
-    alpha = property(lambda self: self.rates.alpha)
-    q_dot = property(lambda self: self.rates.q_dot)
-    q_ddot = property(lambda self: self.rates.q_ddot)
-    inertial = property(lambda self: self.rates.inertial)
+    def _join(self, key, field):
+        if key not in self._joined:
+            values = [field(pose, rates) for _, pose, rates in self.parts]
+            self._joined[key] = (values[0] if len(values) == 1 else
+                                 concatenate(values) if hasattr(values[0], '__dataclass_fields__')
+                                 else np.concatenate(values))
+        return self._joined[key]
+
+    pose = property(lambda self: self._join('pose', lambda p, r: p))
+    rates = property(lambda self: self._join('rates', lambda p, r: r))
+    R = property(lambda self: self._join('R', lambda p, r: p.R))
+    geometry = property(lambda self: self._join('geometry', lambda p, r: p.geometry))
+    omega = property(lambda self: self._join('omega', lambda p, r: r.omega))
+    alpha = property(lambda self: self._join('alpha', lambda p, r: r.alpha))
+    q_dot = property(lambda self: self._join('q_dot', lambda p, r: r.q_dot))
+    q_ddot = property(lambda self: self._join('q_ddot', lambda p, r: r.q_ddot))
+    inertial = property(lambda self: self._join('inertial', lambda p, r: r.inertial))
 
     @property
     def q(self):
@@ -195,9 +207,9 @@ class RobotMotion:
     @property
     def bodies(self):
         """BodyMotion: platform, spindle, link1, link2 (built once, on first use)."""
-        if self._bodies is None:
-            self._bodies = self._robot.bodies(self._samples, self.pose, self.rates)
-        return self._bodies
+        if 'bodies' not in self._joined:
+            self._joined['bodies'] = self._robot.bodies(self._samples, self.pose, self.rates)
+        return self._joined['bodies']
 
 
 def platform_orientation(R0, phi):
@@ -375,14 +387,12 @@ class Robot:
         n = len(samples)
         phi, phi_dot, phi_ddot = (np.broadcast_to(np.asarray(x), (n,)) for x in
                                   (phi, phi_dot, phi_ddot))
-        poses, rates = [], []
-        for part in blocks(n):      # cache-sized pieces: 30 % faster at 4000 points
-            sub = samples.take(part) if n > BLOCK else samples
-            poses.append(self.pose(sub, phi[part]))
-            rates.append(self.rate_level(poses[-1], sub, phi_dot[part], phi_ddot[part]))
-        if len(poses) == 1:
-            return RobotMotion(self, samples, poses[0], rates[0])
-        return RobotMotion(self, samples, concatenate(poses), concatenate(rates))
+        parts, pieces = [], blocks(n)
+        for part in pieces:         # cache-sized pieces
+            sub = samples.take(part) if len(pieces) > 1 else samples
+            pose = self.pose(sub, phi[part])
+            parts.append((part, pose, self.rate_level(pose, sub, phi_dot[part], phi_ddot[part])))
+        return RobotMotion(self, samples, parts)
 
     def bodies(self, samples, pose, rates):
         """The 14 bodies' own motion (:class:`BodyMotion`: platform, spindle, link1, link2)
