@@ -2,7 +2,7 @@
 paths and the CasADi peer, in one process.
 
     .venv/bin/python bench/bench_model.py [--repeats 7] [--robots stewart,hexaglide]
-        [--jit] [--no-peer]
+        [--jit] [--no-peer] [--plan]
 
 Rows (paper circle, a wobbling ``phi`` about its reference, ``f = 120 N``):
 
@@ -15,6 +15,11 @@ Rows (paper circle, a wobbling ``phi`` about its reference, ``f = 120 N``):
   ``dynamics.force_split``: one pose, one solve for both).
 - ``dense`` at 4000: ``robot.motion`` plus ``actuator_forces``, what the 1 kHz verification
   (``verification.evaluate_dense``) evaluates per chunk. Peer: CasADi's ``tau, q_dot``.
+
+With ``--plan``, also the best CPU time of a repeat Stewart P2 plan (m = 200) with whichever
+``lap_planner`` is imported: ``PYTHONPATH=<a checkout of the old code>`` gives the other
+side of that comparison (the model's share of a plan; the LP/QPs and verification are
+other work).
 
 Each cell is the best of ``--repeats`` of the process's CPU time (``time.process_time``: other
 processes on a loaded machine then slow it less than the wall clock; all threads are capped
@@ -37,9 +42,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'test'))
 sys.path.insert(0, str(ROOT / 'bench'))
 
-import reference_model as ref  # noqa: E402
 from lap_planner.contours import load_contour  # noqa: E402
-from lap_planner.dynamics import actuator_forces, force_split, linearise  # noqa: E402
 from lap_planner.paths import config_dir  # noqa: E402
 from lap_planner.robots import load_robot  # noqa: E402
 
@@ -81,9 +84,25 @@ def main(argv=None):
     ap.add_argument('--robots', default='stewart,hexaglide')
     ap.add_argument('--jit', action='store_true', help='compile the CasADi peer to C')
     ap.add_argument('--no-peer', action='store_true')
+    ap.add_argument('--plan', action='store_true',
+                    help='also time a repeat Stewart P2 plan, m = 200 (CPU time)')
+    ap.add_argument('--plan-only', action='store_true',
+                    help='only the repeat plan (runs against an old lap_planner too)')
     args = ap.parse_args(argv)
     contour = load_contour(config_dir() / 'contours' / 'paper_circle.yaml')
     print('load average at start:', ' '.join(f'{x:.2f}' for x in os.getloadavg()))
+    if not args.plan_only:
+        _model_table(args, contour)
+    if args.plan or args.plan_only:
+        _plan(contour, args.repeats)
+    print('load average at end:', ' '.join(f'{x:.2f}' for x in os.getloadavg()))
+
+
+def _model_table(args, contour):
+    """The table: reference vs new vs peer for each evaluation."""
+    # imported here, not at the top: --plan-only must run against an old lap_planner too
+    import reference_model as ref
+    from lap_planner.dynamics import actuator_forces, force_split, linearise
     print('| robot | evaluation | points | reference ms | new ms | speed-up | peer ms | '
           'peer / new |')
     print('|---|---|---|---|---|---|---|---|')
@@ -117,7 +136,22 @@ def main(argv=None):
                           else '– | –')
             print(f'| {name} | {what} | {n} | {times[0] * 1e3:.1f} | {times[1] * 1e3:.1f} | '
                   f'{times[0] / times[1]:.1f} | {peer_cells} |', flush=True)
-    print('load average at end:', ' '.join(f'{x:.2f}' for x in os.getloadavg()))
+
+
+def _plan(contour, repeats):
+    """Best CPU time of a repeat plan (after a first one), with its objective."""
+    import lap_planner
+    from lap_planner.optimizer import PlanOptions, plan
+    robot = load_robot(config_dir() / 'stewart.yaml')
+    opts = PlanOptions(problem='p2', segments=200)
+    res = plan(robot, contour, opts)
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.process_time()
+        res = plan(robot, contour, opts)
+        best = min(best, time.process_time() - t0)
+    print(f'repeat plan, Stewart P2, m = 200 ({os.path.dirname(lap_planner.__file__)}): '
+          f'{best:.3f} s CPU, force {res.objective:.9f} N, {len(res.iterations)} iterations')
 
 
 if __name__ == '__main__':
