@@ -85,16 +85,18 @@ class Pose:
     Computed once per point by :meth:`Robot.pose` (the orientation, the legs' geometry with
     ``J_p``, the platform's and the spindle's inertias in the fixed frame); the rate level
     (:meth:`Robot.rate_level`) may then be evaluated for a batch of ``(phi_dot, phi_ddot)``.
-    The ``*_c`` copies are component-first (``(3, 1, N, 6)``, ``(3, 3, 1, N)``), the layout
-    the rate level computes in: numpy's loops then run over ``N`` and the legs, not over 3.
+    The ``*_c`` copies are component-first, legs before the grid (``(3, 1, 6, N)``,
+    ``(3, 3, 1, N)``), the layout the rate level computes in: numpy's inner loops then run
+    over ``N``, not over the 3 components or the 6 legs.
     """
 
     R: np.ndarray                 # (N, 3, 3), Eq. 17
     geometry: LegGeometry
     platform_inertia: np.ndarray  # (N, 3, 3) about the mass centre, fixed frame
     spindle_inertia: np.ndarray   # (N, 3, 3)
-    arms_c: np.ndarray            # (3, 1, N, 6) R r_i
-    direction_c: np.ndarray       # (3, 1, N, 6) l_i
+    arms_c: np.ndarray            # (3, 1, 6, N) R r_i
+    direction_c: np.ndarray       # (3, 1, 6, N) l_i
+    q_c: np.ndarray               # (6, N) actuator coordinates
     platform_inertia_c: np.ndarray  # (3, 3, 1, N)
     spindle_inertia_c: np.ndarray   # (3, 3, 1, N)
 
@@ -124,7 +126,8 @@ def blocks(n, size=None):
     return [slice(a, b) for a, b in zip(edges[:-1], edges[1:])]
 
 
-_GRID_AXIS = {'arms_c': 2, 'direction_c': 2, 'platform_inertia_c': 3, 'spindle_inertia_c': 3}
+_GRID_AXIS = {'arms_c': 3, 'direction_c': 3, 'q_c': 1, 'platform_inertia_c': 3,
+              'spindle_inertia_c': 3}
 
 
 def concatenate(parts):
@@ -139,6 +142,11 @@ def concatenate(parts):
         else:
             out[key] = np.concatenate(values, axis=_GRID_AXIS.get(key, 0))
     return type(first)(**out)
+
+
+def leg_components(v):
+    """Component-first, legs-before-grid copy ``(3, 1, 6, N)`` of leg vectors (N, 6, 3)."""
+    return np.ascontiguousarray(np.transpose(v, (2, 1, 0)))[:, None]
 
 
 def components(v):
@@ -289,7 +297,9 @@ class Robot:
         geo = self.geometry(samples.P, R)
         Ip, Is = R @ cfg.platform.inertia @ Rt, R @ cfg.spindle.inertia @ Rt
         return Pose(R=R, geometry=geo, platform_inertia=Ip, spindle_inertia=Is,
-                    arms_c=components(geo.arms), direction_c=components(geo.direction),
+                    arms_c=leg_components(geo.arms),
+                    direction_c=leg_components(geo.direction),
+                    q_c=np.ascontiguousarray(geo.q.T),
                     platform_inertia_c=np.moveaxis(Ip, 0, -1)[:, :, None],
                     spindle_inertia_c=np.moveaxis(Is, 0, -1)[:, :, None])
 
@@ -317,15 +327,17 @@ class Robot:
         Ip_c = Ip + ih * (W @ Ip - Ip @ W)
         Is_c = Is + ih * (W @ Is - Is @ W)
         cpose = Pose(R=None, geometry=cgeo, platform_inertia=None, spindle_inertia=None,
-                     arms_c=components(cgeo.arms), direction_c=components(cgeo.direction),
+                     arms_c=leg_components(cgeo.arms),
+                     direction_c=leg_components(cgeo.direction),
+                     q_c=np.ascontiguousarray(cgeo.q.T),
                      platform_inertia_c=np.moveaxis(Ip_c, 0, -1)[:, :, None],
                      spindle_inertia_c=np.moveaxis(Is_c, 0, -1)[:, :, None])
         return cpose, jac_dphi
 
     def leg_rates(self, pose, p_dot, p_ddot):
-        """``q_dot, q_ddot`` (K, N, 6) and ``y`` (3, K, N, 6): the two links' wrenches on
+        """``q_dot, q_ddot`` (K, 6, N) and ``y`` (3, K, 6, N): the two links' wrenches on
         ``dp_i``, ``J_k^T F_k = [y; s x y]`` summed over the links, from the joints'
-        component-first ``p_dot``, ``p_ddot`` (3, K, N, 6). Subclasses implement."""
+        component-first ``p_dot``, ``p_ddot`` (3, K, 6, N). Subclasses implement."""
         raise NotImplementedError
 
     def rate_level(self, pose, samples, phi_dot, phi_ddot):
@@ -333,8 +345,8 @@ class Robot:
         ``(K, N)`` (a batch of rate sets shares the pose), with the generalised inertial force
         ``sum_b J_b^T F_b`` (Eq. 7, 16) of all 14 bodies, each summed in closed form.
 
-        Computed component-first (``(3, K, N)``, ``(3, K, N, 6)``); the results are views in
-        the usual layout."""
+        Computed component-first (``(3, K, N)``, legs ``(3, K, 6, N)``); the results are
+        views in the usual layout."""
         cfg = self.config
         n = len(samples)
         pd, pdd = np.broadcast_arrays(np.asarray(phi_dot), np.asarray(phi_ddot))
@@ -345,10 +357,10 @@ class Robot:
         omega = om0 + pd * w                                             # Eq. 18, (3, K, N)
         alpha = al0 + pd * cross_c(om0, w) + pdd * w                      # Eq. 19
         s = pose.arms_c
-        om, al = omega[..., None], alpha[..., None]
+        om, al = omega[:, :, None], alpha[:, :, None]                   # (3, K, 1, N)
         om_s = cross_c(om, s)
-        p_dot = P_dot[..., None] + om_s                                  # (3, K, N, 6)
-        p_ddot = P_ddot[..., None] + cross_c(al, s) + cross_c(om, om_s)
+        p_dot = P_dot[:, :, None] + om_s                                 # (3, K, 6, N)
+        p_ddot = P_ddot[:, :, None] + cross_c(al, s) + cross_c(om, om_s)
         q_dot, q_ddot, y = self.leg_rates(pose, p_dot, p_ddot)
         # platform (J = I) and spindle (J_s^T F = [f; rho_w x f + n]), Eq. 7, 20-23
         Ip, Is = pose.platform_inertia_c, pose.spindle_inertia_c
@@ -361,17 +373,21 @@ class Robot:
         alpha_s = alpha + spin * cross_c(omega, w)
         moment = -(matvec_c(Ip, alpha) + cross_c(omega, matvec_c(Ip, omega))
                    + matvec_c(Is, alpha_s) + cross_c(omega_s, matvec_c(Is, omega_s)))
-        force = -cfg.platform.mass * (P_ddot - GRAVITY_C) + f_s + y.sum(axis=-1)
-        moment = moment + cross_c(rho_w, f_s) + cross_c(s, y).sum(axis=-1)
+        force = -cfg.platform.mass * (P_ddot - GRAVITY_C) + f_s + y.sum(axis=-2)
+        moment = moment + cross_c(rho_w, f_s) + cross_c(s, y).sum(axis=-2)
         inertial = np.concatenate([force, moment])
 
-        def out(x, legs=False):
+        def out(x):             # (c, K, N) -> (*batch, N, c)
             x = np.moveaxis(x, 0, -1)
             return x.reshape(batch + x.shape[1:])
 
-        return Rates(omega=out(omega), alpha=out(alpha), p_dot=out(p_dot), p_ddot=out(p_ddot),
-                     q_dot=q_dot.reshape(batch + q_dot.shape[1:]),
-                     q_ddot=q_ddot.reshape(batch + q_ddot.shape[1:]), inertial=out(inertial))
+        def out_legs(x):        # (3, K, 6, N) -> (*batch, N, 6, 3); (K, 6, N) -> (*batch, N, 6)
+            x = np.transpose(x, (1, 3, 2, 0)) if x.ndim == 4 else np.swapaxes(x, -1, -2)
+            return x.reshape(batch + x.shape[1:])
+
+        return Rates(omega=out(omega), alpha=out(alpha), p_dot=out_legs(p_dot),
+                     p_ddot=out_legs(p_ddot), q_dot=out_legs(q_dot), q_ddot=out_legs(q_ddot),
+                     inertial=out(inertial))
 
     def motion(self, samples, phi, phi_dot=0.0, phi_ddot=0.0):
         """Full motion of all 14 bodies along the grid, for the redundant angle ``phi(t)``.

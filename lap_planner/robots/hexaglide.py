@@ -65,28 +65,28 @@ class Hexaglide(Robot):
         3x3 maps: the slider's ``S = e l^T / (l.e)``, the rod's ``T = E - rho2 M``,
         ``W = [l]x M``, ``M = (E - e l^T / (l.e)) / l_rod``, its moment ``n = -I_t alpha_k``
         (its angular velocity is normal to its axis: no gyroscopic moment).
-        Component-first (3, K, N, 6)."""
+        Component-first (3, K, 6, N)."""
         cfg = self.config
         e = self._rails_c
-        rod = cfg.rod_lengths
+        rod = cfg.rod_lengths[:, None]                               # per leg
         lhat = pose.direction_c
         le = dot_c(lhat, e)
         q_dot = dot_c(lhat, p_dot) / le
         v = p_dot - q_dot * e
         q_ddot = (dot_c(lhat, p_ddot) + dot_c(v, v) / rod) / le
         a = p_ddot - q_ddot * e
-        rho2 = cfg.link2.offset
+        rho2 = cfg.link2.offset[:, None]
         f_slider = -cfg.link1.mass * (q_ddot * e - GRAVITY_LEGS)
         f_rod = -cfg.link2.mass * (p_ddot - rho2 * a / rod - GRAVITY_LEGS)
-        z = (-cfg.link2.inertia[:, 0, 0] * (a - dot_c(lhat, a) * lhat) / rod
+        z = (-cfg.link2.inertia[:, 0, 0][:, None] * (a - dot_c(lhat, a) * lhat) / rod
              - rho2 * f_rod)                                     # n x l - rho2 f_rod
         y = f_rod + (dot_c(e, f_slider) / le) * lhat + (z - (dot_c(e, z) / le) * lhat) / rod
         return q_dot, q_ddot, y
 
     @property
     def _rails_c(self):
-        """The rail directions component-first, (3, 1, 1, 6)."""
-        return self.config.rail_directions.T[:, None, None, :]
+        """The rail directions component-first, (3, 1, 6, 1)."""
+        return self.config.rail_directions.T[:, None, :, None]
 
     def leg_motion(self, geo, p_dot, p_ddot):
         cfg = self.config

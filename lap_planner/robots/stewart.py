@@ -45,9 +45,9 @@ class StewartPlatform(Robot):
         ``a = alpha_k x l`` (both normal to ``l``), ``T_1 = rho1 Pi``, ``T_2 = E - rho2 Pi``,
         ``Pi = (E - l l^T) / q``, ``W = [l]x / q``, and the moments ``n = -I_t alpha_k``:
         the links' angular velocity is normal to their axis (no gyroscopic moment), their
-        axial moment sees no angular acceleration. Component-first (3, K, N, 6)."""
+        axial moment sees no angular acceleration. Component-first (3, K, 6, N)."""
         cfg = self.config
-        lhat, q = pose.direction_c, pose.geometry.q
+        lhat, q = pose.direction_c, pose.q_c
         q_dot = dot_c(lhat, p_dot)
         l_dot = (p_dot - q_dot * lhat) / q
         lp = dot_c(lhat, p_ddot)
@@ -55,8 +55,8 @@ class StewartPlatform(Robot):
         ld2 = dot_c(l_dot, l_dot)
         l_ddot = turn - ld2 * lhat
         q_ddot = lp + q * ld2
-        rho1, rho2 = cfg.link1.offset, cfg.link2.offset
-        transverse = cfg.link1.inertia[:, 0, 0] + cfg.link2.inertia[:, 0, 0]
+        rho1, rho2 = cfg.link1.offset[:, None], cfg.link2.offset[:, None]     # per leg
+        transverse = (cfg.link1.inertia[:, 0, 0] + cfg.link2.inertia[:, 0, 0])[:, None]
         f_cyl = -cfg.link1.mass * (rho1 * l_ddot - GRAVITY_LEGS)
         f_piston = -cfg.link2.mass * (p_ddot - rho2 * l_ddot - GRAVITY_LEGS)
         u = rho1 * f_cyl - rho2 * f_piston - transverse * turn
