@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import GRAVITY
-from .contours import MotionSamples
 from .geometry import dot
+from .robots.base import blocks
 
 
 def effective_wrench(body):
@@ -56,12 +56,44 @@ def actuator_forces(robot, samples, phi, phi_dot, phi_ddot, f, motion=None):
     if motion is None:
         motion = robot.motion(samples, phi, phi_dot, phi_ddot)
     wrench = cutting_wrench(robot.config, samples, np.broadcast_to(f, (len(samples),)))
-    gen = generalised_force(motion, wrench)
-    return -np.linalg.solve(np.swapaxes(motion.jacobian, -1, -2), gen[..., None])[..., 0]
+    return np.concatenate([
+        -np.linalg.solve(np.swapaxes(pose.geometry.jacobian, -1, -2),
+                         (wrench[part] + rates.inertial)[..., None])[..., 0]
+        for part, pose, rates in motion.parts])          # piece by piece, as computed
 
 
-def _tile(samples, k):
-    return MotionSamples.concatenate([samples] * k)
+@dataclass
+class ForceSplit:
+    """``tau = tau0 + a1 f`` at the points (Eq. 25's ``A1``, and ``tau0`` at ``f = 0``), with
+    the pose's ``q``, ``R`` and the speeds ``q_dot``; each (N, 6) (``R`` (N, 3, 3))."""
+
+    tau0: np.ndarray
+    a1: np.ndarray
+    q: np.ndarray
+    q_dot: np.ndarray
+    R: np.ndarray
+
+
+def force_split(robot, samples, phi, phi_dot, phi_ddot):
+    """``tau0`` and ``A1 = d tau / d f`` of Eq. 16 from one pose, one rate level and one
+    ``J_p^T`` solve for both right-hand sides (:class:`ForceSplit`), in cache-sized pieces."""
+    n = len(samples)
+    args = [np.broadcast_to(x, (n,)) for x in (phi, phi_dot, phi_ddot)]
+    pieces = blocks(n)
+    parts = [_force_split(robot, samples.take(b) if len(pieces) > 1 else samples,
+                          *(x[b] for x in args)) for b in pieces]
+    return parts[0] if len(parts) == 1 else ForceSplit(
+        **{k: np.concatenate([getattr(p, k) for p in parts]) for k in parts[0].__dict__})
+
+
+def _force_split(robot, samples, phi, phi_dot, phi_ddot):
+    pose = robot.pose(samples, phi)
+    rates = robot.rate_level(pose, samples, phi_dot, phi_ddot)
+    unit = cutting_wrench(robot.config, samples, np.ones(len(samples)))
+    x = np.linalg.solve(np.swapaxes(pose.geometry.jacobian, -1, -2),
+                        np.stack([rates.inertial, unit], axis=-1))
+    return ForceSplit(tau0=-x[..., 0], a1=-x[..., 1], q=pose.geometry.q, q_dot=rates.q_dot,
+                      R=pose.R)
 
 
 @dataclass
@@ -85,18 +117,20 @@ def parametric_coefficients(robot, samples, phi):
     """``A0..A4`` of Eq. 25 at ``phi`` (N,), exact.
 
     ``tau`` is affine in ``phi_ddot`` and ``f`` and quadratic in ``phi_dot`` at fixed ``phi``
-    (every velocity is linear in ``omega0 + phi_dot w``), so five evaluations of Eq. 16 at
-    ``(phi_dot, phi_ddot, f) = (0,0,0), (1,0,0), (-1,0,0), (0,1,0), (0,0,1)`` determine it.
+    (every velocity is linear in ``omega0 + phi_dot w``), so the rate levels
+    ``(phi_dot, phi_ddot) = (0, 0), (1, 0), (-1, 0), (0, 1)`` of one pose and the unit
+    cutting wrench determine it.
     """
     n = len(samples)
     one, zero = np.ones(n), np.zeros(n)
-    pd = np.concatenate([zero, one, -one, zero, zero])
-    pdd = np.concatenate([zero, zero, zero, one, zero])
-    ff = np.concatenate([zero, zero, zero, zero, one])
-    tau = actuator_forces(robot, _tile(samples, 5), np.tile(phi, 5), pd, pdd, ff)
-    t0, tp, tm, ta, tf = tau.reshape(5, n, 6)
-    return Parametric(A0=t0, A1=tf - t0, A2=(tp - tm) / 2.0, A3=(tp + tm) / 2.0 - t0,
-                      A4=ta - t0)
+    pose = robot.pose(samples, phi)
+    g0, gp, gm, ga = robot.rate_level(pose, samples, np.stack([zero, one, -one, zero]),
+                                      np.stack([zero, zero, zero, one])).inertial
+    unit = cutting_wrench(robot.config, samples, one)
+    x = -np.linalg.solve(np.swapaxes(pose.geometry.jacobian, -1, -2),
+                         np.stack([g0, unit, (gp - gm) / 2.0, (gp + gm) / 2.0 - g0, ga - g0],
+                                  axis=-1))
+    return Parametric(*(x[..., k] for k in range(5)))
 
 
 COMPLEX_STEP = 1e-30
@@ -137,30 +171,48 @@ class Linearisation:
 def linearise(robot, samples, phi, phi_dot, phi_ddot, f):
     """Linearise Eq. 25 about ``(phi, phi_dot, phi_ddot, f)`` on the grid (Eq. 32).
 
-    ``B = A4``, ``C = 2 A3 phi_dot + A2`` come exactly from four evaluations of Eq. 16
-    (``tau`` is affine in ``phi_ddot``, quadratic in ``phi_dot``), ``E = A1`` from the pose
-    alone (:func:`cutting_force_coefficient`); ``D`` by complex step; ``K`` makes the model
-    exact at the iterate.
+    One pose (:meth:`Robot.pose`) carries four rate levels ``(phi_dot, phi_ddot)``,
+    ``(phi_dot +- 1, phi_ddot)``, ``(phi_dot, phi_ddot + 1)``: ``tau`` is affine in
+    ``phi_ddot`` and quadratic in ``phi_dot``, so ``B``, ``C = (tau+ - tau-) / 2`` are exact;
+    ``E = A1`` is the unit cutting wrench's response. ``J_p^-T`` is formed once per point
+    for all of them. ``D`` from ``J_p^T tau = -F`` differentiated,
+    ``D = -J_p^-T (F' + J_p'^T tau)``: ``J_p'`` and the pose's ``d/dphi`` analytic
+    (:meth:`Robot.pose_step`), ``F'`` by complex step through the rate level alone, so no
+    complex geometry and no complex solve; ``K`` makes the model exact at the iterate.
+    Evaluated in pieces of ``robots.base.BLOCK`` points (the rate level's arrays then stay
+    in the cache).
     """
     n = len(samples)
-    phi, phi_dot, phi_ddot, f = (np.broadcast_to(np.asarray(x, dtype=float), (n,))
-                                 for x in (phi, phi_dot, phi_ddot, f))
-    batch_pd = np.concatenate([phi_dot, phi_dot + 1, phi_dot - 1, phi_dot])
-    batch_pdd = np.concatenate([phi_ddot, phi_ddot, phi_ddot, phi_ddot + 1])
-    tiled = _tile(samples, 4)
-    motion = robot.motion(tiled, np.tile(phi, 4), batch_pd, batch_pdd)
-    tau, tp, tm, ta = actuator_forces(robot, tiled, None, None, None, np.tile(f, 4),
-                                      motion=motion).reshape(4, n, 6)
-    B, C = ta - tau, (tp - tm) / 2.0
-    E = cutting_force_coefficient(robot, samples, motion.R[:n])
-    cs = robot.motion(samples, phi + 1j * COMPLEX_STEP, phi_dot.astype(complex),
-                      phi_ddot.astype(complex))
-    D = actuator_forces(robot, samples, None, None, None, f, motion=cs).imag / COMPLEX_STEP
+    args = [np.broadcast_to(np.asarray(x, dtype=float), (n,))
+            for x in (phi, phi_dot, phi_ddot, f)]
+    pieces = blocks(n)
+    parts = [_linearise(robot, samples.take(b) if len(pieces) > 1 else samples,
+                        *(x[b] for x in args)) for b in pieces]
+    return parts[0] if len(parts) == 1 else Linearisation(
+        **{k: np.concatenate([getattr(p, k) for p in parts]) for k in parts[0].__dict__})
+
+
+def _linearise(robot, samples, phi, phi_dot, phi_ddot, f):
+    """:func:`linearise` on one cache-sized piece of the grid."""
+    n = len(samples)
+    pose = robot.pose(samples, phi)
+    rates = robot.rate_level(pose, samples,
+                             np.stack([phi_dot, phi_dot + 1, phi_dot - 1, phi_dot]),
+                             np.stack([phi_ddot, phi_ddot, phi_ddot, phi_ddot + 1]))
+    unit = cutting_wrench(robot.config, samples, np.ones(n))
+    g0, gp, gm, ga = rates.inertial
+    inv_t = np.linalg.inv(np.swapaxes(pose.geometry.jacobian, -1, -2))       # J_p^-T
+    x = -(inv_t @ np.stack([g0 + f[:, None] * unit, (gp - gm) / 2.0, ga - g0, unit], axis=-1))
+    tau, C, B, E = (x[..., k] for k in range(4))
+    h = COMPLEX_STEP
+    cs_pose, jac_dphi = robot.pose_step(samples, pose, h)      # analytic d/dphi of the pose
+    cs = robot.rate_level(cs_pose, samples, phi_dot, phi_ddot)
+    rhs = cs.inertial.imag / h + np.einsum('nji,nj->ni', jac_dphi, tau)
+    D = -(inv_t @ rhs[..., None])[..., 0]
     K = tau - B * phi_ddot[:, None] - C * phi_dot[:, None] - D * phi[:, None] - E * f[:, None]
-    qd = motion.q_dot.reshape(4, n, 6)
-    return Linearisation(tau=tau, B=B, C=C, D=D, E=E, K=K, q=motion.q[:n], q_dot=qd[0],
-                         q_dot_dphi=cs.q_dot.imag / COMPLEX_STEP,
-                         q_dot_dphi_dot=(qd[1] - qd[2]) / 2.0)
+    qd = rates.q_dot
+    return Linearisation(tau=tau, B=B, C=C, D=D, E=E, K=K, q=pose.geometry.q, q_dot=qd[0],
+                         q_dot_dphi=cs.q_dot.imag / h, q_dot_dphi_dot=(qd[1] - qd[2]) / 2.0)
 
 
 def energy(robot, motion):
@@ -187,8 +239,10 @@ def spindle_motor_power(robot, motion):
     return cfg.spindle.inertia[2, 2] * cfg.spindle_speed * dot(motion.alpha, motion.R[..., :, 2])
 
 
-def cutting_force_coefficient(robot, samples, R):
-    """``A1 = d tau / d f = -J_p^{-T} F_f(f=1)`` (N, 6): depends on the pose alone."""
-    geo = robot.geometry(samples.P, R)
+def cutting_force_coefficient(robot, samples, R, jacobian=None):
+    """``A1 = d tau / d f = -J_p^{-T} F_f(f=1)`` (N, 6): depends on the pose alone (pass
+    its ``jacobian`` ``J_p`` if known)."""
+    if jacobian is None:
+        jacobian = robot.geometry(samples.P, R).jacobian
     wrench = cutting_wrench(robot.config, samples, np.ones(len(samples)))
-    return -np.linalg.solve(np.swapaxes(geo.jacobian, -1, -2), wrench[..., None])[..., 0]
+    return -np.linalg.solve(np.swapaxes(jacobian, -1, -2), wrench[..., None])[..., 0]

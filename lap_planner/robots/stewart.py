@@ -1,8 +1,11 @@
 """Stewart platform (6-UPS): six extensible legs from base joints ``B_i`` to ``p_i``."""
 import numpy as np
 
-from ..geometry import dot, norm, skew
-from .base import LegGeometry, Robot, leg_body
+from ..config import GRAVITY
+from ..geometry import cross, dot, norm, skew
+from .base import LegGeometry, Robot, dot_c, leg_body
+
+GRAVITY_LEGS = GRAVITY.reshape(3, 1, 1, 1)      # component-first, for (3, K, N, 6) arrays
 
 
 class StewartPlatform(Robot):
@@ -16,15 +19,49 @@ class StewartPlatform(Robot):
 
     def geometry(self, P, R):
         cfg = self.config
-        arms = np.einsum('...ij,kj->...ki', R, cfg.platform_joints)
+        arms = cfg.platform_joints @ np.swapaxes(R, -1, -2)       # R r_i (4x einsum's speed)
         joints = np.asarray(P)[..., None, :] + arms
         L = joints - cfg.base_joints
         q = norm(L)
         lhat = L / q[..., None]
-        jac = np.concatenate([lhat, np.cross(arms, lhat)], axis=-1)     # Eq. 10
+        jac = np.concatenate([lhat, cross(arms, lhat)], axis=-1)     # Eq. 10
         lower = np.broadcast_to(cfg.base_joints, L.shape)
         return LegGeometry(q=q, joints=joints, lower=lower, direction=lhat, arms=arms,
                            jacobian=jac)
+
+    def geometry_dphi(self, geo, arms_dphi):
+        """``L' = s'``, ``q' = l.s'``, ``l' = (s' - q' l) / q``,
+        ``J_p' = [l'; s' x l + s x l']`` (Eq. 10 differentiated)."""
+        lhat = geo.direction
+        q_dphi = dot(lhat, arms_dphi)
+        dir_dphi = (arms_dphi - q_dphi[..., None] * lhat) / geo.q[..., None]
+        jac = np.concatenate([dir_dphi, cross(arms_dphi, lhat) + cross(geo.arms, dir_dphi)],
+                             axis=-1)
+        return q_dphi, dir_dphi, jac
+
+    def leg_rates(self, pose, p_dot, p_ddot):
+        """``q_dot, q_ddot`` and ``y = T_1^T f_1 + T_2^T f_2 + W^T (n_1 + n_2)`` per leg,
+        without the links' 3x3 maps: with ``l_dot = (p_dot - q_dot l) / q`` and
+        ``a = alpha_k x l`` (both normal to ``l``), ``T_1 = rho1 Pi``, ``T_2 = E - rho2 Pi``,
+        ``Pi = (E - l l^T) / q``, ``W = [l]x / q``, and the moments ``n = -I_t alpha_k``:
+        the links' angular velocity is normal to their axis (no gyroscopic moment), their
+        axial moment sees no angular acceleration. Component-first (3, K, 6, N)."""
+        cfg = self.config
+        lhat, q = pose.direction_c, pose.q_c
+        q_dot = dot_c(lhat, p_dot)
+        l_dot = (p_dot - q_dot * lhat) / q
+        lp = dot_c(lhat, p_ddot)
+        turn = (p_ddot - lp * lhat - 2.0 * q_dot * l_dot) / q              # a
+        ld2 = dot_c(l_dot, l_dot)
+        l_ddot = turn - ld2 * lhat
+        q_ddot = lp + q * ld2
+        rho1, rho2 = cfg.link1.offset[:, None], cfg.link2.offset[:, None]     # per leg
+        transverse = (cfg.link1.inertia[:, 0, 0] + cfg.link2.inertia[:, 0, 0])[:, None]
+        f_cyl = -cfg.link1.mass * (rho1 * l_ddot - GRAVITY_LEGS)
+        f_piston = -cfg.link2.mass * (p_ddot - rho2 * l_ddot - GRAVITY_LEGS)
+        u = rho1 * f_cyl - rho2 * f_piston - transverse * turn
+        y = f_piston + (u - dot_c(lhat, u) * lhat) / q
+        return q_dot, q_ddot, y
 
     def leg_motion(self, geo, p_dot, p_ddot):
         cfg = self.config
