@@ -14,8 +14,8 @@ from ..dynamics import (Linearisation, cutting_wrench, force_split, linearise,
 from ..verification import dense_check
 from .context import mask_force
 from .discretisation import interpolate
-from .sparse_problems import SMOOTHING
 from .results import Exact, State
+from .sparse_problems import SMOOTHING
 
 PENALTY = 1e3      # merit penalty per unit of normalised bound violation
 VIOLATION_TOL = 1e-6   # normalised bound violation treated as zero (solver accuracy)
