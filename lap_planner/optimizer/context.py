@@ -13,11 +13,15 @@ from ..contours import MotionSamples
 from ..errors import ConfigError
 from .boundary import DEFAULT_MODES, Boundary
 from .cancellation import PlanCancelled
-from .formulations import collocation_maps, subpoints
+from .formulations import collocation_maps, step_weights, subpoints
 from .pool import POOL
 from .results import Iteration
 
 BAND_MARGIN = 0.005   # rad kept from the edges of the phi band
+# sub-points this share of a segment before and after every cut / rapid switch inside a
+# segment: the LP/QP sees the force on both sides of the step (the motion is the same there)
+SWITCH_OFFSET = 1e-4
+SWITCH_BISECTIONS = 48   # locating a switch between two grid points of a contour's mask
 
 
 class PlanContext:
@@ -43,7 +47,11 @@ class PlanContext:
         self.log = []
         self.start = time.perf_counter()
         self.check_cancel()
-        self._set_subpoints(None)
+        switches = None
+        if self.cutting is not None and self.midpoints:
+            switches = switch_subpoints(contour, self.samples.t, self.h)
+        self.switch_points = 0 if switches is None else len(switches[0])
+        self._set_subpoints(switches if self.switch_points else None)
         self._boundary_values()
         self.band = self._band()
 
@@ -100,12 +108,18 @@ class PlanContext:
         self.extra = extra
         self.release()
         self.points = self.samples
+        self.point_cutting = self._given_rows = None
         if self.midpoints:
             self.sub_seg, self.sub_frac = subpoints(self.n, extra)
             t = self.samples.t[self.sub_seg] + self.sub_frac * self.h
             self.points = MotionSamples.concatenate(
                 [self.samples, self.contour.sample(t, self.robot.config.tool_length)])
-            self.point_maps = collocation_maps(self.n, self.h, True, False, extra)
+            if self.cutting is not None:
+                # the mask at every distinct collocation point: the row force is a step
+                self.point_cutting = np.concatenate(
+                    [self.cutting, np.asarray(self.contour.cutting_mask(t), dtype=bool)])
+            self.point_maps = collocation_maps(self.n, self.h, True, False, extra,
+                                               cutting=self.point_cutting)
 
     def add_subpoints(self, new):
         """Collocate at the sub-points ``new`` ([(segment, fraction)]) too: new problems,
@@ -132,6 +146,8 @@ class PlanContext:
                 more['boundary'] = tuple(sorted(modes.items()))
             if self.cutting is not None and stage.chooses_force:
                 more['masked'] = True
+                if self.point_cutting is not None:
+                    more['cutting'] = self.point_cutting
             self.problems[stage.name] = POOL.acquire(
                 self.n, self.h, self.options.scheme, stage.name, condensed=paper,
                 trust_region=True, step_penalty=not paper and stage.step_penalty,
@@ -176,6 +192,18 @@ class PlanContext:
                               'file)')
         return self.on_cutting(f) if on_grid else mask_force(self.contour, t, f)
 
+    def given_rows(self):
+        """The given force at every distinct collocation point (the law at the point's
+        time, 0 where it does not cut): the margin problem's row force."""
+        if self._given_rows is None:
+            self._given_rows = self.given_force(self.points.t)
+        return self._given_rows
+
+    def step_force(self, f):
+        """``f(t)`` of a grid force ``f`` as the step the cutting force is
+        (:class:`StepForce`); without a mask, ``f`` linear between grid points."""
+        return StepForce(self.samples.t, f, self.cutting, self.contour)
+
     def check_cancel(self):
         """Raise :class:`PlanCancelled` if the caller's ``cancel()`` says so."""
         if self.cancel():
@@ -205,3 +233,61 @@ def mask_force(contour, t, f):
     """``f`` at times ``t`` with 0 where the contour does not cut."""
     fn = getattr(contour, 'cutting_mask', None)
     return f if fn is None else np.where(np.asarray(fn(t), dtype=bool), f, 0.0)
+
+
+class StepForce:
+    """The cutting force at any instant of a grid force ``f``: 0 where the contour does not
+    cut, else the grid force of the cutting ends of the instant's segment (linear between
+    two, the one where one cuts, the nearest cutting grid point where neither does: see
+    :func:`formulations.step_weights`), so P2's constant level holds up to the very end of
+    a cut. The same weights form the LP/QP's row force. Without a mask (``cutting`` None):
+    ``f`` linear, masked by the contour (picklable, unlike a closure)."""
+
+    def __init__(self, grid_t, f, cutting, contour):
+        self.grid_t, self.f, self.cutting, self.contour = grid_t, np.asarray(f), cutting, contour
+
+    def __call__(self, t):
+        t = np.asarray(t, dtype=float)
+        if self.cutting is None:
+            return mask_force(self.contour, t, np.interp(t, self.grid_t, self.f))
+        g = self.grid_t
+        seg = np.clip(np.searchsorted(g, t, side='right') - 1, 0, len(g) - 2)
+        frac = np.clip((t - g[seg]) / (g[seg + 1] - g[seg]), 0.0, 1.0)
+        here = np.asarray(self.contour.cutting_mask(t), dtype=bool)
+        rows, cols, w = step_weights(seg, frac, self.cutting, here)
+        return np.bincount(rows, weights=w * self.f[cols], minlength=len(t))
+
+
+def switch_times(contour, grid_t):
+    """Instants inside ``(0, T)`` where cutting starts or stops: the contour's own
+    ``cutting_switches()`` where it has them (exact), else found by bisection in every grid
+    segment whose ends differ (a cut shorter than a segment is then missed)."""
+    T = grid_t[-1]
+    fn = getattr(contour, 'cutting_switches', None)
+    if fn is not None:
+        t = np.asarray(fn(), dtype=float)
+        return t[(t > 0) & (t < T)]
+    mask = np.asarray(contour.cutting_mask(grid_t), dtype=bool)
+    j = np.flatnonzero(mask[1:] != mask[:-1])
+    lo, hi, side = grid_t[j].copy(), grid_t[j + 1].copy(), mask[j]
+    for _ in range(SWITCH_BISECTIONS if len(j) else 0):
+        mid = 0.5 * (lo + hi)
+        same = np.asarray(contour.cutting_mask(mid), dtype=bool) == side
+        lo, hi = np.where(same, mid, lo), np.where(same, hi, mid)
+    return 0.5 * (lo + hi)
+
+
+def switch_subpoints(contour, grid_t, h):
+    """``(segment, fraction)`` sub-points ``SWITCH_OFFSET`` of a segment before and after
+    every cut / rapid switch (:func:`switch_times`), those that fall inside a segment."""
+    t = switch_times(contour, grid_t)
+    d = SWITCH_OFFSET * h
+    near = np.concatenate([t - d, t + d]) / h
+    seg = np.clip(np.floor(near).astype(int), 0, len(grid_t) - 2)
+    frac = near - seg
+    keep = (frac > 1e-9) & (frac < 1.0 - 1e-9)
+    pairs = sorted(set(zip(seg[keep].tolist(), frac[keep].tolist())))
+    if not pairs:
+        return np.zeros(0, dtype=int), np.zeros(0)
+    seg, frac = zip(*pairs)
+    return np.array(seg, dtype=int), np.array(frac, dtype=float)

@@ -79,7 +79,17 @@ class Evaluator:
             return s.phi, s.phi_dot, s.phi_ddot, s.f
         z = np.concatenate([s.phi, s.phi_dot, s.phi_ddot])
         Mp, Mv, Ma, Mf = ctx.point_maps
-        return Mp @ z, Mv @ z, Ma @ z, Mf @ s.f
+        return Mp @ z, Mv @ z, Ma @ z, self.row_force(s.f)
+
+    def row_force(self, f):
+        """The grid force ``f`` at the collocation points: ``Mf @ f`` (a step in time on a
+        masked contour, :func:`.formulations.collocation_maps`); the margin problem's given
+        force is its law at each point's own time."""
+        ctx = self.ctx
+        if (ctx.cutting is not None and ctx.options.problem == 'margin'
+                and np.array_equal(f, ctx.given_force())):
+            return ctx.given_rows()
+        return ctx.point_maps[3] @ f
 
     def exact(self, s):
         """Exact evaluation of ``s`` at every collocation point (rows: grid, then midpoints)."""
@@ -112,7 +122,14 @@ class Evaluator:
     def _projected(self, stage, s, ex):
         ctx = self.ctx
         fmax = np.clip(ex.f_max, 0.0, None)
-        if ctx.midpoints:
+        if ctx.midpoints and ctx.point_cutting is not None:
+            # a sub-point limits the grid points its (step) force is made of; one that
+            # does not cut limits nothing (Mf's rows: grid rows are the identity)
+            sub = ctx.point_maps[3][ctx.n:].tocoo()
+            limit = fmax[:ctx.n].copy()
+            np.minimum.at(limit, sub.col, fmax[ctx.n:][sub.row])
+            fmax = limit
+        elif ctx.midpoints:
             sub_max = fmax[ctx.n:]
             fmax = fmax[:ctx.n].copy()
             np.minimum.at(fmax, ctx.sub_seg, sub_max)
@@ -151,6 +168,8 @@ class Evaluator:
         interp = interpolate(ctx.samples.t, s.phi, s.phi_dot, opts.scheme)
         if opts.problem == 'margin':
             force = ctx.given_force
+        elif ctx.cutting is not None:
+            force = ctx.step_force(s.f)       # the step the LP/QP's rows saw
         else:
             def force(t):
                 return mask_force(ctx.contour, t, np.interp(t, ctx.samples.t, s.f))

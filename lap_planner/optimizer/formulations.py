@@ -37,7 +37,7 @@ KINDS = tuple(STAGES)
 SMOOTHING = 1e-6
 
 
-def collocation_maps(n, h, midpoints, p1, extra=None):
+def collocation_maps(n, h, midpoints, p1, extra=None, cutting=None):
     """Constant sparse maps from the grid values to the collocation rows.
 
     Returns ``(Mp, Mv, Ma, Mf)``: ``phi_r = Mp @ [phi; phi_dot; phi_ddot]`` and likewise for
@@ -47,6 +47,11 @@ def collocation_maps(n, h, midpoints, p1, extra=None):
     failed — with the cubic scheme's exact values. For P1 the sub-points come once more: P1's
     force is linear between grid points and is feasible at a sub-point if it is with the
     force of either end there (the feasible forces at a point form ``[0, f_max]``).
+
+    ``cutting`` (bool, one per distinct point: grid, then sub-points) makes the row force the
+    step the cutting force is in time (:func:`step_weights`): 0 at a sub-point that does not
+    cut, the grid force of its cutting ends at one that does, so a cut that ends inside a
+    segment is seen at its full force up to its end (None: linear, as without a mask).
     """
     eye = sp.identity(n, format='csr')
     zero = sp.csr_matrix((n, n))
@@ -67,9 +72,62 @@ def collocation_maps(n, h, midpoints, p1, extra=None):
     sub_a = sp.hstack([z, z, left + sp.diags(frac) @ (right - left)])
     copies = 2 if p1 else 1
     stack = (lambda g, mm: sp.vstack([g] + [mm] * copies, format='csr'))
-    mf = [left, right] if p1 else [left + sp.diags(frac) @ (right - left)]
+    if cutting is None:
+        mf = [left, right] if p1 else [left + sp.diags(frac) @ (right - left)]
+    else:
+        cutting = np.asarray(cutting, dtype=bool)
+        if cutting.shape != (n + m,):
+            raise ValueError(f'cutting must have one flag per point ({n + m}), got '
+                             f'{cutting.shape}')
+        grid_cut, here = cutting[:n], cutting[n:]
+        mf = [_weights_matrix(*w, m, n) for w in
+              (step_weights(seg, frac, grid_cut, here, side) for side in
+               (('left', 'right') if p1 else ('linear',)))]
     return (stack(grid[0], sub_p), stack(grid[1], sub_v), stack(grid[2], sub_a),
             sp.vstack([eye] + mf, format='csr'))
+
+
+def step_weights(seg, frac, grid_cut, here, side='linear'):
+    """The grid points and weights the cutting force at sub-points ``(seg, frac)`` is made
+    of, as a step in time: ``(rows, columns, weights)``, one or two entries per sub-point.
+
+    ``here``: whether each sub-point cuts (none: its force is 0); ``grid_cut``: whether each
+    grid point does. At a cutting sub-point only the cutting ends of its segment count:
+    ``side`` 'linear' interpolates between them (one cutting end: its value), 'left' /
+    'right' take that end (P1's two copies; the other end where that one does not cut);
+    where neither end cuts (a cut shorter than a segment), the nearest cutting grid point
+    (P2's level, the margin's given force)."""
+    seg = np.asarray(seg, dtype=int)
+    frac = np.asarray(frac, dtype=float)
+    here = np.asarray(here, dtype=bool)
+    cl, cr = grid_cut[seg], grid_cut[seg + 1]
+    if side == 'linear':
+        wl = np.where(cl & cr, 1.0 - frac, np.where(cl, 1.0, 0.0))
+        wr = np.where(cl & cr, frac, np.where(cr, 1.0, 0.0))
+    elif side == 'left':
+        wl, wr = np.where(cl, 1.0, 0.0), np.where(cl, 0.0, np.where(cr, 1.0, 0.0))
+    else:
+        wl, wr = np.where(cr, 0.0, np.where(cl, 1.0, 0.0)), np.where(cr, 1.0, 0.0)
+    rows = np.arange(len(seg))
+    r, c, w = [rows, rows], [seg, seg + 1], [wl * here, wr * here]
+    lonely = np.flatnonzero(here & ~cl & ~cr)
+    cut_points = np.flatnonzero(grid_cut)
+    if len(lonely) and len(cut_points):
+        t = seg[lonely] + frac[lonely]
+        k = np.searchsorted(cut_points, t)
+        before = cut_points[np.maximum(k - 1, 0)]
+        after = cut_points[np.minimum(k, len(cut_points) - 1)]
+        nearest = np.where(np.abs(t - before) <= np.abs(after - t), before, after)
+        r.append(lonely)
+        c.append(nearest)
+        w.append(np.ones(len(lonely)))
+    r, c, w = (np.concatenate(x) for x in (r, c, w))
+    keep = w != 0
+    return r[keep], c[keep], w[keep]
+
+
+def _weights_matrix(rows, cols, weights, m, n):
+    return sp.csr_matrix((weights, (rows, cols)), shape=(m, n))
 
 
 def _tile(M):
@@ -133,6 +191,9 @@ class LinearisedProblem:
         P1 / P2 force only: the contour has non-cutting points, where the force is 0
         (Parameter ``idle``, 1 there, for P1; ``cutting``, 1 on cutting points, for P2,
         whose constant ``level`` applies on the cutting points only).
+    cutting : ndarray of bool, optional
+        The cutting mask at the distinct collocation points (grid, then sub-points): the
+        sub-points' force is the step :func:`collocation_maps` makes of it.
 
     Attributes
     ----------
@@ -146,14 +207,15 @@ class LinearisedProblem:
 
     def __init__(self, n, h, scheme, kind, condensed=False, trust_region=True, force_rate=None,
                  midpoints=False, closed=False, extra=None, step_penalty=False, boundary=None,
-                 masked=False):
+                 masked=False, cutting=None):
         if kind not in KINDS:
             raise ValueError(f'unknown problem kind {kind!r}')
         if midpoints and scheme != 'cubic':
             raise ValueError('midpoints need the cubic scheme')
         stage = self.stage = STAGES[kind]
         self.kind, self.n = kind, n
-        self.maps = collocation_maps(n, h, midpoints, stage.force == PER_POINT, extra)
+        self.maps = collocation_maps(n, h, midpoints, stage.force == PER_POINT, extra,
+                                     cutting=cutting)
         R = self.rows = self.maps[0].shape[0]
         self.points = points = n + len(subpoints(n, extra)[0]) if midpoints else n
         self.row_points = np.concatenate([np.arange(points), np.arange(n, points)])[:R]

@@ -80,7 +80,8 @@ def _plan(ctx):
         if converged and ctx.midpoints and not (options.problem == 'p2'
                                                 and options.search == 'bisection'):
             state, converged = refine(ctx, ev, result, state)
-            result.refined_points = 0 if ctx.extra is None else len(ctx.extra[0])
+            result.refined_points = (0 if ctx.extra is None
+                                     else len(ctx.extra[0]) - ctx.switch_points)
     except PlanCancelled as exc:
         result.error, result.cancelled = str(exc), True
         return _finish(ctx, ev, result, None)
@@ -110,6 +111,8 @@ def _finish(ctx, ev, result, state):
     result.interpolant = interpolate(samples.t, state.phi, state.phi_dot, opts.scheme)
     if opts.problem == 'margin':
         result.force_profile = ctx.given_force
+    elif ctx.cutting is not None:
+        result.force_profile = ctx.step_force(state.f)    # the published force is the step
     check, _, dense_work = ev.dense(state)
     result.verification = verify(robot, check, samples.t, result.tau, result.q_dot,
                                  opts.max_violation_fraction)

@@ -151,6 +151,8 @@ class WindowContour(Contour):
             self.force_profile = lambda t: parent.force_profile(np.asarray(t) + self.t0)
         if hasattr(parent, 'cutting_mask'):
             self.cutting_mask = lambda t: parent.cutting_mask(np.asarray(t) + self.t0)
+        if hasattr(parent, 'cutting_switches'):
+            self.cutting_switches = lambda: np.asarray(parent.cutting_switches()) - self.t0
 
     def sample(self, t, tool_length):
         t = np.atleast_1d(np.asarray(t, dtype=float))

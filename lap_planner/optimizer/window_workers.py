@@ -59,18 +59,15 @@ def _solve_window(spec):
     return _window_result(out, res, spec)
 
 
-def _constant_force(contour, force, segments):
-    """P2's agreed constant force as the margin problem's given force ``f(t)``: ``force`` on
-    the cutting grid points, linear in between (so where a cut ends between two grid points
-    the force falls as P2's own grid force does, and the dense check sees the force the
-    LP's collocation points saw; a plain constant would be applied in full up to the end of
-    the cut, between points the LP never checked at that force)."""
+def _constant_force(contour, force, segments=None):
+    """P2's agreed constant force as the margin problem's given force ``f(t)``: ``force``
+    wherever the contour cuts, 0 elsewhere, a step up to the very end of every cut (the
+    LP/QP rows see both sides of a switch: :func:`.context.switch_subpoints`). ``segments``
+    is not used (kept for callers)."""
     mask = getattr(contour, 'cutting_mask', None)
     if mask is None:
         return lambda t: np.full(np.shape(t), float(force))
-    grid = np.linspace(0.0, contour.duration, segments + 1)
-    level = force * np.asarray(mask(grid), dtype=float)
-    return lambda t: np.interp(t, grid, level)
+    return lambda t: float(force) * np.asarray(mask(t), dtype=float)
 
 
 def _shift(v, t0):

@@ -42,6 +42,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..verification import Verification, Violation
+from .context import StepForce, mask_force
 from .discretisation import interpolate
 from .options import PlanOptions
 from .window_types import (ProgramProgress, ProgramResult, WindowContour,  # noqa: F401
@@ -290,6 +291,7 @@ def _stitch(result, joints, force, h, result_contour):
     result.cutting_mask = getattr(result_contour, 'cutting_mask', None)
     if result.cutting_mask is not None:
         result.cutting = np.asarray(result.cutting_mask(result.t), dtype=bool)
+    result.force_profile = _published_force(result, force, result_contour)
     result.iterations = [it for w in result.first_pass + wins for it in w.iterations]
     result.refined_points = sum(w.refined_points for w in wins)
     result.converged = all(w.converged for w in wins)
@@ -299,6 +301,36 @@ def _stitch(result, joints, force, h, result_contour):
         result.margin = min(margins)
     result.verification = _combined(w.verification for w in wins)
     result.work = {k: sum(w.work[k] for w in wins) for k in wins[0].work}
+
+
+class _GivenForce:
+    """A given force law on the cutting instants, 0 elsewhere: ``level`` (N) or the
+    contour's own ``force_profile`` (picklable)."""
+
+    def __init__(self, contour, level=None):
+        self.contour, self.level = contour, level
+
+    def __call__(self, t):
+        t = np.asarray(t, dtype=float)
+        f = (np.full(t.shape, float(self.level)) if self.level is not None
+             else np.asarray(self.contour.force_profile(t), dtype=float))
+        return mask_force(self.contour, t, f)
+
+
+def _published_force(result, force, contour):
+    """The whole program's ``f(t)`` as the cores planned it, a step at every cut / rapid
+    switch: P2's ``f*`` or the margin's given force where the program cuts; P1's grid
+    force as :class:`.context.StepForce`; None (linear) on a program without a mask."""
+    opts = result.options
+    if force is not None:
+        return _GivenForce(contour, force)
+    if opts.problem == 'margin':
+        if opts.force is not None:
+            return _GivenForce(contour, opts.force)
+        return _GivenForce(contour) if contour.force_profile is not None else None
+    if result.cutting is not None and not result.cutting.all():
+        return StepForce(result.t, result.f, result.cutting, contour)
+    return None
 
 
 def _combined(verifications):

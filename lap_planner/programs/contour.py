@@ -65,6 +65,12 @@ class ProgramContour(Contour):
         """True where the cutting force acts: a cutting move (spindle on, not a rapid)."""
         return self.time_law.cutting[self.move_at(t)]
 
+    def cutting_switches(self):
+        """Instants where cutting starts or stops (sorted, s): the force steps there."""
+        law = self.time_law
+        switch = np.flatnonzero(law.cutting[1:] != law.cutting[:-1]) + 1
+        return law.time_at(law.S[switch]) if len(switch) else np.zeros(0)
+
     def move_at(self, t):
         """Index of the executed (kept) move at times ``t``; ``time_law.line`` gives its line."""
         s = self.time_law.sigma(np.atleast_1d(np.asarray(t, dtype=float)), order=0)[0]
@@ -84,9 +90,8 @@ class ProgramContour(Contour):
             turn = np.arccos(np.clip(dot(d_in, d_out) / norm, -1.0, 1.0))
         sharp = blend[np.nan_to_num(turn, nan=np.pi) >= min_turn]
         rows = [np.stack([law.piece_time[sharp], law.piece_time[sharp + 1]], axis=1)]
-        switch = np.flatnonzero(law.cutting[1:] != law.cutting[:-1]) + 1
-        if len(switch):
-            t = law.time_at(law.S[switch])
+        t = self.cutting_switches()
+        if len(t):
             rows.append(np.stack([t, t], axis=1))
         out = np.concatenate(rows)
         return out[np.argsort(out[:, 0], kind='stable')]

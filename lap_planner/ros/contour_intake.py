@@ -1,9 +1,18 @@
-"""The node's contour intake: ``~/contour`` messages validated on receipt, and drained
-before every plan so that a plan never runs on a superseded contour."""
+"""The node's request intake: ``~/contour`` and ``~/program`` messages validated on receipt,
+and drained before every plan so that a plan never runs on a superseded request.
+
+The request a plan uses is the last one that *arrived*, whichever topic it came on: every
+message carries its middleware reception time (``received_timestamp`` of the message info),
+a message older than the request in use is not applied (status "superseded"), and the
+drain before a plan takes the pending messages of both topics and applies them in arrival
+order. (Callbacks of the two subscriptions share one mutually exclusive group, but the
+executor may take a later ``~/contour`` before an earlier ``~/program``: the stamps, not the
+order of the callbacks, decide.)"""
 import time
 
 from nav_msgs.msg import Path as PathMsg
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from std_msgs.msg import String
 
 from . import messages as rm
 from ..constraints.phi_bounds import check_workspace
@@ -12,6 +21,14 @@ from .node_status import ERROR, OK
 
 DRAIN_WAIT_S = 5.0            # longest wait for a contour callback already under way
 MAX_PENDING_CONTOURS = 100    # drained per ~/plan at most (then the newest wins anyway)
+MAX_PENDING_PROGRAMS = 10
+
+
+def arrival_ns(info):
+    """The reception time (ns, system clock) of a message from its message info, or now
+    where the middleware gives none."""
+    stamp = info.get('received_timestamp', 0) if isinstance(info, dict) else 0
+    return int(stamp) if stamp else time.time_ns()
 
 
 class _ContourGroup(MutuallyExclusiveCallbackGroup):
@@ -31,13 +48,36 @@ class _ContourGroup(MutuallyExclusiveCallbackGroup):
 class ContourIntake:
     """Mixin of :class:`~.node.PlannerNode`: the ``~/contour`` subscription's callbacks."""
 
-    def _on_contour(self, msg):
+    def _on_contour(self, msg, info):
         try:
-            self._accept_contour(msg)
+            self._accept_contour(msg, arrival_ns(info))
         except Exception as exc:    # noqa: BLE001 - a bad message must never kill the node
             self._report_internal('contour', exc)
 
-    def _accept_contour(self, msg):
+    def _superseded(self, what, arrival):
+        """Whether a message that arrived at ``arrival`` (ns) is older than the request in
+        use (then it is not applied; a status says so)."""
+        with self._lock:
+            newer = arrival is not None and arrival < self.request_arrival
+        if newer:
+            self._status(what, OK, f'{what} superseded: a later request arrived first',
+                         {'arrival_ns': arrival})
+        return newer
+
+    def _use_request(self, contour, msg, ident, arrival):
+        """Make ``contour`` the request the next plan uses, unless a later one arrived
+        meanwhile; returns whether it did."""
+        arrival = time.time_ns() if arrival is None else arrival
+        with self._lock:
+            if arrival < self.request_arrival:
+                return False
+            self.contour, self.contour_msg, self.contour_id = contour, msg, ident
+            self.request_arrival = arrival
+        return True
+
+    def _accept_contour(self, msg, arrival=None):
+        if self._superseded('contour', arrival):
+            return
         reference = self.get_parameter('contour_reference').value
         poses = len(msg.poses)
         try:
@@ -57,28 +97,31 @@ class ContourIntake:
             self._status('contour', ERROR, f'contour rejected: {type(exc).__name__}: '
                          f'{str(exc)[:200]}', {'poses': poses})
             return
-        with self._lock:
-            self.contour, self.contour_msg, self.contour_id = contour, msg, ident
+        if not self._use_request(contour, msg, ident, arrival):
+            self._superseded('contour', arrival)
+            return
         self._status('contour', OK, f'contour accepted: {poses} poses, '
                      f'{contour.duration:.3f} s', ident)
 
-    def _drain_contours(self):
-        """Take and apply every contour message already delivered to the subscription (or
-        being handled by a callback), so a plan never runs on a superseded contour."""
-        self._drain(self._contour_sub, PathMsg, self._accept_contour, MAX_PENDING_CONTOURS,
-                    'contour')
-
-    def _drain(self, sub, msg_type, accept, limit, what):
-        """Hold ``sub``'s callback group, then ``accept`` each of at most ``limit`` messages
-        of ``msg_type`` still waiting in ``sub`` (shared by the contour and program inputs)."""
-        if not self._contour_group.acquire(sub, DRAIN_WAIT_S):
-            raise LapPlannerError(f'a {what} callback did not finish in time')
+    def _drain_requests(self):
+        """Take every ``~/contour`` and ``~/program`` message already delivered (or being
+        handled by a callback) and apply them in arrival order, so a plan uses the last
+        request that arrived, whichever its topic."""
+        inputs = ((self._contour_sub, PathMsg, self._accept_contour, MAX_PENDING_CONTOURS),
+                  (self._program_sub, String, self._accept_program, MAX_PENDING_PROGRAMS))
+        # the two subscriptions share the group: holding it stops both callbacks
+        if not self._contour_group.acquire(self._contour_sub, DRAIN_WAIT_S):
+            raise LapPlannerError('a contour or program callback did not finish in time')
         try:
-            for _ in range(limit):
-                with sub.handle:
-                    taken = sub.handle.take_message(msg_type, False)
-                if taken is None:
-                    break
-                accept(taken[0])
+            taken = []
+            for order, (sub, msg_type, accept, limit) in enumerate(inputs):
+                for _ in range(limit):
+                    with sub.handle:
+                        got = sub.handle.take_message(msg_type, False)
+                    if got is None:
+                        break
+                    taken.append((arrival_ns(got[1]), order, len(taken), accept, got[0]))
+            for arrival, _, _, accept, msg in sorted(taken, key=lambda x: x[:3]):
+                accept(msg, arrival)
         finally:
-            self._contour_group.ending_execution(sub)
+            self._contour_group.ending_execution(self._contour_sub)

@@ -73,6 +73,7 @@ class PlannerNode(ProgramMixin, ParameterHandling, ContourIntake, StatusReportin
         self._validate(p, set())
         self.robot = self._load_robot(p['robot_config'])
         self.contour, self.contour_msg, self.contour_id = self._load_contour_file(p['contour'])
+        self.request_arrival = 0      # ns: when the request in use arrived (contour_intake)
         self.fqn = self.get_fully_qualified_name()
         self._lock = threading.Lock()
         self._plan_lock = threading.Lock()
@@ -177,8 +178,7 @@ class PlannerNode(ProgramMixin, ParameterHandling, ContourIntake, StatusReportin
         return response
 
     def _run_plan(self):
-        self._drain_contours()
-        self._drain_programs()
+        self._drain_requests()
         p = self._params()
         with self._lock:
             robot, contour, contour_msg = self.robot, self.contour, self.contour_msg

@@ -34,6 +34,7 @@ from ..errors import ConfigError, LapPlannerError
 from ..optimizer import plan
 from ..optimizer.windows import (ProgramResult, memory_estimate_program, plan_program,
                                  wants_windows)
+from .contour_intake import MAX_PENDING_PROGRAMS, arrival_ns  # noqa: F401
 from .program_output import CHUNK_SECONDS, program_chunks, progress_values
 from .recording import qos_yaml
 from .node_status import ERROR, OK
@@ -49,7 +50,6 @@ CHUNK_QOS = QoSProfile(depth=CHUNK_DEPTH, reliability=ReliabilityPolicy.RELIABLE
 CHUNK_QOS_YAML = qos_yaml(reliable=True, transient_local=True, depth=CHUNK_DEPTH)
 PROGRAM_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-MAX_PENDING_PROGRAMS = 10
 
 
 def parse_program_message(text):
@@ -94,15 +94,17 @@ class ProgramMixin:
                             for k in ('joint_trajectory', 'phi_trajectory')})
         self.topics['program'] = self.resolve_topic_name('~/program')
 
-    def _on_program(self, msg):
+    def _on_program(self, msg, info):
         try:
-            self._accept_program(msg)
+            self._accept_program(msg, arrival_ns(info))
         except Exception as exc:    # noqa: BLE001 - a bad message must never kill the node
             self._report_internal('program', exc)
 
-    def _accept_program(self, msg):
+    def _accept_program(self, msg, arrival=None):
         from ..programs.contour import job_contour
         from ..programs.job import job_from_text
+        if self._superseded('program', arrival):
+            return
         try:
             header, body = parse_program_message(msg.data)
             with self._lock:
@@ -124,15 +126,11 @@ class ProgramMixin:
             self._status('program', ERROR, f'program rejected: {type(exc).__name__}: '
                          f'{str(exc)[:200]}', {})
             return
-        with self._lock:
-            self.contour, self.contour_msg, self.contour_id = contour, msg, ident
+        if not self._use_request(contour, msg, ident, arrival):
+            self._superseded('program', arrival)
+            return
         self._status('program', OK, f'program accepted: {ident["lines"]} lines, '
                      f'{contour.duration:.1f} s', ident)
-
-    def _drain_programs(self):
-        """Apply every ``~/program`` message already delivered (as ``_drain_contours``)."""
-        self._drain(self._program_sub, String, self._accept_program, MAX_PENDING_PROGRAMS,
-                    'program')
 
     @staticmethod
     def _use_windows(contour, options):

@@ -5,6 +5,7 @@ the post-set callback, files read only inside ``config_dirs``, recordings only i
 ``bag_root``)."""
 import hashlib
 import math
+import time
 from pathlib import Path
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
@@ -238,6 +239,7 @@ class ParameterHandling:
                     self.robot = loaded['robot']
                 if 'contour' in loaded:
                     self.contour, self.contour_msg, self.contour_id = loaded['contour']
+                    self.request_arrival = time.time_ns()    # a request like the topics'
             if 'robot' in loaded:
                 robot = loaded['robot']
                 self._status('robot', OK, f'robot {robot.config.name} loaded from '
