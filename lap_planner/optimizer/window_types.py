@@ -24,6 +24,8 @@ class WindowSpec:
     force: float = None     # the given force (P2's agreed f* in the core pass)
     refine: int = 1         # grid points per program grid step (a core that failed its
     #                         dense check between grid points is planned again finer)
+    counted: tuple = None   # (first, last) program grid points where P2's force counts in
+    #                         the overlapping pass (None: the whole window)
 
     @property
     def t0(self):

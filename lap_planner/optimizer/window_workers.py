@@ -34,6 +34,8 @@ def _solve_window(spec):
     robot, parent, options = w['robot'], w['contour'], w['options']
     branch = float(np.interp(spec.t0, w['branch_t'], w['branch_phi']))
     contour = WindowContour(parent, spec.t0, spec.t1 - spec.t0, branch)
+    if spec.counted is not None and options.problem == 'p2' and spec.force is None:
+        _count_force_within(contour, spec)
     opts = replace(options, segments=(spec.stop - spec.start) * spec.refine)
     if spec.stage == 'overlap':
         opts = replace(opts, verify_rate=min(options.verify_rate, OVERLAP_VERIFY_RATE))
@@ -57,6 +59,36 @@ def _solve_window(spec):
         out.solve_time_s = time.perf_counter() - start
         return out
     return _window_result(out, res, spec)
+
+
+class _CountedMask:
+    """A window's cutting mask where P2's force counts: the program's, and only inside
+    ``[a, b]`` (window time)."""
+
+    def __init__(self, mask, a, b):
+        self.mask, self.a, self.b = mask, a, b
+
+    def __call__(self, t):
+        t = np.asarray(t, dtype=float)
+        return np.asarray(self.mask(t), dtype=bool) & (t >= self.a) & (t <= self.b)
+
+
+def _count_force_within(contour, spec):
+    """P2 in an overlapping window: the force counts on ``spec.counted`` only. A cut end
+    pins ``phi`` to the reference there (its rates are free); where the program cuts at that
+    instant, the pinned ``phi`` alone can cap the window's constant force (the 1-minute
+    bench program: 224.7 N at a cut start that the whole program carries at 247 N), and
+    ``f*`` (the least over the windows) is then that cap, not the program's bottleneck.
+    Outside ``counted`` the tool moves as programmed with no cutting force, so ``phi`` has
+    time to leave the reference before the force is asked of it."""
+    a, b = (i * spec.h - spec.t0 for i in spec.counted)
+    if getattr(contour, 'cutting_mask', None) is None:
+        contour.cutting_mask = _CountedMask(lambda t: np.ones(np.shape(t), dtype=bool), a, b)
+    else:
+        contour.cutting_mask = _CountedMask(contour.cutting_mask, a, b)
+    if hasattr(contour, 'cutting_switches'):
+        parent = contour.cutting_switches
+        contour.cutting_switches = lambda: np.r_[parent(), a, b]
 
 
 def _constant_force(contour, force, segments=None):

@@ -55,7 +55,9 @@ from .window_workers import (OVERLAP_VERIFY_RATE, POLL, _CallerCancel, _Runner, 
 
 THRESHOLD = 60.0        # s: `lap-planner plan` plans contours longer than this in windows
 WINDOW_MIN, WINDOW_MAX = 5.0, 20.0   # s, the automatic core length's range
-WINDOWS_PER_WORKER = 4  # automatic core length: at least this many windows per worker
+# automatic core length: the program in this many cores (clamped to the range above). Not
+# per worker: the layout, and so the plan, must not depend on the machine
+AUTO_WINDOWS = 8
 OVERLAP = 2.0           # s, each window's overlap into its neighbours' cores (at least)
 OVERLAP_SHARE = 0.2     # ... or this share of the core, whichever is longer
 SEGMENTS_PER_WINDOW = 100   # default grid of a core when the options keep the default 200
@@ -71,16 +73,18 @@ def default_workers():
         return max(1, os.cpu_count() or 1)
 
 
-def layout(duration, options, workers):
+def layout(duration, options, workers=None):
     """``(cores K, segments per core S, overlap segments O, step h)`` for a program.
 
-    The core length is ``options.window`` if set, else ``duration / (WINDOWS_PER_WORKER
-    workers)`` clamped to [WINDOW_MIN, WINDOW_MAX] s; cores are equal (``duration / K``);
+    The core length is ``options.window`` if set, else ``duration / AUTO_WINDOWS`` clamped
+    to [WINDOW_MIN, WINDOW_MAX] s, whatever ``workers`` (kept for callers; a layout that
+    followed the worker count gave another plan on another machine: the 1-minute bench
+    program's P2 was 216.18 N in 4 windows, 235.74 N in 8); cores are equal (``duration / K``);
     ``options.segments`` is the grid of one core (the PlanOptions default 200 is read as
     SEGMENTS_PER_WINDOW, 0.1 s steps on a 10 s core)."""
     window = options.window
     if window is None:
-        window = min(WINDOW_MAX, max(WINDOW_MIN, duration / (WINDOWS_PER_WORKER * workers)))
+        window = min(WINDOW_MAX, max(WINDOW_MIN, duration / AUTO_WINDOWS))
     elif not (isinstance(window, (int, float)) and math.isfinite(window) and window > 0):
         raise ConfigError('window', f'must be a positive number of seconds, got {window!r}')
     cores = max(1, int(round(duration / float(window))))
@@ -130,7 +134,9 @@ def plan_program(robot, contour, options=None, progress=None, cancel=None, worke
         closed_end = phi0 + branch[1][-1] - branch[1][0]
     first = [WindowSpec(k, 'overlap', max(0, k * S - overlap), min(n, (k + 1) * S + overlap), h,
                         boundary=_overlap_boundary(k, cores, S, overlap, branch[1],
-                                                   closed_end))
+                                                   closed_end),
+                        counted=(max(0, k * S - overlap // 2),
+                                 min(n, (k + 1) * S + overlap // 2)))
              for k in range(cores)]
     runner = _Runner(robot, contour, options, workers, branch, home, progress, cancel,
                      start_method)

@@ -32,7 +32,9 @@ def program_plan_report(contour, result, max_points=MAX_SERIES_POINTS):
         margin = force_margin(result.tau, result.tau_lower, result.tau_upper)
         f = np.asarray(result.f, dtype=float)
         series['margin'] = np.interp(t, grid_t, margin)
-        series['f'] = np.interp(t, grid_t, f)
+        profile = getattr(result, 'force_profile', None)   # the step at cut/rapid switches
+        series['f'] = (np.asarray(profile(t), dtype=float) if profile is not None
+                       else np.interp(t, grid_t, f))
         moves = len(law.kind)
         move = contour.move_at(grid_t)
         f_min, f_max, m_min = (np.full(moves, np.inf), np.full(moves, -np.inf),

@@ -91,6 +91,65 @@ def check_result(data):
     return data
 
 
+_PROGRAM_SERIES = ('t', 'feed', 'programmed_feed', 'cutting', 'tip')
+_PROGRAM_OPTIONAL = ('margin', 'f', 'line')
+MAX_PROGRAM_POINTS = 10**6
+
+
+def bag_program_report(bag):
+    """The part program's plan report recorded in a bag (``~/program_report``), checked
+    for what the program plots use; None if the bag has none (a contour, not a program)."""
+    found = bag.last('program_report')
+    if found is None:
+        return None
+    text = _decode(bag, found, 'std_msgs/msg/String').data
+    try:
+        data = json.loads(text)
+    except (ValueError, RecursionError) as exc:
+        raise ConfigError('bag.program_report', f'is not valid JSON ({type(exc).__name__})') \
+            from None
+    return check_program_report(data)
+
+
+def check_program_report(data):
+    """``data`` if the program plots can draw it; ConfigError naming the field if not."""
+    if not isinstance(data, dict):
+        raise ConfigError('bag.program_report', f'must be a JSON object, got '
+                          f'{type(data).__name__}')
+    for key in ('cycle_time_s', 'nominal_time_s'):
+        v = data.get(key)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ConfigError(f'bag.program_report.{key}', 'must be a finite number')
+    series = data.get('series')
+    if not isinstance(series, dict):
+        raise ConfigError('bag.program_report.series', 'missing' if series is None else
+                          'must be a JSON object')
+    n = None
+    for key in _PROGRAM_SERIES + _PROGRAM_OPTIONAL:
+        if key not in series and key in _PROGRAM_OPTIONAL:
+            continue
+        try:
+            a = np.asarray(series.get(key), dtype=float)
+        except (TypeError, ValueError, OverflowError):
+            raise ConfigError(f'bag.program_report.series.{key}', 'must be an array of '
+                              'numbers') from None
+        n = len(a) if n is None and a.ndim >= 1 else n
+        shape = (n, 3) if key == 'tip' else (n,)
+        if a.shape != shape or not np.all(np.isfinite(a)):
+            raise ConfigError(f'bag.program_report.series.{key}',
+                              f'must be {shape} finite numbers, got shape {a.shape}')
+    if not 2 <= n <= MAX_PROGRAM_POINTS or np.any(np.diff(series['t']) < 0):
+        raise ConfigError('bag.program_report.series.t', f'must be 2 to {MAX_PROGRAM_POINTS} '
+                          'non-decreasing times')
+    weak = data.get('weakest_move')
+    if weak is not None and not (isinstance(weak, dict) and all(
+            isinstance(weak.get(k), (int, float)) and not isinstance(weak.get(k), bool)
+            for k in ('line', 'margin', 'start_s'))):
+        raise ConfigError('bag.program_report.weakest_move', 'must have numbers line, '
+                          'margin and start_s')
+    return data
+
+
 def has_series(data):
     """Whether a result holds a trajectory to plot (a plan that failed before one has only
     its time grid and phi band)."""
@@ -143,11 +202,20 @@ def report(path, out):
                 print(f'last status: unreadable ({exc})')
         raise
     print(result_line(data))
-    if not has_series(data):
+    program = bag_program_report(bag)
+    if program is not None:
+        data['program'] = program
+        print(f"program: {str(program.get('source', '?'))[:200]}, cycle "
+              f"{program['cycle_time_s']:.2f} s (nominal {program['nominal_time_s']:.2f} s)")
+    if not has_series(data) and program is None:
         print('plots: none (the plan produced no trajectory)')
         return 0
     try:
-        files = plot_plan(data, out)
+        if has_series(data):
+            files = plot_plan(data, out)
+        else:               # a program plan that failed before a trajectory: its time law
+            from ..program_plots import plot_program
+            files = plot_program({k: v for k, v in data.items() if k not in _SERIES}, out)
     except OSError as exc:
         raise ConfigError('--out', f'cannot write plots to {out}: {exc.strerror or exc}') \
             from None

@@ -44,7 +44,8 @@ from .node_programs import ProgramMixin
 from .parameters import (CONTOUR_REFERENCES, PARAMETERS, STRING_CHOICES,  # noqa: F401
                          UNSET, ParameterHandling, _memory_estimate_mb, file_identity,
                          node_parameters, option_parameters)
-from .recording import BagRecorder, RecordingError, new_plan_id, qos_yaml, request_text
+from .recording import (BagRecorder, RecordingError, new_plan_id, qos_yaml,
+                        record_program_report, request_text)
 from ..summary import json_safe
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -103,7 +104,8 @@ class PlannerNode(ProgramMixin, ParameterHandling, ContourIntake, StatusReportin
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._on_diagnostics_timer,
                           callback_group=MutuallyExclusiveCallbackGroup())
         self.topics = {k: self.resolve_topic_name(f'~/{k}') for k in
-                       OUTPUTS + ('result', 'status', 'contour', 'request')}
+                       OUTPUTS + ('result', 'status', 'contour', 'request',
+                                  'program_report')}
         self._init_programs()         # ~/program in, long programs' chunks out
         self._status('ready', OK, f'robot {self.robot.config.name} loaded',
                      {'robot': self.robot.config.name})
@@ -257,6 +259,8 @@ class PlannerNode(ProgramMixin, ParameterHandling, ContourIntake, StatusReportin
                 for key, msg in msgs.items():
                     recorder.write(self.topics[key], msg, LATCHED_YAML)
                 recorder.write(self.topics['result'], result_msg, LATCHED_YAML)
+                record_program_report(recorder, self.topics['program_report'], contour,
+                                      result)
                 recorder.flush()
                 if recorder.error is not None:    # met by a status write or the flusher:
                     raise RecordingError(str(recorder.error))   # the session is not on disk

@@ -16,7 +16,7 @@ from std_msgs.msg import String
 from ..summary import json_safe
 from . import messages as rm
 from .recording import (OFFLINE_TOPICS, BagRecorder, RecordingError, new_plan_id, qos_yaml,
-                        request_text)
+                        record_program_report, request_text)
 
 CHUNK_SECONDS = 10.0
 
@@ -64,6 +64,9 @@ def record_program(recorder, names, robot, contour, result, rate=100.0,
         count += 1
     recorder.write(names['result'], String(data=json.dumps(json_safe(result.to_json()))),
                    qos_yaml(reliable=True, transient_local=True, depth=1))
+    record_program_report(recorder, names.get('program_report',
+                                              OFFLINE_TOPICS['program_report']),
+                          contour, result)
     return count
 
 

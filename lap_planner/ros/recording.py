@@ -43,12 +43,33 @@ def record_plan(recorder, names, robot, contour, result, rate, stamp_ns=None):
     from ..summary import json_safe
     recorder.write(names['result'], String(data=json.dumps(json_safe(result.to_json()))),
                    latched, stamp_ns)
+    record_program_report(recorder, names.get('program_report',
+                                              OFFLINE_TOPICS['program_report']),
+                          contour, result, stamp_ns)
     return msgs
+
+
+def record_program_report(recorder, topic, contour, result, stamp_ns=None):
+    """A part program's plan report (``programs.report.program_plan_report``: time law,
+    series along the program, per-move table) as JSON in a ``std_msgs/String`` on
+    ``topic``, so ``lap-planner report BAG`` draws the program plots; nothing for a contour
+    that is not a program. Returns whether it wrote one."""
+    if not hasattr(contour, 'plan_report'):
+        return False
+    import json
+
+    from std_msgs.msg import String
+
+    from ..summary import json_safe
+    report = contour.plan_report(result if result.t is not None else None)
+    recorder.write(topic, String(data=json.dumps(json_safe(report))),
+                   qos_yaml(reliable=True, transient_local=True, depth=1), stamp_ns)
+    return True
 
 
 OFFLINE_TOPICS = {k: f'/lap_planner/{k}' for k in
                   ('joint_trajectory', 'phi_trajectory', 'platform_trajectory', 'result',
-                   'request', 'status', 'contour')}
+                   'request', 'status', 'contour', 'program_report')}
 
 
 class OfflineSession:
