@@ -51,8 +51,8 @@ def test_one_drain_applies_pending_requests_in_arrival_order(tmp_path, first, us
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=new_domain())
     try:
-        node = PlannerNode(context=context, cli_args=['--ros-args', '--params-file',
-                                                       str(params)])
+        node = PlannerNode(context=context,
+                           cli_args=['--ros-args', '--params-file', str(params)])
         sender = rclpy.create_node('sender', context=context)
         pubs = {'program': sender.create_publisher(String, '/lap_planner/program',
                                                    PROGRAM_QOS),

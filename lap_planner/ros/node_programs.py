@@ -12,8 +12,8 @@
       ...
 
   It is read (``programs.reader``), placed, given the time law (``programs.contour.
-  ProgramContour``) and becomes the contour the next ``~/plan`` plans (the latest
-  ``~/contour`` or ``~/program`` wins; pending ones are applied before a plan starts).
+  ProgramContour``) and becomes the contour the next ``~/plan`` plans (the last
+  ``~/contour`` or ``~/program`` to arrive wins, by reception time: ``contour_intake``).
 - Part programs longer than 60 s (``windows.THRESHOLD``), and any contour when the ``window``
   parameter is set, are planned by ``windows.plan_program`` over ``workers`` processes (a
   ``~/contour`` Path without ``window`` is planned in one piece, as before: its

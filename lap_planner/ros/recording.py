@@ -11,6 +11,11 @@ from .bag_writer import (CHUNK_BYTES, CLOSE_REASONS, CLOSED_METADATA,  # noqa: F
                          BagRecorder, RecordingError, bag_path, qos_yaml)
 
 
+# bytes of a program report beyond which its per-move table is left out (20 minutes of the
+# bench program, 20 000 moves: 4.3 MB; a message may have MAX_MESSAGE_BYTES)
+PROGRAM_REPORT_BYTES = 12 * 2**20
+
+
 def new_plan_id():
     """A sortable, unique-enough id: UTC time to the microsecond."""
     t = time.time()
@@ -62,7 +67,15 @@ def record_program_report(recorder, topic, contour, result, stamp_ns=None):
 
     from ..summary import json_safe
     report = contour.plan_report(result if result.t is not None else None)
-    recorder.write(topic, String(data=json.dumps(json_safe(report))),
+    text = json.dumps(json_safe(report))
+    if len(text) > PROGRAM_REPORT_BYTES and 'per_move' in report:
+        # hours of program: the plots need the series, not the per-move table
+        moves = len(report['per_move'].get('line', []))
+        report = {k: v for k, v in report.items() if k != 'per_move'}
+        report['notes'] = list(report.get('notes', [])) + [
+            f'per-move table of {moves} moves left out of the bag ({len(text)} bytes)']
+        text = json.dumps(json_safe(report))
+    recorder.write(topic, String(data=text),
                    qos_yaml(reliable=True, transient_local=True, depth=1), stamp_ns)
     return True
 
