@@ -153,7 +153,7 @@ def test_other_codes_ignored_with_a_note_and_end_stops_reading():
     ('G21\nG42.1 D1\n', 2, ['compensation']),
     ('G21\nG92 X0\n', 2, ['G92']),
     ('G21\nG53 G0 Z0\n', 2, ['G53']),
-    ('G21\nG0 X0 Y0 Z0\nG4 P1\n', 3, ['dwell']),
+    ('G21\nG0 X0 Y0 Z0\nG4\n', 3, ['dwell time']),
     ('G21\nG0 X0 Y0 Z0\nG1 X1.2.3 F100\n', 3, ['bad number', 'X']),
     ('G21\nG0 X0 Y0 Z0\nG1 Xabc F100\n', 3, ['bad number after X']),
     ('G21\nG0 X0 Y0 Z0\nG1 X1 F0\n', 3, ['F0', 'positive']),

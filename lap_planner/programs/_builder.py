@@ -3,7 +3,7 @@ bounded notes, and errors that name the source and line."""
 import numpy as np
 
 from ..errors import ConfigError
-from .toolpath import ARC, LINEAR, RAPID, Toolpath
+from .toolpath import ARC, LINEAR, MAX_DWELL, RAPID, Toolpath
 
 CHORD_TOLERANCE = 5e-6      # m: largest distance between an arc and its chords
 MAX_POINTS = 5_000_000      # points of one toolpath (arcs sampled), bounds memory
@@ -75,6 +75,7 @@ class ToolpathBuilder:
         self.max_points = max_points
         self.points, self.axes = [], []
         self.feed, self.block_time, self.kind, self.spindle, self.line = [], [], [], [], []
+        self.dwells = []              # (point index, seconds, spindle on)
         self._notes = {}
 
     @property
@@ -127,6 +128,20 @@ class ToolpathBuilder:
         self.spindle.append(spindle)
         self.line.append(line)
 
+    def dwell(self, seconds, spindle, line, word):
+        """Hold the tool tip at rest at the current point for ``seconds`` (``word`` names
+        the record in messages); before the first point the machine is nowhere yet: noted,
+        not planned."""
+        if not (np.isfinite(seconds) and 0.0 <= seconds <= MAX_DWELL):
+            raise program_error(self.source, line, f'{word}: the dwell must lie in [0, '
+                                f'{MAX_DWELL:g}] s, got {seconds:g}')
+        if not self.started:
+            self.note(line, 'dwell before start', f'{word} before the start point: not '
+                      'planned')
+            return
+        self.dwells.append((len(self.points) - 1, float(seconds), bool(spindle)))
+        self.note(line, f'dwell {line}', f'{word}: {seconds:g} s at rest')
+
     def _full(self, line):
         raise program_error(self.source, line, f'more than {self.max_points} points once '
                             'arcs are sampled: split the program or raise the chord tolerance')
@@ -158,9 +173,9 @@ class ToolpathBuilder:
         """The :class:`Toolpath` (workpiece frame). Without any spindle record in the
         program every feed move counts as cutting (noted)."""
         points, axes = np.array(self.points, dtype=float), np.array(self.axes, dtype=float)
+        keep = np.ones(len(points), dtype=bool)
         # drop moves that change nothing (a block repeating the position)
         if len(points) > 1:
-            keep = np.ones(len(points), dtype=bool)
             keep[1:] = (np.abs(np.diff(points, axis=0)).max(axis=1) > 1e-12) | \
                 (np.abs(np.diff(axes, axis=0)).max(axis=1) > 1e-12)
             points, axes = points[keep], axes[keep]
@@ -173,8 +188,16 @@ class ToolpathBuilder:
             spindle = np.ones_like(spindle)
             self.note(None, 'no spindle', 'no spindle record: every feed move counts as '
                       'cutting')
+        dwell, dwell_cutting = np.zeros(len(points)), np.zeros(len(points), dtype=bool)
+        if self.dwells:
+            at, seconds, on = (np.array(x) for x in zip(*self.dwells))
+            at = (np.cumsum(keep) - 1)[at.astype(int)]    # a dropped point: where it was
+            np.add.at(dwell, at, seconds)
+            np.logical_or.at(dwell_cutting, at, on.astype(bool) | (not spindle_seen))
+            dwell = np.minimum(dwell, MAX_DWELL)
         return Toolpath(points=points, axes=axes, feed=np.array(self.feed, dtype=float)[moves],
                         block_time=np.array(self.block_time, dtype=float)[moves], kind=kind,
                         cutting=spindle & (kind != RAPID),
                         line=np.array(self.line, dtype=int)[moves],
-                        source=str(self.source), frame='workpiece', notes=self.notes)
+                        source=str(self.source), frame='workpiece', notes=self.notes,
+                        dwell=dwell, dwell_cutting=dwell_cutting)

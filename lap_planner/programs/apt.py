@@ -33,7 +33,7 @@ _IGNORED = {
     'TOOL PATH': 'operation header', 'OPERATION': 'operation name', 'END': 'end of section',
     'CLEARP': 'clearance plane', 'PREFUN': 'preparatory function', 'AUXFUN': 'auxiliary function',
     'HEAD': 'head selection', 'PITCH': 'pitch', 'RETRCT': 'retract plane', 'AIR': 'air',
-    'DELAY': 'dwell (not timed)', 'TLON': 'tool on path', 'CATMAT': 'CAM material',
+    'TLON': 'tool on path', 'CATMAT': 'CAM material',
     'SEQNO': 'sequence numbers', 'MODE': 'mode', 'PLABEL': 'label', 'COMMENT': 'comment',
     'LOAD': 'tool load', 'SELECT': 'tool preselection', 'END-OF-PATH': 'end of operation',
     'AUTOPS': 'auto part surface', 'OPSKIP': 'optional skip switch',
@@ -138,6 +138,14 @@ def read_apt(text, source='<program>', chord_tolerance=CHORD_TOLERANCE):
             feed = _fedrat(params, unit, source, line)
         elif major == 'RAPID':
             rapid_next = True
+        elif major == 'DELAY':
+            if any(p.upper() == 'REV' for p in params):
+                raise program_error(source, line, 'DELAY/REV (a dwell in spindle '
+                                    'revolutions) is not supported: give it in seconds')
+            values = _numbers(params, source, line, major)
+            if len(values) != 1:
+                raise program_error(source, line, 'DELAY needs one time in seconds')
+            out.dwell(values[0], spindle, line, f'DELAY/{values[0]:g}')
         elif major == 'SPINDL':
             words = {p.upper() for p in params}
             spindle = 'OFF' not in words and 'LOCK' not in words

@@ -63,13 +63,11 @@ class ProgramContour(Contour):
 
     def cutting_mask(self, t):
         """True where the cutting force acts: a cutting move (spindle on, not a rapid)."""
-        return self.time_law.cutting[self.move_at(t)]
+        return self.time_law.cutting_at(t)
 
     def cutting_switches(self):
         """Instants where cutting starts or stops (sorted, s): the force steps there."""
-        law = self.time_law
-        switch = np.flatnonzero(law.cutting[1:] != law.cutting[:-1]) + 1
-        return law.time_at(law.S[switch]) if len(switch) else np.zeros(0)
+        return self.time_law.cutting_switches()
 
     def move_at(self, t):
         """Index of the executed (kept) move at times ``t``; ``time_law.line`` gives its line."""

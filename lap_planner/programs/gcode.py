@@ -4,7 +4,8 @@ A small reader of its own (see docs/programs.md for why no package parser): one 
 line, ``( )`` and ``;`` comments, spaces ignored, words ``letter + number``. Supported:
 ``G0 G1 G2 G3`` (arcs by ``I J K`` or ``R``, full circles, helices, ``P`` turns) in planes
 ``G17 G18 G19``, ``G20 G21``, ``G90 G91``, ``G90.1 G91.1`` (arc centre mode), ``G93 G94``,
-``F``, ``N``, ``M3 M4 M5`` (spindle: cutting or not), ``M2 M30`` (end); harmless modal codes
+``F``, ``N``, ``M3 M4 M5`` (spindle: cutting or not), ``M2 M30`` (end), ``G4 P`` (dwell,
+seconds, a block of its own); harmless modal codes
 (``G40 G49 G43 G54..G59 G61 G64 G80 G98 G99``, ``S``, ``T``, ``M6``, coolant ...) are
 ignored with a note. Rotary words ``A B C`` are read through the reference kinematics
 (:mod:`.rotary`). Everything else -- expressions, ``#`` parameters, ``O`` words, canned
@@ -156,7 +157,7 @@ def _check_gcodes(st, out, line, gcodes):
             st.work_offset = c
             out.note(line, 'work offset', f'G{c / 10:g}: the work offset is the placement '
                      'of the job')
-        elif c not in _IGNORED_G and c not in (0, 10, 20, 30):
+        elif c not in _IGNORED_G and c not in (0, 10, 20, 30, 40):
             raise program_error(src, line, f'G{c / 10:g} is not supported')
         elif _IGNORED_G.get(c):
             out.note(line, f'G{c}', f'{_IGNORED_G[c]} ignored')
@@ -190,6 +191,8 @@ def _motion(st, out, line, gcodes, mcodes, motion, words, allowed_rotary, tol):
         raise program_error(src, line, 'Q word without G64 (canned cycles are not supported)')
     axes_given = [k for k in 'XYZABC' if k in words]
     arc_words = [k for k in 'IJKR' if k in words]
+    if 40 in gcodes:
+        return _dwell(st, out, line, mcodes, words, axes_given + arc_words, motion)
     if ('P' in words and not (st.motion in (2, 3) and axes_given) and 640 not in gcodes
             and not any(62 <= m <= 68 for m in mcodes)):
         raise program_error(src, line, 'P word without an arc (turns), G64 or M62-M68')
@@ -242,6 +245,19 @@ def _motion(st, out, line, gcodes, mcodes, motion, words, allowed_rotary, tol):
     _move(st, out, line, target, rot, words, tol)
     st.position, st.rotary = target, rot
     return ended
+
+
+def _dwell(st, out, line, mcodes, words, motion_words, motion):
+    """``G4 P<seconds>``: the tool tip held at rest where it is (RS274/NGC: P in seconds,
+    a block of its own)."""
+    src = out.source
+    if 'P' not in words:
+        raise program_error(src, line, 'G4 needs its dwell time P (seconds)')
+    if motion_words or motion is not None:
+        raise program_error(src, line, 'G4 with a motion in the same block: put the move in '
+                            'a block of its own')
+    out.dwell(words['P'], st.spindle, line, f'G4 P{words["P"]:g}')
+    return any(m in (2, 30) for m in mcodes)
 
 
 def _move(st, out, line, target, rot, words, tol):

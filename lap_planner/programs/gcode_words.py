@@ -39,7 +39,6 @@ _REFUSED_G = {
          'move in workpiece coordinates',
     300: 'G30 (go to a stored position) is not supported: program the move explicitly',
     100: 'G10 (set offsets or tool data) is not supported',
-    40: 'G4 dwell is not supported by the time law: remove it',
     950: 'G95 feed per revolution is not supported: post feeds in units per minute (G94)',
     330: 'spindle-synchronised motion (G33) is not supported',
     331: 'rigid tapping (G33.1) is not supported',

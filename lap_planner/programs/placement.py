@@ -132,7 +132,8 @@ def place(toolpath, placement):
     return Toolpath(points=toolpath.points @ R.T + t, axes=-(toolpath.axes @ R.T),
                     feed=toolpath.feed, block_time=toolpath.block_time, kind=toolpath.kind,
                     cutting=toolpath.cutting, line=toolpath.line, source=toolpath.source,
-                    frame='machine', notes=list(toolpath.notes))
+                    frame='machine', notes=list(toolpath.notes), dwell=toolpath.dwell,
+                    dwell_cutting=toolpath.dwell_cutting)
 
 
 def _rotation_between(a, b, fallback_axis):

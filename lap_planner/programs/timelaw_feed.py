@@ -134,6 +134,11 @@ class FeedProfile:
         InputParameter, Result, Ruckig, Trajectory = self._ruckig
         P = self.path
         starts = _feed_runs(self.piece_cap.tolist(), FEED_RUN_SPREAD)
+        # a dwell at an interior vertex: a segment starts there, at rest (exact stop)
+        dwell = self.vertex_dwell
+        stops = np.flatnonzero(dwell[1:-1] > 0) + 1
+        stop_pieces = np.searchsorted(P.start, self.S[stops])
+        starts = np.union1d(starts, stop_pieces).astype(int)
         cap = np.minimum.reduceat(self.piece_cap, starts)
         acc = np.minimum.reduceat(self.piece_acc, starts)
         jerk = np.minimum.reduceat(self.piece_jerk, starts)
@@ -143,6 +148,11 @@ class FeedProfile:
         self.segment_piece = starts
         V = np.zeros(n + 1)
         V[1:-1] = np.minimum(cap[1:], cap[:-1])
+        hold = np.zeros(n + 1)                  # s at rest at each segment join
+        hold[0], hold[-1] = dwell[0], dwell[-1]
+        stop_join = np.searchsorted(starts, stop_pieces)
+        V[stop_join] = 0.0
+        hold[stop_join] = dwell[stops]
         a_pass, j_pass = (_PASS_MARGIN * acc).tolist(), (_PASS_MARGIN * jerk).tolist()
         lens = lengths.tolist()
         Vl = V.tolist()
@@ -173,16 +183,33 @@ class FeedProfile:
             phase_t[i], phase_j[i] = prof.t, prof.j
             phase_a[i], phase_v[i], phase_p[i] = prof.a, prof.v, prof.p
         dur = phase_t.sum(axis=1)
-        self.segment_time = np.concatenate([[0.0], np.cumsum(dur)])
+        # segment i starts after the segments before it and the holds up to its start
+        self.segment_time = np.concatenate([[0.0], np.cumsum(dur)]) + np.cumsum(hold)
+        self.segment_time[-1] -= hold[-1]        # the last segment's end, before its hold
         start = self.segment_time[:-1, None] + np.concatenate(
             [np.zeros((n, 1)), np.cumsum(phase_t, axis=1)[:, :-1]], axis=1)
-        self._ph_t0 = start.ravel()
-        self._ph_p0 = (phase_p[:, :7] + seg_start[:, None]).ravel()
-        self._ph_v0 = phase_v[:, :7].ravel()
-        self._ph_a0 = phase_a[:, :7].ravel()
-        self._ph_j = phase_j.ravel()
-        self._ph_dur = phase_t.ravel()
-        self.duration = float(self.segment_time[-1])
+        # holds: phases at rest (sigma constant), before segment i or after the last
+        held = np.flatnonzero(hold > 0)
+        hold_t0 = np.where(held < n, self.segment_time[np.minimum(held, n - 1)] - hold[held],
+                           self.segment_time[-1])
+        hold_p0 = np.r_[seg_start, P.end][held]
+        t0 = np.concatenate([start.ravel(), hold_t0])
+        order = np.argsort(t0, kind='stable')
+        zeros = np.zeros(len(held))
+        self._ph_t0 = t0[order]
+        self._ph_p0 = np.concatenate([(phase_p[:, :7] + seg_start[:, None]).ravel(),
+                                      hold_p0])[order]
+        self._ph_v0 = np.concatenate([phase_v[:, :7].ravel(), zeros])[order]
+        self._ph_a0 = np.concatenate([phase_a[:, :7].ravel(), zeros])[order]
+        self._ph_j = np.concatenate([phase_j.ravel(), zeros])[order]
+        self._ph_dur = np.concatenate([phase_t.ravel(), hold[held]])[order]
+        self.duration = float(self.segment_time[-1] + hold[-1])
+        # the dwells in time: [hold_start, hold_end) per dwelling vertex, its cutting state
+        vertex = np.flatnonzero(dwell > 0)
+        self.hold_vertex = vertex
+        self.hold_start = np.sort(hold_t0)
+        self.hold_end = self.hold_start + dwell[vertex]
+        self.hold_cutting = self.vertex_dwell_cutting[vertex]
         self.piece_time = self.time_at(np.r_[P.start, P.end])
         self.piece_time[0], self.piece_time[-1] = 0.0, self.duration
 
@@ -210,6 +237,30 @@ class FeedProfile:
             below = p < sigma
             lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
         return self._ph_t0[k] + 0.5 * (lo + hi)
+
+    def cutting_at(self, t):
+        """Whether the force acts at times ``t``: the move's flag, a dwell's own (spindle
+        on) while the tool dwells."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        cut = self.cutting[self.move_at(self.sigma(t, order=0)[0])]
+        if len(self.hold_start):
+            k = np.maximum(np.searchsorted(self.hold_start, t, side='right') - 1, 0)
+            inside = (t >= self.hold_start[k]) & (t < self.hold_end[k])
+            cut = np.where(inside, self.hold_cutting[k], cut)
+        return cut
+
+    def cutting_switches(self):
+        """Instants where the force starts or stops (sorted, s): between moves of different
+        flags, and at the start and end of a dwell whose state differs from its moves'."""
+        leave = self.time_at(self.S[:-1])        # leaving each move's first vertex
+        states = np.r_[self.cutting, self.hold_cutting]
+        times = np.r_[leave, self.hold_start]
+        # at one instant a dwell comes first (it ends when its vertex is left)
+        rank = np.r_[np.ones(len(leave)), np.zeros(len(self.hold_start))]
+        order = np.lexsort((rank, times))
+        states, times = states[order], times[order]
+        change = np.flatnonzero(states[1:] != states[:-1]) + 1
+        return times[change]
 
     def move_at(self, sigma):
         """Index of the (kept) move whose programmed span contains ``sigma``."""

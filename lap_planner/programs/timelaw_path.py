@@ -133,6 +133,12 @@ class BlendedPath:
             raise ConfigError('program', f'{tp.source} line {tp.line[idx[k]]}: the tool axis '
                               'turns by 90 degrees or more in one move')
         self.move_index = idx                    # kept move -> toolpath move
+        # dwells at the kept vertices (a point between dropped moves is where it was)
+        at = np.searchsorted(idx, np.arange(len(tp.points)), side='left')
+        self.vertex_dwell = np.zeros(len(idx) + 1)
+        self.vertex_dwell_cutting = np.zeros(len(idx) + 1, dtype=bool)
+        np.add.at(self.vertex_dwell, at, tp.dwell)
+        np.logical_or.at(self.vertex_dwell_cutting, at, tp.dwell_cutting & (tp.dwell > 0))
         self.points, self.axes = pts, ax
         self.tip_length = np.linalg.norm(np.diff(pts, axis=0), axis=1)
         turn = np.arccos(np.clip(dot(ax[1:], ax[:-1]), -1.0, 1.0))
@@ -189,6 +195,11 @@ class BlendedPath:
             with np.errstate(divide='ignore'):
                 by_tol = np.where(jump > 1e-12, tol / (0.1875 * jump), np.inf)
             La[1:-1], Lb[1:-1] = np.minimum(by_tol, half_a[1:-1]), np.minimum(by_tol, half_b[1:-1])
+        # a dwell stops the tool on the programmed point: no blend there (an exact stop;
+        # at rest the corner costs no continuity in time)
+        stop = self.vertex_dwell > 0
+        La[stop], Lb[stop] = 0.0, 0.0
+        half_a[stop], half_b[stop] = 0.0, 0.0
         for attempt in range(12):
             self._build(X, D, La, Lb)
             dev, where, points = self._blend_deviation()

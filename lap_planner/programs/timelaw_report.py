@@ -61,12 +61,15 @@ class TimeLawReport:
         feed reductions by reason and block line, and (``moves``) the per-move table."""
         table = self.move_table()
         dev, where, points = self._deviation
-        nominal = float(np.sum(self.nominal_time))
+        dwell = float(np.sum(self.vertex_dwell))
+        nominal = float(np.sum(self.nominal_time)) + dwell       # G4 P / DELAY blocks too
         out = {'settings': self.settings.as_dict(), 'moves': int(len(self.kind)),
                'dropped_moves': self.dropped,
                'cycle_time_s': self.duration, 'nominal_time_s': nominal,
                'cycle_time_ratio': self.duration / nominal if nominal > 0 else None,
-               'path_length_m': float(np.sum(self.tip_length))}
+               'path_length_m': float(np.sum(self.tip_length)),
+               'dwells': {'count': int(np.sum(self.vertex_dwell > 0)), 'time_s': dwell,
+                          'at_s': self.hold_start.tolist()[:100]}}
         if len(dev):
             i = int(np.argmax(dev))
             out['path_deviation'] = {'max_m': float(dev[i]), 'line': int(self.line[where[i]]),

@@ -19,6 +19,7 @@ from ..errors import ConfigError
 
 LINEAR, ARC, RAPID = 0, 1, 2
 FRAMES = ('workpiece', 'machine')
+MAX_DWELL = 3600.0      # s: the longest dwell (G4 P, APT DELAY) of one block
 
 
 @dataclass
@@ -38,6 +39,9 @@ class Toolpath:
     - ``source``: the file (or ``'<message>'``) the program came from.
     - ``frame``: ``'workpiece'`` or ``'machine'``.
     - ``notes``: what the reader ignored on purpose, e.g. ``'line 12: M8 ignored'``.
+    - ``dwell`` (N+1,), s: time held at rest at each point (G4 P, APT ``DELAY``; 0: none);
+      ``dwell_cutting`` (N+1,) bool: the spindle runs during it (the force acts). Default:
+      no dwell.
     """
 
     points: np.ndarray
@@ -50,6 +54,8 @@ class Toolpath:
     source: str = '<program>'
     frame: str = 'workpiece'
     notes: list = field(default_factory=list)
+    dwell: np.ndarray = None
+    dwell_cutting: np.ndarray = None
 
     def __post_init__(self):
         self.points = np.asarray(self.points, dtype=float).reshape(-1, 3)
@@ -67,6 +73,15 @@ class Toolpath:
         for name in ('feed', 'block_time', 'kind', 'cutting', 'line'):
             if len(getattr(self, name)) != n:
                 raise ConfigError('program', f'{self.source}: {name} needs one value per move')
+        self.dwell = (np.zeros(n + 1) if self.dwell is None
+                      else np.asarray(self.dwell, dtype=float).reshape(-1))
+        self.dwell_cutting = (np.zeros(n + 1, dtype=bool) if self.dwell_cutting is None
+                              else np.asarray(self.dwell_cutting, dtype=bool).reshape(-1))
+        if len(self.dwell) != n + 1 or len(self.dwell_cutting) != n + 1:
+            raise ConfigError('program', f'{self.source}: dwell needs one value per point')
+        if not np.all((self.dwell >= 0) & (self.dwell <= MAX_DWELL)):
+            raise ConfigError('program', f'{self.source}: a dwell must lie in [0, '
+                              f'{MAX_DWELL:g}] s')
         if self.frame not in FRAMES:
             raise ConfigError('program.frame', f'must be one of {", ".join(FRAMES)}')
         if not (np.all(np.isfinite(self.points)) and np.all(np.isfinite(self.axes))):

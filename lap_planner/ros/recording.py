@@ -6,6 +6,7 @@ import time
 
 import yaml
 
+from ..errors import LapPlannerError
 from .bag_writer import (CHUNK_BYTES, CLOSE_REASONS, CLOSED_METADATA,  # noqa: F401
                          FLUSH_INTERVAL, MAX_BAG_BYTES, MAX_MESSAGE_BYTES, PLAN_ID,
                          BagRecorder, RecordingError, bag_path, qos_yaml)
@@ -66,7 +67,10 @@ def record_program_report(recorder, topic, contour, result, stamp_ns=None):
     from std_msgs.msg import String
 
     from ..summary import json_safe
-    report = contour.plan_report(result if result.t is not None else None)
+    try:
+        report = contour.plan_report(result if result.t is not None else None)
+    except (ValueError, ArithmeticError, IndexError, LapPlannerError):
+        return False          # the report is for the plots: it never fails a plan
     text = json.dumps(json_safe(report))
     if len(text) > PROGRAM_REPORT_BYTES and 'per_move' in report:
         # hours of program: the plots need the series, not the per-move table
