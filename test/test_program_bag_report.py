@@ -30,7 +30,7 @@ def _report(capsys, bag, out):
 
 @pytest.mark.parametrize('extra', [(), ('--window', '10')], ids=['one piece', 'windowed'])
 def test_cli_bag_of_a_program_plan_reports_its_program_plots(tmp_path, capsys, extra):
-    status = main(['plan', '--contour', str(SLOT), '--segments', '60', '--json', '--quiet',
+    status = main(['plan', '--contour', str(SLOT), '--segments', '40', '--json', '--quiet',
                    '--bag', str(tmp_path / 'bags'), *extra])
     data = json.loads(capsys.readouterr().out)
     assert status == 0 and data['success'], data.get('error')

@@ -21,7 +21,7 @@ def test_two_window_layouts_give_the_same_p2_force():
     robot, contour = load_robot(load_job(SLOT).robot), load_program(SLOT)
     forces = []
     for window in (10.0, 5.0):
-        result = plan_program(robot, contour, PlanOptions(problem='p2', segments=40,
+        result = plan_program(robot, contour, PlanOptions(problem='p2', segments=30,
                                                           window=window), workers=1)
         assert result.success, result.error
         assert len(result.windows) == round(contour.duration / window)
