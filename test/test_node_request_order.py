@@ -2,16 +2,14 @@
 sent before a later ``~/contour`` no longer wins (one drain, in arrival order), and the
 other way round; over DDS, with the reply naming the source used.
 
-Both messages are sent while the node is still reading a long program sent just before
-them (about a second of parsing and time law), so both wait in their subscriptions when
-``~/plan`` drains them: the old drain applied every contour, then every program, and the
-executor too takes the contour subscription's message first."""
-import importlib.util
+The drain itself is tested on a node in this process that is not spun, so both messages
+certainly wait in their subscriptions when it runs (the old drain applied every contour,
+then every program: the program won); the spun node over DDS, both orders, checks the
+whole path (callbacks or drain, whichever takes the messages)."""
 import time
 
 import pytest
 
-from conftest import ROOT
 from test_node import NodeProcess, Supervisor, small_circle
 from test_program_node import _apt_program
 
@@ -19,8 +17,7 @@ from lap_planner.ros import messages as rm
 from lap_planner.ros.contour_intake import arrival_ns
 from lap_planner.ros.node_programs import PROGRAM_QOS
 
-GAP_S = 0.2        # between the two publications: their arrival order is then certain
-SLOW_MINUTES = 60  # the program that keeps the intake busy while the two arrive
+GAP_S = 0.3        # between the two publications: their arrival order is then certain
 
 
 def test_arrival_ns_takes_the_middleware_stamp_or_now():
@@ -68,7 +65,7 @@ def test_one_drain_applies_pending_requests_in_arrival_order(tmp_path, first, us
         for which in (first, second):
             pubs[which].publish(msgs[which])
             time.sleep(GAP_S)
-        time.sleep(0.5)               # delivered to the subscriptions, not taken
+        time.sleep(1.5)               # delivered to the subscriptions, not taken
         node._drain_requests()
         assert node.contour_id['source'] == used
         # drained again: nothing pending, the same request stays
@@ -85,29 +82,21 @@ def node_and_supervisor(tmp_path_factory):
     from std_msgs.msg import String
     tmp = tmp_path_factory.mktemp('order')
     program = 'format: apt\nplacement: auto\n---\n' + _apt_program(tmp)
-    spec = importlib.util.spec_from_file_location('make_program',
-                                                  ROOT / 'bench' / 'make_program.py')
-    mp = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mp)
-    mp.write_apt(mp.make_program(minutes=SLOW_MINUTES), tmp / 'slow.apt')
-    slow = 'format: apt\nplacement: auto\n---\n' + (tmp / 'slow.apt').read_text()
     node = NodeProcess(tmp, problem='p2', segments=30, record=False)
     sup = Supervisor(node.domain)
     pub = sup.node.create_publisher(String, '/lap_planner/program', PROGRAM_QOS)
     try:
         assert sup.ready(), 'planner did not come up'
         assert sup.wait_for(lambda: pub.get_subscription_count() > 0, 30)
-        yield sup, pub, String(data=program), String(data=slow)
+        yield sup, pub, String(data=program)
     finally:
         sup.close()
         rc, _ = node.stop()
         assert rc == 0
 
 
-def _send(sup, pub, program, slow, first, stamp):
+def _send(sup, pub, program, first, stamp):
     contour = rm.contour_to_path(*small_circle(), start=stamp)
-    pub.publish(slow)
-    time.sleep(0.4)
     for which in ((first, 'contour' if first == 'program' else 'program')):
         if which == 'program':
             pub.publish(program)
@@ -120,8 +109,8 @@ def _send(sup, pub, program, slow, first, stamp):
 def test_the_last_request_to_arrive_is_planned(node_and_supervisor, first, used):
     """Program then contour plans the contour (``source: topic``); contour then program
     plans the program; ~/plan is called at once after the second message."""
-    sup, pub, program, slow = node_and_supervisor
-    _send(sup, pub, program, slow, first, 500.0 + len(first))
+    sup, pub, program = node_and_supervisor
+    _send(sup, pub, program, first, 500.0 + len(first))
     ok, report = sup.plan(timeout=300)
     assert report['contour']['source'] == used, report['contour']
     assert ok, report['error']

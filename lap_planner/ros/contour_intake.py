@@ -105,8 +105,8 @@ class ContourIntake:
 
     def _drain_requests(self):
         """Take every ``~/contour`` and ``~/program`` message already delivered (or being
-        handled by a callback) and apply them in arrival order, so a plan uses the last
-        request that arrived, whichever its topic."""
+        handled by a callback) and apply the last one to arrive that is valid, whichever
+        its topic (the same as applying them in arrival order)."""
         inputs = ((self._contour_sub, PathMsg, self._accept_contour, MAX_PENDING_CONTOURS),
                   (self._program_sub, String, self._accept_program, MAX_PENDING_PROGRAMS))
         # the two subscriptions share the group: holding it stops both callbacks
@@ -121,7 +121,10 @@ class ContourIntake:
                     if got is None:
                         break
                     taken.append((arrival_ns(got[1]), order, len(taken), accept, got[0]))
-            for arrival, _, _, accept, msg in sorted(taken, key=lambda x: x[:3]):
+            # newest first: the first one accepted is the request, the older ones are then
+            # superseded without being read (a refused newest leaves the next to try)
+            for arrival, _, _, accept, msg in sorted(taken, key=lambda x: x[:3],
+                                                     reverse=True):
                 accept(msg, arrival)
         finally:
             self._contour_group.ending_execution(self._contour_sub)
