@@ -9,16 +9,15 @@ import numpy as np
 
 from ..errors import PlanningError
 from .explain import explain
-from .iteration import iterate
+from .iteration import iterate, rules
 from .evaluation import newtons
 from .results import State
 from .stages import MARGIN, P1, P2_DISTRIBUTION, P2_FORCE, PHASE1
 
 REFINE_ROUNDS = 3
-# rad/s^2, the first trust radius of the distribution QP after the direct P2-force LP: it
-# starts where the critical bound is pinned, and an unlimited first step there was always
-# rejected (measured, both robots)
-QP_TRUST_START = 0.5
+# (rad/s^2) The first trust radius of the distribution QP after the direct P2-force LP is
+# ``Rules.qp_trust_start`` (:mod:`.iteration`): it starts where the critical bound is pinned,
+# and an unlimited first step there was always rejected (measured, both robots).
 SOLVED = ('optimal', 'optimal_inaccurate')
 
 
@@ -68,7 +67,7 @@ def _p2_stages(ctx, ev, result, state, check=True):
     f_const = ctx.level(state.f) * (1.0 - 1e-4)
     state, conv2, status = iterate(ctx, ev, P2_DISTRIBUTION, state,
                                    f_fixed=ctx.on_cutting(np.full(ctx.n, f_const)),
-                                   trust_start=QP_TRUST_START)
+                                   trust_start=rules().qp_trust_start)
     result.f_const = f_const
     return state, conv and conv2, status
 

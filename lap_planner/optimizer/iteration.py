@@ -5,17 +5,72 @@ actual to the predicted gain in merit.
 The first step is unlimited, as in the paper's Algorithms 1-2; the paper's method is kept
 otherwise as published (the LP's own force, no backtracking), while the default method
 projects a candidate's force onto the largest its trajectory allows (:mod:`.evaluation`),
-prices the LP step (``PlanOptions.step_penalty``) and backtracks once along a rejected step
-(``LINE_SEARCH``: one exact evaluation, cheaper than another solve) before it shrinks the
-radius.
+prices the LP step (``PlanOptions.step_penalty``) and, before it shrinks the radius after a
+rejected step, tries cheaper repairs of that step (:class:`Rules`): a second-order
+correction of a fixed-force step whose only fault is the curvature of the bounds it is
+pinned to (one small linear solve) and fractions of the step (one exact evaluation each).
+Both are cheaper than another LP/QP.
 """
+import contextlib
+import functools
+import threading
+from dataclasses import dataclass
+
 import numpy as np
 
-from .evaluation import newtons
+from ..constraints.actuator_forces import normalised_force
+from .discretisation import difference_matrices
+from .evaluation import VIOLATION_TOL, newtons
 from .results import State
 from .solverwrapper import solve
 
-LINE_SEARCH = 0.25  # the fraction of a rejected step tried before the radius shrinks
+LINE_SEARCH = 0.25  # the fraction of a rejected step tried before the radius shrinks (LEGACY)
+
+
+@dataclass(frozen=True)
+class Rules:
+    """How the default method's MAP loops step and stop (the paper's method ignores them).
+
+    ``fractions``: the fractions of a rejected step tried in turn (one exact evaluation
+    each) before the radius shrinks. ``correction``: a rejected fixed-force step that broke
+    the force bounds is first corrected back onto them (:func:`_corrected`, the classic
+    second-order correction against the Maratos effect of the exact-penalty merit).
+    ``extrapolate``: a maximising LP stage also stops when its last two full steps shrink
+    geometrically and the tail of that series is below the stage's ``flat`` (the next LP
+    could not move the result by more). ``qp_trust_start``: the first radius of P2's
+    distribution QP (rad/s^2).
+    """
+
+    fractions: tuple = (LINE_SEARCH,)
+    correction: bool = False
+    extrapolate: bool = False
+    qp_trust_start: float = 0.5
+
+
+LEGACY = Rules()
+"""The rules before issue 11 (kept for comparison: bench/bench_iterations.py, the tests)."""
+FEWER = Rules(fractions=(0.5, LINE_SEARCH), correction=True, extrapolate=True)
+"""The default rules."""
+
+_rules = threading.local()
+
+
+def rules():
+    """The rules in force in this thread (default :data:`FEWER`)."""
+    return getattr(_rules, 'value', FEWER)
+
+
+@contextlib.contextmanager
+def using(new):
+    """Plan with the :class:`Rules` ``new`` inside the ``with`` block (this thread only)."""
+    if not isinstance(new, Rules):
+        raise TypeError(f'rules must be Rules, got {type(new).__name__}')
+    old = rules()
+    _rules.value = new
+    try:
+        yield new
+    finally:
+        _rules.value = old
 
 
 def iterate(ctx, ev, stage, state, f_fixed=None, trust_start=None, phi0=None):
@@ -24,12 +79,14 @@ def iterate(ctx, ev, stage, state, f_fixed=None, trust_start=None, phi0=None):
     ``(state, converged, status)``."""
     opts = ctx.options
     paper = opts.method == 'paper'
+    rule = rules()
     lp = ctx.problem(stage)
     backend = opts.qp_solver if stage.quadratic else opts.lp_backend
     rho = opts.trust_region if trust_start is None else min(opts.trust_region, trust_start)
     if f_fixed is not None:
         state = State(state.phi, state.phi_dot, state.phi_ddot, np.asarray(f_fixed, float))
     state, merit, value, ex = ev.merit(stage, state, project=not paper)
+    gains = []      # the actual gains of the accepted full steps, in turn
     for _ in range(opts.max_iterations):
         ctx.check_cancel()
         _load(ctx, ev, lp, state, f_fixed is not None, rho, value,
@@ -44,10 +101,15 @@ def iterate(ctx, ev, stage, state, f_fixed=None, trust_start=None, phi0=None):
         predicted = lp.objective_value()
         gain = (predicted if stage.maximise else -predicted) - merit
         direction = State(phi, phid, phidd, f if f is not None else state.f)
-        accepted, alpha, ratio, cand = _try_step(ev, stage, state, direction, merit, gain, step,
-                                                 opts.tolerance, paper)
+        repair = None
+        if not paper and rule.correction and f_fixed is not None and stage.penalised:
+            repair = functools.partial(_corrected, ctx, ev, lp, stage)
+        accepted, alpha, ratio, cand = _try_step(
+            ev, stage, state, direction, merit, gain, step, opts.tolerance,
+            (1.0,) if paper else (1.0,) + tuple(rule.fractions), not paper, repair)
         taken = alpha * step
         if accepted:
+            gains.append(cand[1] - merit if alpha == 1.0 else np.nan)
             state, merit, value, ex = cand
             rho = _grown(rho, alpha, ratio, step, taken)
         else:
@@ -55,9 +117,20 @@ def iterate(ctx, ev, stage, state, f_fixed=None, trust_start=None, phi0=None):
         ctx.record(stage=stage.name, objective=value, step=taken, accepted=accepted,
                    max_violation_N=newtons(ex), trust_radius=rho, force=ctx.min_force(state.f))
         flat = gain <= stage.flat * (1 + abs(merit))
+        if not paper and rule.extrapolate and stage.maximise and not stage.quadratic:
+            flat = flat or _tail_flat(gains, stage.flat * (1 + abs(merit)))
         if (accepted and taken <= opts.tolerance) or flat or rho <= opts.tolerance:
             return state, True, res.status
     return state, False, 'max_iterations'
+
+
+def _tail_flat(gains, limit):
+    """True when the last two gains are full steps shrinking at a rate ``r <= 0.1`` and the
+    rest of that geometric series, ``g r / (1 - r)``, is below ``limit``."""
+    if len(gains) < 2 or not (gains[-2] > 0 and gains[-1] >= 0):
+        return False
+    r = gains[-1] / gains[-2]
+    return r <= 0.1 and gains[-1] * r / (1 - r) <= limit
 
 
 def _load(ctx, ev, lp, state, fixed_force, rho, value, phi0):
@@ -77,19 +150,31 @@ def _load(ctx, ev, lp, state, fixed_force, rho, value, phi0):
         lp.params['step_weight'].value = ctx.options.step_penalty * scale
 
 
-def _try_step(ev, stage, state, direction, merit, gain, step, tolerance, paper):
-    """The ratio test on the full step and, for the default method, on ``LINE_SEARCH`` of
-    it. Returns ``(accepted, alpha, ratio, (state, merit, value, exact))``."""
-    for alpha in (1.0,) if paper else (1.0, LINE_SEARCH):
-        cand = ev.merit(stage, _towards(state, direction, alpha), project=not paper)
+def _try_step(ev, stage, state, direction, merit, gain, step, tolerance, fractions,
+              project=True, repair=None):
+    """The ratio test on the full step, on its repair (``repair(state, candidate)``: a
+    corrected candidate or None) and on the ``fractions`` of it, in turn, until one passes.
+    Returns ``(accepted, alpha, ratio, (state, merit, value, exact))`` of the one that
+    passed, else of the last one tried."""
+    def test(cand, alpha):
         actual = cand[1] - merit
         if gain > 1e-12 * (1 + abs(merit)):
             ratio = actual / (alpha * gain)
         else:
             ratio = 1.0 if actual >= 0 else -1.0
-        accepted = ratio >= 0.1 or (actual >= 0 and step <= tolerance)
+        return ratio >= 0.1 or (actual >= 0 and step <= tolerance), ratio
+
+    for alpha in fractions:
+        cand = ev.merit(stage, _towards(state, direction, alpha), project=project)
+        accepted, ratio = test(cand, alpha)
         if accepted:
             break
+        if alpha == 1.0 and repair is not None and cand[3].violation.max() > VIOLATION_TOL:
+            fixed = repair(state, cand)
+            if fixed is not None:
+                ok, fixed_ratio = test(fixed, 1.0)
+                if ok:
+                    return ok, 1.0, fixed_ratio, fixed
     return accepted, alpha, ratio, cand
 
 
@@ -111,3 +196,68 @@ def _towards(state, target, alpha):
     mix = (lambda a, b: a + alpha * (b - a))
     return State(mix(state.phi, target.phi), mix(state.phi_dot, target.phi_dot),
                  mix(state.phi_ddot, target.phi_ddot), mix(state.f, target.f))
+
+
+# -- second-order correction -----------------------------------------------------------------
+
+NEAR_BOUND = 1e-5   # |g| this close to 1 counts as pinned to the bound
+
+
+@functools.lru_cache(maxsize=8)
+def _condensed(n, h, scheme):
+    """``T = [Ap; Av; I]`` (3n, n): a change of ``phi_ddot`` as a change of the grid values
+    ``z = [phi; phi_dot; phi_ddot]`` at fixed ``phi_0``, ``phi_dot_0`` (Eq. 33), and the rows
+    that keep the end state (``phi``, ``phi_dot``, ``phi_ddot`` at the end, ``phi_ddot_0``)."""
+    Ap, Av = difference_matrices(n - 1, h, scheme)
+    T = np.vstack([Ap, Av, np.eye(n)])
+    T.setflags(write=False)
+    ends = np.vstack([Ap[-1], Av[-1], np.eye(n)[[0, n - 1]]])
+    ends.setflags(write=False)
+    return T, ends
+
+
+def _corrected(ctx, ev, lp, stage, state, cand, rounds=3):
+    """The candidate ``cand`` of a fixed-force stage moved back onto the force bounds it
+    breaks: the smallest change of ``phi_ddot`` that brings every row at or beyond a bound
+    (exactly, ``|g| >= 1 - NEAR_BOUND``) to ``(1 - NEAR_BOUND)`` of it by the linearisation
+    the LP/QP was built on, keeping the start and end state; repeated from the corrected
+    point with the rows it pins (``rounds``). Scored exactly; None where it leaves the phi
+    band or the problem has rows the correction does not keep (force rate)."""
+    if ctx.options.force_rate is not None or not ctx.midpoints:
+        return None
+    n, R = ctx.n, lp.rows
+    T, ends = _condensed(n, ctx.h, ctx.options.scheme)
+    Mp, Mv, Ma, _ = lp.maps
+    col = {k: lp.columns[k].value.reshape(6, R) for k in ('B', 'C', 'D')}
+    lower, upper = ctx.band
+    P = len(lower)
+    pinned = np.zeros((R, 6), bool)
+    best = None
+    for _ in range(rounds):
+        s, ex = cand[0], cand[3]
+        g = normalised_force(ctx.robot.config, ex.tau, ex.q_dot)       # (points, 6) exact
+        if g.shape[0] != R:
+            return None
+        pinned |= np.abs(g) >= 1.0 - NEAR_BOUND
+        rows, act = np.nonzero(pinned)
+        if len(rows) == 0 or len(rows) > n // 2:
+            return best
+        # d g_rk / d phi_ddot at the LP/QP's linearisation, for the pinned rows only
+        grad = (col['B'][act, rows][:, None] * (Ma[rows] @ T)
+                + col['C'][act, rows][:, None] * (Mv[rows] @ T)
+                + col['D'][act, rows][:, None] * (Mp[rows] @ T))
+        target = np.sign(g[rows, act]) * (1.0 - 2 * NEAR_BOUND) - g[rows, act]
+        A = np.vstack([ends, grad])
+        b = np.concatenate([np.zeros(len(ends)), target])
+        x = A.T @ np.linalg.lstsq(A @ A.T, b, rcond=None)[0]
+        dz = T @ x
+        fixed = State(s.phi + dz[:n], s.phi_dot + dz[n:2 * n], s.phi_ddot + x, s.f)
+        phi_points = Mp @ np.concatenate([fixed.phi, fixed.phi_dot, fixed.phi_ddot])
+        if np.any(phi_points[:P] < lower) or np.any(phi_points[:P] > upper):
+            return best
+        cand = ev.merit(stage, fixed, project=False)
+        if best is None or cand[1] > best[1]:
+            best = cand
+        if cand[3].violation.max() <= VIOLATION_TOL:
+            break
+    return best
