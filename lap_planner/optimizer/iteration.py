@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..constraints.actuator_forces import normalised_force
+from ..errors import ConfigError
 from .discretisation import difference_matrices
 from .evaluation import VIOLATION_TOL, newtons
 from .results import State
@@ -35,21 +36,23 @@ class Rules:
     each) before the radius shrinks. ``correction``: a rejected fixed-force step that broke
     the force bounds is first corrected back onto them (:func:`_corrected`, the classic
     second-order correction against the Maratos effect of the exact-penalty merit).
-    ``extrapolate``: a maximising LP stage also stops when its last two full steps shrink
-    geometrically and the tail of that series is below the stage's ``flat`` (the next LP
-    could not move the result by more). ``qp_trust_start``: the first radius of P2's
+    ``extrapolate``: a stage also stops when the gains of its last two accepted steps (in an
+    LP, full steps) shrink geometrically at a rate of at most ``tail_rate`` and the tail of
+    that series is below the stage's ``flat`` (the next LP/QPs could not move the result by
+    more). ``qp_trust_start``: the first radius of P2's
     distribution QP (rad/s^2).
     """
 
     fractions: tuple = (LINE_SEARCH,)
     correction: bool = False
     extrapolate: bool = False
+    tail_rate: float = 0.5
     qp_trust_start: float = 0.5
 
 
 LEGACY = Rules()
 """The rules before issue 11 (kept for comparison: bench/bench_iterations.py, the tests)."""
-FEWER = Rules(fractions=(0.5, LINE_SEARCH), correction=True, extrapolate=True)
+FEWER = Rules(fractions=(0.5, LINE_SEARCH), correction=True, extrapolate=True, tail_rate=0.5)
 """The default rules."""
 
 _rules = threading.local()
@@ -64,7 +67,7 @@ def rules():
 def using(new):
     """Plan with the :class:`Rules` ``new`` inside the ``with`` block (this thread only)."""
     if not isinstance(new, Rules):
-        raise TypeError(f'rules must be Rules, got {type(new).__name__}')
+        raise ConfigError('rules', f'must be iteration.Rules, got {type(new).__name__}')
     old = rules()
     _rules.value = new
     try:
@@ -86,7 +89,9 @@ def iterate(ctx, ev, stage, state, f_fixed=None, trust_start=None, phi0=None):
     if f_fixed is not None:
         state = State(state.phi, state.phi_dot, state.phi_ddot, np.asarray(f_fixed, float))
     state, merit, value, ex = ev.merit(stage, state, project=not paper)
-    gains = []      # the actual gains of the accepted full steps, in turn
+    # the actual gains in merit of the accepted steps, in turn; in the LPs, whose result is
+    # the force, a step cut back by the line search is no sign of convergence (nan)
+    gains = []
     for _ in range(opts.max_iterations):
         ctx.check_cancel()
         _load(ctx, ev, lp, state, f_fixed is not None, rho, value,
@@ -109,7 +114,7 @@ def iterate(ctx, ev, stage, state, f_fixed=None, trust_start=None, phi0=None):
             (1.0,) if paper else (1.0,) + tuple(rule.fractions), not paper, repair)
         taken = alpha * step
         if accepted:
-            gains.append(cand[1] - merit if alpha == 1.0 else np.nan)
+            gains.append(cand[1] - merit if alpha == 1.0 or stage.quadratic else np.nan)
             state, merit, value, ex = cand
             rho = _grown(rho, alpha, ratio, step, taken)
         else:
@@ -117,20 +122,20 @@ def iterate(ctx, ev, stage, state, f_fixed=None, trust_start=None, phi0=None):
         ctx.record(stage=stage.name, objective=value, step=taken, accepted=accepted,
                    max_violation_N=newtons(ex), trust_radius=rho, force=ctx.min_force(state.f))
         flat = gain <= stage.flat * (1 + abs(merit))
-        if not paper and rule.extrapolate and stage.maximise and not stage.quadratic:
-            flat = flat or _tail_flat(gains, stage.flat * (1 + abs(merit)))
+        if not paper and rule.extrapolate:
+            flat = flat or _tail_flat(gains, stage.flat * (1 + abs(merit)), rule.tail_rate)
         if (accepted and taken <= opts.tolerance) or flat or rho <= opts.tolerance:
             return state, True, res.status
     return state, False, 'max_iterations'
 
 
-def _tail_flat(gains, limit):
-    """True when the last two gains are full steps shrinking at a rate ``r <= 0.1`` and the
-    rest of that geometric series, ``g r / (1 - r)``, is below ``limit``."""
+def _tail_flat(gains, limit, rate):
+    """True when the last two gains shrink at a rate ``r <= rate`` and the rest of that
+    geometric series, ``g r / (1 - r)``, is below ``limit`` (nan: no series)."""
     if len(gains) < 2 or not (gains[-2] > 0 and gains[-1] >= 0):
         return False
     r = gains[-1] / gains[-2]
-    return r <= 0.1 and gains[-1] * r / (1 - r) <= limit
+    return r <= rate and gains[-1] * r / (1 - r) <= limit
 
 
 def _load(ctx, ev, lp, state, fixed_force, rho, value, phi0):
