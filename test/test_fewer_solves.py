@@ -1,7 +1,7 @@
 """Issue 11, fewer LP/QPs per plan: the default MAP rules (``iteration.FEWER``) against the
 rules before it (``iteration.LEGACY``, still selectable) on fixed plans of the paper circle,
 m = 200. Upper bounds on the LP/QP counts the default rules achieve (measured when written:
-Stewart P2 6 = 3 force LPs + 3 QPs, was 7; Hexaglide P2 10, was 15; P1 3 / 6, was 4 / 6),
+Stewart P2 6 = 3 force LPs + 3 QPs, was 7; Hexaglide P2 13, was 15; P1 3 / 6, was 4 / 6),
 the result within 0.05 % of the old rules' and the 1 kHz verification passing."""
 import numpy as np
 import pytest
@@ -12,7 +12,7 @@ from lap_planner.optimizer.iteration import FEWER, LEGACY, Rules, _tail_flat, ru
 
 M = 200
 # (robot, problem): largest LP/QP count of the default rules, and the old rules' count
-BOUNDS = {('stewart', 'p2'): (6, 7), ('hexaglide', 'p2'): (10, 15),
+BOUNDS = {('stewart', 'p2'): (6, 7), ('hexaglide', 'p2'): (13, 15),
           ('stewart', 'p1'): (3, 4), ('hexaglide', 'p1'): (6, 6)}
 
 

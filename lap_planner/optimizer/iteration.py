@@ -36,23 +36,26 @@ class Rules:
     each) before the radius shrinks. ``correction``: a rejected fixed-force step that broke
     the force bounds is first corrected back onto them (:func:`_corrected`, the classic
     second-order correction against the Maratos effect of the exact-penalty merit).
-    ``extrapolate``: a stage also stops when the gains of its last two accepted steps (in an
-    LP, full steps) shrink geometrically at a rate of at most ``tail_rate`` and the tail of
-    that series is below the stage's ``flat`` (the next LP/QPs could not move the result by
-    more). ``qp_trust_start``: the first radius of P2's
-    distribution QP (rad/s^2).
+    ``extrapolate``: a stage at a feasible iterate also stops when the gains of its last two
+    accepted steps shrink geometrically and the tail of that series is below the stage's
+    ``flat`` (the next LP/QPs could not move the result by more): in an LP two full steps,
+    the gains at a rate of at most ``tail_rate`` and the step lengths at most ``step_rate``;
+    in the QP (a secondary objective, the force fixed) any two, at ``qp_tail_rate``.
+    ``qp_trust_start``: the first radius of P2's distribution QP (rad/s^2).
     """
 
     fractions: tuple = (LINE_SEARCH,)
     correction: bool = False
     extrapolate: bool = False
-    tail_rate: float = 0.5
+    tail_rate: float = 0.1
+    step_rate: float = 0.5
+    qp_tail_rate: float = 0.5
     qp_trust_start: float = 0.5
 
 
 LEGACY = Rules()
 """The rules before issue 11 (kept for comparison: bench/bench_iterations.py, the tests)."""
-FEWER = Rules(fractions=(0.5, LINE_SEARCH), correction=True, extrapolate=True, tail_rate=0.5)
+FEWER = Rules(fractions=(0.5, LINE_SEARCH), correction=True, extrapolate=True)
 """The default rules."""
 
 _rules = threading.local()
@@ -89,9 +92,10 @@ def iterate(ctx, ev, stage, state, f_fixed=None, trust_start=None, phi0=None):
     if f_fixed is not None:
         state = State(state.phi, state.phi_dot, state.phi_ddot, np.asarray(f_fixed, float))
     state, merit, value, ex = ev.merit(stage, state, project=not paper)
-    # the actual gains in merit of the accepted steps, in turn; in the LPs, whose result is
-    # the force, a step cut back by the line search is no sign of convergence (nan)
-    gains = []
+    # the actual gains in merit and the lengths of the accepted steps, in turn; in an LP,
+    # whose result is the force, a step cut back by the line search is no sign of
+    # convergence (nan)
+    gains, steps = [], []
     for _ in range(opts.max_iterations):
         ctx.check_cancel()
         _load(ctx, ev, lp, state, f_fixed is not None, rho, value,
@@ -114,7 +118,9 @@ def iterate(ctx, ev, stage, state, f_fixed=None, trust_start=None, phi0=None):
             (1.0,) if paper else (1.0,) + tuple(rule.fractions), not paper, repair)
         taken = alpha * step
         if accepted:
-            gains.append(cand[1] - merit if alpha == 1.0 or stage.quadratic else np.nan)
+            full = alpha == 1.0 or stage.quadratic
+            gains.append(cand[1] - merit if full else np.nan)
+            steps.append(taken if full else np.nan)
             state, merit, value, ex = cand
             rho = _grown(rho, alpha, ratio, step, taken)
         else:
@@ -122,8 +128,15 @@ def iterate(ctx, ev, stage, state, f_fixed=None, trust_start=None, phi0=None):
         ctx.record(stage=stage.name, objective=value, step=taken, accepted=accepted,
                    max_violation_N=newtons(ex), trust_radius=rho, force=ctx.min_force(state.f))
         flat = gain <= stage.flat * (1 + abs(merit))
-        if not paper and rule.extrapolate:
-            flat = flat or _tail_flat(gains, stage.flat * (1 + abs(merit)), rule.tail_rate)
+        if not paper and rule.extrapolate and ex.violation.max() <= VIOLATION_TOL:
+            # an LP's steps must shrink too: a radius-bound crawl has small gains but is no
+            # converging series (Stewart P2 without step penalty, measured)
+            limit = stage.flat * (1 + abs(merit))
+            if stage.quadratic:
+                flat = flat or _tail_flat(gains, limit, rule.qp_tail_rate)
+            else:
+                flat = flat or (_tail_flat(gains, limit, rule.tail_rate)
+                                and _tail_flat(steps, np.inf, rule.step_rate))
         if (accepted and taken <= opts.tolerance) or flat or rho <= opts.tolerance:
             return state, True, res.status
     return state, False, 'max_iterations'
