@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..constraints.actuator_forces import normalised_force
+from ..constraints.actuator_forces import linearised_rows, normalised_force
 from ..errors import ConfigError
 from .discretisation import difference_matrices
 from .evaluation import VIOLATION_TOL, newtons
@@ -98,8 +98,8 @@ def iterate(ctx, ev, stage, state, f_fixed=None, trust_start=None, phi0=None):
     gains, steps = [], []
     for _ in range(opts.max_iterations):
         ctx.check_cancel()
-        _load(ctx, ev, lp, state, f_fixed is not None, rho, value,
-              ctx.phi0 if phi0 is None else phi0)
+        lin = _load(ctx, ev, lp, state, f_fixed is not None, rho, value,
+                    ctx.phi0 if phi0 is None else phi0)
         res = solve(lp.problem, backend, cancel=ctx.cancel if ctx.cancel_given else None)
         if not res.ok:
             ctx.record(stage=stage.name, objective=value, step=0.0, accepted=False,
@@ -112,7 +112,7 @@ def iterate(ctx, ev, stage, state, f_fixed=None, trust_start=None, phi0=None):
         direction = State(phi, phid, phidd, f if f is not None else state.f)
         repair = None
         if not paper and rule.correction and f_fixed is not None and stage.penalised:
-            repair = functools.partial(_corrected, ctx, ev, lp, stage)
+            repair = functools.partial(_corrected, ctx, ev, stage, lin)
         accepted, alpha, ratio, cand = _try_step(
             ev, stage, state, direction, merit, gain, step, opts.tolerance,
             (1.0,) if paper else (1.0,) + tuple(rule.fractions), not paper, repair)
@@ -152,7 +152,8 @@ def _tail_flat(gains, limit, rate):
 
 
 def _load(ctx, ev, lp, state, fixed_force, rho, value, phi0):
-    """Linearise at ``state`` and load the LP/QP's Parameters for one iteration."""
+    """Linearise at ``state`` and load the LP/QP's Parameters for one iteration; returns the
+    linearisation at the LP/QP's rows."""
     coll = ev.collocation(state)
     rows = lp.row_points
     lin = ev.linearise(coll).take(rows)
@@ -166,6 +167,7 @@ def _load(ctx, ev, lp, state, fixed_force, rho, value, phi0):
     if 'step_weight' in lp.params:
         scale = max(1.0, abs(value)) if lp.stage.chooses_force else 1.0
         lp.params['step_weight'].value = ctx.options.step_penalty * scale
+    return lin
 
 
 def _try_step(ev, stage, state, direction, merit, gain, step, tolerance, fractions,
@@ -234,19 +236,26 @@ def _condensed(n, h, scheme):
     return T, ends
 
 
-def _corrected(ctx, ev, lp, stage, state, cand, rounds=3):
+def _corrected(ctx, ev, stage, lin, state, cand, rounds=3):
     """The candidate ``cand`` of a fixed-force stage moved back onto the force bounds it
     breaks: the smallest change of ``phi_ddot`` that brings every row at or beyond a bound
-    (exactly, ``|g| >= 1 - NEAR_BOUND``) to ``(1 - NEAR_BOUND)`` of it by the linearisation
-    the LP/QP was built on, keeping the start and end state; repeated from the corrected
-    point with the rows it pins (``rounds``). Scored exactly; None where it leaves the phi
-    band or the problem has rows the correction does not keep (force rate)."""
+    (exactly, ``|g| >= 1 - NEAR_BOUND``) to ``(1 - 2 NEAR_BOUND)`` of it by the
+    linearisation ``lin`` the LP/QP was built on (at ``state``), keeping the start and end
+    state; repeated from the corrected point with the rows it pins (``rounds``). Scored
+    exactly; None where it leaves the phi band or the problem has rows the correction does
+    not keep (force rate)."""
     if ctx.options.force_rate is not None or not ctx.midpoints:
         return None
-    n, R = ctx.n, lp.rows
+    n = ctx.n
     T, ends = _condensed(n, ctx.h, ctx.options.scheme)
-    Mp, Mv, Ma, _ = lp.maps
-    col = {k: lp.columns[k].value.reshape(6, R) for k in ('B', 'C', 'D')}
+    Mp, Mv, Ma, _ = ctx.point_maps
+    R = Mp.shape[0]
+    if len(lin.B) != R:
+        return None
+    coll = ev.collocation(state)
+    cfg = ctx.robot.config
+    col, _ = linearised_rows(lin, cfg.force_limit, cfg.speed_coefficient, coll[0], coll[1],
+                             frozen_speed=ctx.options.method == 'paper')
     lower, upper = ctx.band
     P = len(lower)
     pinned = np.zeros((R, 6), bool)
@@ -261,9 +270,9 @@ def _corrected(ctx, ev, lp, stage, state, cand, rounds=3):
         if len(rows) == 0 or len(rows) > n // 2:
             return best
         # d g_rk / d phi_ddot at the LP/QP's linearisation, for the pinned rows only
-        grad = (col['B'][act, rows][:, None] * (Ma[rows] @ T)
-                + col['C'][act, rows][:, None] * (Mv[rows] @ T)
-                + col['D'][act, rows][:, None] * (Mp[rows] @ T))
+        grad = (col['B'][rows, act][:, None] * (Ma[rows] @ T)
+                + col['C'][rows, act][:, None] * (Mv[rows] @ T)
+                + col['D'][rows, act][:, None] * (Mp[rows] @ T))
         target = np.sign(g[rows, act]) * (1.0 - 2 * NEAR_BOUND) - g[rows, act]
         A = np.vstack([ends, grad])
         b = np.concatenate([np.zeros(len(ends)), target])
