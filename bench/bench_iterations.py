@@ -1,7 +1,9 @@
 """Benchmark (issue 11, "fewer LP/QPs"): the MAP loop's rules before issue 11
 (``iteration.LEGACY``) against the default (``iteration.FEWER``), in one process: LP/QP
-count by stage, the result (P2: the constant force; P1: the mean force; margin: the margin),
-P2's distribution objective, the 1 kHz verification and the repeat-plan time.
+count by stage, the interior-point iterations of all of them, the exact evaluations and
+linearisations of the model, the result (P2: the constant force; P1: the mean force;
+margin: the margin), P2's distribution objective, the 1 kHz verification and the
+repeat-plan time.
 
     .venv/bin/python bench/bench_iterations.py [--robots stewart,hexaglide]
         [--problems p1,p2,margin] [--segments 50,200,800] [--repeats 2] [--json FILE]
@@ -23,12 +25,47 @@ import numpy as np  # noqa: E402
 
 from lap_planner.contours import load_contour  # noqa: E402
 from lap_planner.optimizer import PlanOptions, plan  # noqa: E402
+from lap_planner.optimizer import evaluation, iteration  # noqa: E402
 from lap_planner.optimizer.iteration import FEWER, LEGACY, using  # noqa: E402
 from lap_planner.paths import config_dir  # noqa: E402
 from lap_planner.robots import load_robot  # noqa: E402
 
 FORCE = {'stewart': 150.0, 'hexaglide': 100.0}     # N, the margin problem's force
 RULES = {'legacy': LEGACY, 'fewer': FEWER}
+
+
+class Counters:
+    """Counts, during a plan, the interior-point iterations of the MAP loop's LP/QPs (the
+    solver's ``num_iters``), the exact evaluations (``Evaluator.exact``) and the
+    linearisations (``Evaluator.linearise``): the work the rules change, free of the
+    machine's load. Installed by wrapping the functions (the optimizer is not edited)."""
+
+    def __init__(self):
+        self.ipm = self.exact = self.linearise = 0
+        solve, exact, linearise = (iteration.solve, evaluation.Evaluator.exact,
+                                   evaluation.Evaluator.linearise)
+
+        def counted_solve(problem, backend, cancel=None):
+            res = solve(problem, backend, cancel)
+            self.ipm += int(getattr(problem.solver_stats, 'num_iters', 0) or 0)
+            return res
+
+        def counted_exact(ev, s):
+            self.exact += 1
+            return exact(ev, s)
+
+        def counted_linearise(ev, coll):
+            self.linearise += 1
+            return linearise(ev, coll)
+        iteration.solve = counted_solve
+        evaluation.Evaluator.exact = counted_exact
+        evaluation.Evaluator.linearise = counted_linearise
+
+    def reset(self):
+        self.ipm = self.exact = self.linearise = 0
+
+
+COUNT = Counters()
 
 
 def load_average():
@@ -62,8 +99,10 @@ def row(robot, contour, problem, m, repeats):
     out = {}
     for name, rules in RULES.items():         # compile the LP/QPs of this grid size
         with using(rules):
+            COUNT.reset()
             out[name] = summary(plan(robot, contour, opts), problem)
-            out[name]['seconds'] = float('inf')
+            out[name].update(seconds=float('inf'), ipm=COUNT.ipm, exact=COUNT.exact,
+                             linearise=COUNT.linearise)
     for _ in range(repeats):
         for name, rules in RULES.items():
             with using(rules):
@@ -92,10 +131,11 @@ def main(argv=None):
     args = ap.parse_args(argv)
     contour = load_contour(config_dir() / 'contours' / 'paper_circle.yaml')
     print(f'load average before: {" ".join(load_average())}')
-    print('| robot | problem | m | LP/QPs legacy | LP/QPs fewer | result legacy | '
-          'result fewer | Δ result | distribution legacy / fewer | verified legacy / fewer '
-          '| repeat legacy (s) | repeat fewer (s) | legacy / fewer |')
-    print('|' + '---|' * 13)
+    print('| robot | problem | m | LP/QPs legacy | LP/QPs fewer | IPM it. legacy / fewer | '
+          'exact eval. legacy / fewer | lin. legacy / fewer | result legacy | result fewer | '
+          'Δ result | distribution legacy / fewer | verified legacy / fewer | repeat legacy (s) '
+          '| repeat fewer (s) | legacy / fewer |')
+    print('|' + '---|' * 16)
     rows = []
     for robot_name in args.robots.split(','):
         robot = load_robot(config_dir() / f'{robot_name}.yaml')
@@ -110,6 +150,8 @@ def main(argv=None):
                                  for x in (old, new))
                 print(f"| {robot_name} | {problem} | {m} | {old['solves']} "
                       f"({stages(old['stages'])}) | {new['solves']} ({stages(new['stages'])}) "
+                      f"| {old['ipm']} / {new['ipm']} | {old['exact']} / {new['exact']} | "
+                      f"{old['linearise']} / {new['linearise']} "
                       f"| {old['value']:.4f} | {new['value']:.4f} | {delta:+.4f} % | {dist} | "
                       f"{ver} | {old['seconds']:.3f} | {new['seconds']:.3f} | "
                       f"{old['seconds'] / new['seconds']:.2f} |", flush=True)
