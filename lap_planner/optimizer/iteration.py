@@ -40,7 +40,10 @@ class Rules:
     accepted steps shrink geometrically and the tail of that series is below the stage's
     ``flat`` (the next LP/QPs could not move the result by more): in an LP two full steps,
     the gains at a rate of at most ``tail_rate`` and the step lengths at most ``step_rate``;
-    in the QP (a secondary objective, the force fixed) any two, at ``qp_tail_rate``.
+    in the QP (a secondary objective, the force fixed) any two, at ``qp_tail_rate``, or only
+    full ones with ``qp_partial`` false (safer, but Stewart P2 m = 200 then takes 5 QPs
+    instead of 3: with only a quarter step and no correction, the partial-step tail once
+    stopped the QP at a 14 % higher objective, Stewart m = 800, measured).
     ``qp_trust_start``: the first radius of P2's distribution QP (rad/s^2).
     """
 
@@ -50,6 +53,7 @@ class Rules:
     tail_rate: float = 0.1
     step_rate: float = 0.5
     qp_tail_rate: float = 0.5
+    qp_partial: bool = True
     qp_trust_start: float = 0.5
 
 
@@ -118,7 +122,7 @@ def iterate(ctx, ev, stage, state, f_fixed=None, trust_start=None, phi0=None):
             (1.0,) if paper else (1.0,) + tuple(rule.fractions), not paper, repair)
         taken = alpha * step
         if accepted:
-            full = alpha == 1.0 or stage.quadratic
+            full = alpha == 1.0 or (stage.quadratic and rule.qp_partial)
             gains.append(cand[1] - merit if full else np.nan)
             steps.append(taken if full else np.nan)
             state, merit, value, ex = cand
