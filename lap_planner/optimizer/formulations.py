@@ -29,7 +29,7 @@ from ..constraints.actuator_forces import linearised_rows
 from .boundary import DEFAULT_MODES, GIVEN, ZERO
 from .discretisation import difference_matrices, recursion_constraints
 from .sparse_problems import (ACTUATORS, SMOOTHING, collocation_maps,  # noqa: F401
-                              grid_differences, subpoints, tile)
+                              grid_differences, step_weights, subpoints, tile)
 from .stages import CONSTANT, PER_POINT, STAGES
 
 KINDS = tuple(STAGES)
@@ -76,6 +76,9 @@ class LinearisedProblem:
         P1 / P2 force only: the contour has non-cutting points, where the force is 0
         (Parameter ``idle``, 1 there, for P1; ``cutting``, 1 on cutting points, for P2,
         whose constant ``level`` applies on the cutting points only).
+    cutting : ndarray of bool, optional
+        The cutting mask at the distinct collocation points (grid, then sub-points): the
+        sub-points' force is the step :func:`collocation_maps` makes of it.
 
     Attributes
     ----------
@@ -89,14 +92,15 @@ class LinearisedProblem:
 
     def __init__(self, n, h, scheme, kind, condensed=False, trust_region=True, force_rate=None,
                  midpoints=False, closed=False, extra=None, step_penalty=False, boundary=None,
-                 masked=False):
+                 masked=False, cutting=None):
         if kind not in KINDS:
             raise ValueError(f'unknown problem kind {kind!r}')
         if midpoints and scheme != 'cubic':
             raise ValueError('midpoints need the cubic scheme')
         stage = self.stage = STAGES[kind]
         self.kind, self.n = kind, n
-        self.maps = collocation_maps(n, h, midpoints, stage.force == PER_POINT, extra)
+        self.maps = collocation_maps(n, h, midpoints, stage.force == PER_POINT, extra,
+                                     cutting=cutting)
         R = self.rows = self.maps[0].shape[0]
         self.points = points = n + len(subpoints(n, extra)[0]) if midpoints else n
         self.row_points = np.concatenate([np.arange(points), np.arange(n, points)])[:R]

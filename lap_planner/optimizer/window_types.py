@@ -24,6 +24,8 @@ class WindowSpec:
     force: float = None     # the given force (P2's agreed f* in the core pass)
     refine: int = 1         # grid points per program grid step (a core that failed its
     #                         dense check between grid points is planned again finer)
+    counted: tuple = None   # (first, last) program grid points where P2's force counts in
+    #                         the overlapping pass (None: the whole window)
 
     @property
     def t0(self):
@@ -151,6 +153,8 @@ class WindowContour(Contour):
             self.force_profile = lambda t: parent.force_profile(np.asarray(t) + self.t0)
         if hasattr(parent, 'cutting_mask'):
             self.cutting_mask = lambda t: parent.cutting_mask(np.asarray(t) + self.t0)
+        if hasattr(parent, 'cutting_switches'):
+            self.cutting_switches = lambda: np.asarray(parent.cutting_switches()) - self.t0
 
     def sample(self, t, tool_length):
         t = np.atleast_1d(np.asarray(t, dtype=float))

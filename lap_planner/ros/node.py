@@ -44,7 +44,8 @@ from .node_programs import ProgramMixin
 from .parameters import (CONTOUR_REFERENCES, PARAMETERS, STRING_CHOICES,  # noqa: F401
                          UNSET, ParameterHandling, _memory_estimate_mb, file_identity,
                          node_parameters, option_parameters)
-from .recording import BagRecorder, RecordingError, new_plan_id, qos_yaml, request_text
+from .recording import (BagRecorder, RecordingError, new_plan_id, qos_yaml,
+                        record_program_report, request_text)
 from ..summary import json_safe
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -73,6 +74,7 @@ class PlannerNode(ProgramMixin, ParameterHandling, ContourIntake, StatusReportin
         self._validate(p, set())
         self.robot = self._load_robot(p['robot_config'])
         self.contour, self.contour_msg, self.contour_id = self._load_contour_file(p['contour'])
+        self.request_arrival = 0      # ns: when the request in use arrived (contour_intake)
         self.fqn = self.get_fully_qualified_name()
         self._lock = threading.Lock()
         self._plan_lock = threading.Lock()
@@ -102,7 +104,8 @@ class PlannerNode(ProgramMixin, ParameterHandling, ContourIntake, StatusReportin
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._on_diagnostics_timer,
                           callback_group=MutuallyExclusiveCallbackGroup())
         self.topics = {k: self.resolve_topic_name(f'~/{k}') for k in
-                       OUTPUTS + ('result', 'status', 'contour', 'request')}
+                       OUTPUTS + ('result', 'status', 'contour', 'request',
+                                  'program_report')}
         self._init_programs()         # ~/program in, long programs' chunks out
         self._status('ready', OK, f'robot {self.robot.config.name} loaded',
                      {'robot': self.robot.config.name})
@@ -177,8 +180,7 @@ class PlannerNode(ProgramMixin, ParameterHandling, ContourIntake, StatusReportin
         return response
 
     def _run_plan(self):
-        self._drain_contours()
-        self._drain_programs()
+        self._drain_requests()
         p = self._params()
         with self._lock:
             robot, contour, contour_msg = self.robot, self.contour, self.contour_msg
@@ -257,6 +259,8 @@ class PlannerNode(ProgramMixin, ParameterHandling, ContourIntake, StatusReportin
                 for key, msg in msgs.items():
                     recorder.write(self.topics[key], msg, LATCHED_YAML)
                 recorder.write(self.topics['result'], result_msg, LATCHED_YAML)
+                record_program_report(recorder, self.topics['program_report'], contour,
+                                      result)
                 recorder.flush()
                 if recorder.error is not None:    # met by a status write or the flusher:
                     raise RecordingError(str(recorder.error))   # the session is not on disk

@@ -6,9 +6,15 @@ import time
 
 import yaml
 
+from ..errors import LapPlannerError
 from .bag_writer import (CHUNK_BYTES, CLOSE_REASONS, CLOSED_METADATA,  # noqa: F401
                          FLUSH_INTERVAL, MAX_BAG_BYTES, MAX_MESSAGE_BYTES, PLAN_ID,
                          BagRecorder, RecordingError, bag_path, qos_yaml)
+
+
+# bytes of a program report beyond which its per-move table is left out (20 minutes of the
+# bench program, 20 000 moves: 4.3 MB; a message may have MAX_MESSAGE_BYTES)
+PROGRAM_REPORT_BYTES = 12 * 2**20
 
 
 def new_plan_id():
@@ -43,12 +49,44 @@ def record_plan(recorder, names, robot, contour, result, rate, stamp_ns=None):
     from ..summary import json_safe
     recorder.write(names['result'], String(data=json.dumps(json_safe(result.to_json()))),
                    latched, stamp_ns)
+    record_program_report(recorder, names.get('program_report',
+                                              OFFLINE_TOPICS['program_report']),
+                          contour, result, stamp_ns)
     return msgs
+
+
+def record_program_report(recorder, topic, contour, result, stamp_ns=None):
+    """A part program's plan report (``programs.report.program_plan_report``: time law,
+    series along the program, per-move table) as JSON in a ``std_msgs/String`` on
+    ``topic``, so ``lap-planner report BAG`` draws the program plots; nothing for a contour
+    that is not a program. Returns whether it wrote one."""
+    if not hasattr(contour, 'plan_report'):
+        return False
+    import json
+
+    from std_msgs.msg import String
+
+    from ..summary import json_safe
+    try:
+        report = contour.plan_report(result if result.t is not None else None)
+    except (ValueError, ArithmeticError, IndexError, LapPlannerError):
+        return False          # the report is for the plots: it never fails a plan
+    text = json.dumps(json_safe(report))
+    if len(text) > PROGRAM_REPORT_BYTES and 'per_move' in report:
+        # hours of program: the plots need the series, not the per-move table
+        moves = len(report['per_move'].get('line', []))
+        report = {k: v for k, v in report.items() if k != 'per_move'}
+        report['notes'] = list(report.get('notes', [])) + [
+            f'per-move table of {moves} moves left out of the bag ({len(text)} bytes)']
+        text = json.dumps(json_safe(report))
+    recorder.write(topic, String(data=text),
+                   qos_yaml(reliable=True, transient_local=True, depth=1), stamp_ns)
+    return True
 
 
 OFFLINE_TOPICS = {k: f'/lap_planner/{k}' for k in
                   ('joint_trajectory', 'phi_trajectory', 'platform_trajectory', 'result',
-                   'request', 'status', 'contour')}
+                   'request', 'status', 'contour', 'program_report')}
 
 
 class OfflineSession:
