@@ -119,6 +119,8 @@ def test_the_same_linearisation_gives_the_cvxpy_optimum(robots, circle, case):
         options['boundary'] = tuple(sorted(modes.items()))
     if setup.get('masked') and stage.chooses_force:
         options['masked'] = True
+        options['cutting'] = ctx.point_cutting       # the row force as a step in time
+        assert options['cutting'] is not None and not options['cutting'].all()
     options.update(over)
     answers = []
     for cls in (LinearisedProblem, SparseProblem):
