@@ -134,7 +134,11 @@ def refine(ctx, ev, result, state):
     current plan (up to REFINE_ROUNDS times). Returns ``(state, converged)``."""
     for _ in range(REFINE_ROUNDS):
         have = set(zip(*ctx.extra)) if ctx.extra is not None else set()
-        new = sorted(ev.dense(state)[1] - have)
+        flagged = ev.dense(state)[1]
+        new = sorted(flagged - have)
+        if flagged and not new:
+            # every flagged eighth is collocated already: the violation is narrower
+            new = sorted(ev.finer_sub_points(state) - have)
         if not new:
             break
         ctx.add_subpoints(new)

@@ -20,6 +20,10 @@ from .sparse_problems import SMOOTHING
 PENALTY = 1e3      # merit penalty per unit of normalised bound violation
 VIOLATION_TOL = 1e-6   # normalised bound violation treated as zero (solver accuracy)
 REFINE_AT = 0.5       # refine where the dense violation exceeds this share of the limit
+# sub-point fractions of a segment: eighths first; where every flagged eighth is already a
+# collocation point (a violation narrower than h / 8, e.g. at a corner blend of a program's
+# time law), sixty-fourths
+COARSE, FINE = 8, 64
 # collocation points linearised per call: bounds the time between two polls of cancel()
 # (bench/cancel_latency.py) and the linearisation's temporaries
 LINEARISE_POINTS = 1000
@@ -162,6 +166,7 @@ class Evaluator:
         refinement check and the final verification see the same plan."""
         if self._dense is not None and self._dense[0] is s:
             return self._dense[1]
+        self._dense = None
         ctx = self.ctx
         opts = ctx.options
         interp = interpolate(ctx.samples.t, s.phi, s.phi_dot, opts.scheme)
@@ -173,11 +178,13 @@ class Evaluator:
             def force(t):
                 return mask_force(ctx.contour, t, np.interp(t, ctx.samples.t, s.f))
         limit = REFINE_AT * opts.max_violation_fraction
-        flagged = set()
+        flagged, fine = set(), set()
         work = dict.fromkeys(('actuators_J', 'cutting_J', 'spindle_motor_J'), 0.0)
 
         def gather(ev):
-            flagged.update(self.sub_points_at(ev.t[ev.excess_fraction() > limit]))
+            t_flagged = ev.t[ev.excess_fraction() > limit]
+            flagged.update(self.sub_points_at(t_flagged))
+            fine.update(self.sub_points_at(t_flagged, FINE))
             w = work_done(ctx.robot, ev.samples, State(ev.phi, ev.phi_dot, ev.phi_ddot, ev.f),
                           ev.tau, ev.motion.q_dot, ev.motion)
             for key in work:
@@ -187,15 +194,21 @@ class Evaluator:
                             on_chunk=gather, cancel=ctx.check_cancel)
         work['total_J'] = work['actuators_J'] + work['cutting_J']
         value = (check, flagged, work)
-        self._dense = (s, value)
+        self._dense = (s, value, fine)
         return value
 
-    def sub_points_at(self, t):
-        """``(segment, fraction)`` pairs of the times ``t``, fractions rounded to eighths,
-        without the grid points and midpoints."""
+    def finer_sub_points(self, s):
+        """The sub-points of :meth:`dense`'s flagged instants of ``s`` at ``FINE``
+        resolution (``dense(s)`` first)."""
+        self.dense(s)
+        return self._dense[2]
+
+    def sub_points_at(self, t, resolution=COARSE):
+        """``(segment, fraction)`` pairs of the times ``t``, fractions rounded to
+        ``1 / resolution``, without the grid points and midpoints."""
         h, n = self.ctx.h, self.ctx.n
         seg = np.minimum((t / h).astype(int), n - 2)
-        where = np.round((t / h - seg) * 8) / 8
+        where = np.round((t / h - seg) * resolution) / resolution
         keep = (where > 0) & (where < 1) & (where != 0.5)
         return set(zip(seg[keep].tolist(), where[keep].tolist()))
 
