@@ -153,7 +153,9 @@ def dense_check(robot, contour, rate, trajectory, force, on_chunk=None, cancel=N
             worst = Violation(newtons=max(worst.newtons, v.newtons), fraction=first.fraction,
                               time=first.time, actuator=first.actuator)
         if not message:
-            ok, why = kinematically_feasible(robot, ev.samples, ev.phi)
+            # the motion's leg geometry is the poses' (Eq. 17 at ev.phi): not recomputed
+            ok, why = kinematically_feasible(robot, ev.samples, ev.phi, R=ev.motion.R,
+                                             geo=ev.motion.geometry)
             if not np.all(ok):
                 i = int(np.argmin(ok))
                 message = (f'the {why[i]} limit fails at t = {t[i]:.4f} s (phi = '

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError, KinematicsError
-from ..geometry import condition_number, segment_distances
+from ..geometry import condition_number, norm, segment_distances
 from ..robots.base import platform_orientation
 
 LIMITS = ('reach', 'stroke', 'base_joint', 'platform_joint', 'link_distance', 'singularity')
@@ -51,14 +51,155 @@ def kinematic_margins(robot, P, R):
             for k, v in margins.items()}
 
 
-def kinematically_feasible(robot, samples, phi):
+def kinematically_feasible(robot, samples, phi, R=None, geo=None):
     """Mask (N,) of grid points whose pose at ``phi`` meets every kinematic limit, and the
-    name of the first violated limit per point (``''`` where feasible)."""
+    name of the first violated limit per point (``''`` where feasible).
+
+    The same answer as :func:`kinematic_margins` (:func:`plain_feasible`), cheaper: the link
+    distances and ``cond(J_p)`` are first bounded from exact values at nearby poses
+    (:func:`kinematic_check`); ``R`` and ``geo`` (the poses' leg geometry) are recomputed
+    unless given."""
+    if R is None:
+        R = platform_orientation(samples.R0, phi)
+    if geo is None:
+        geo = robot.geometry(samples.P, R)
+    return kinematic_check(robot, samples.P, R, geo)
+
+
+def plain_feasible(robot, samples, phi):
+    """:func:`kinematically_feasible` from the plain margins (every limit exactly at every
+    pose): the reference the bounded check must equal."""
     R = platform_orientation(samples.R0, phi)
     margins = kinematic_margins(robot, samples.P, R)
     stack = np.stack([margins[k] for k in LIMITS])
     ok = np.all(stack > 0, axis=0)
     first = np.array(LIMITS)[np.argmax(stack <= 0, axis=0)]
+    return ok, np.where(ok, '', first)
+
+
+# poses between two exactly evaluated anchors in kinematic_check (bench/bench_verify.py:
+# 8 was fastest at 1 kHz and in the band scan)
+ANCHOR_STEP = 8
+# relative safety of the bounded tests against the rounding of the exact values (eigvalsh
+# of J^T J: ~1e-8 relative at cond = 100)
+_SAFETY = 1e-6
+
+
+def _anchors(rows, step):
+    """Anchors for the poses ``rows`` (sorted): every ``step``-th of them and the last one;
+    returns the anchor rows and, per pose, the position of its nearest anchor among them."""
+    k = len(rows)
+    pick = np.arange(0, k, step)
+    if pick[-1] != k - 1:
+        pick = np.append(pick, k - 1)
+    near = np.minimum(np.rint(np.arange(k) / step).astype(int), len(pick) - 1)
+    return rows[pick], near
+
+
+def _leg_moves(geo, rows, anchor_rows):
+    """(len(rows), 6): how far each leg segment's ends are from those of the pose's anchor,
+    m (the larger of its two ends: no point of a segment moves more)."""
+    move = norm(geo.joints[rows] - geo.joints[anchor_rows])
+    lower = geo.lower
+    if lower.ndim == 3 and lower.strides[0] != 0:      # moving lower ends (the sliders)
+        move = np.maximum(move, norm(lower[rows] - lower[anchor_rows]))
+    return move
+
+
+def _pair_distances(geo, rows):
+    """(len(rows), 15) exact distances between the leg segments of the poses ``rows``."""
+    low, top = geo.lower[rows], geo.joints[rows]
+    i, j = _PAIRS[:, 0], _PAIRS[:, 1]
+    return segment_distances(low[:, i], top[:, i], low[:, j], top[:, j])
+
+
+def _gram(jac):
+    """``J^T J`` of a batch (matmul: faster than einsum on 6 x 6)."""
+    return np.swapaxes(jac, -1, -2) @ jac
+
+
+def _link_ok(cfg, geo, rows, step):
+    """Link-distance limit at the poses ``rows``: exact at anchors, bounded between them,
+    exact where the bound does not decide."""
+    ok = np.zeros(len(rows), dtype=bool)
+    anchor_rows, near = _anchors(rows, step)
+    limit = cfg.min_link_distance
+    with np.errstate(invalid='ignore'):
+        d = _pair_distances(geo, anchor_rows)
+        move = _leg_moves(geo, rows, anchor_rows[near])
+        # coarse: the nearest pair of the anchor, every leg moved by the largest move
+        sure = d.min(axis=-1)[near] - 2.0 * move.max(axis=-1) - limit > _SAFETY * limit
+        todo = np.flatnonzero(~sure)
+        if len(todo):       # per pair
+            pair = (d[near[todo]] - move[todo][:, _PAIRS[:, 0]]
+                    - move[todo][:, _PAIRS[:, 1]]).min(axis=-1)
+            sure[todo] = pair - limit > _SAFETY * limit
+        ok |= sure
+        todo = np.flatnonzero(~sure)
+        if len(todo):       # exact
+            ok[todo] = _pair_distances(geo, rows[todo]).min(axis=-1) - limit > 0
+    return ok
+
+
+def _singularity_ok(cfg, geo, rows, step):
+    """``cond(J_p) < max_condition`` at the poses ``rows``: singular values exact at anchors,
+    bounded between them (Weyl), exact where the bound does not decide."""
+    jac = geo.jacobian
+    anchor_rows, near = _anchors(rows, step)
+    here = jac if len(rows) == len(jac) else jac[rows]
+    with np.errstate(invalid='ignore'):
+        eig = np.linalg.eigvalsh(_gram(jac[anchor_rows]))
+        smin, smax = np.sqrt(eig[:, 0])[near], np.sqrt(eig[:, -1])[near]
+        dj = norm((here - jac[anchor_rows[near]]).reshape(len(rows), -1))
+        low = smin - dj
+        sure = ((smax + dj) < cfg.max_condition * (1.0 - _SAFETY) * low) & (low > 0)
+    ok = sure
+    todo = np.flatnonzero(~sure)
+    if len(todo):
+        ok[todo] = cfg.max_condition - condition_number(jac[rows[todo]]) > 0
+    return ok
+
+
+def kinematic_check(robot, P, R, geo, step=None):
+    """``(ok, first violated limit)`` of poses ``P`` (N, 3), ``R`` (N, 3, 3) with leg
+    geometry ``geo``: exactly :func:`plain_feasible`'s answer, at a fraction of its cost.
+
+    Reach, strokes and joint angles are cheap and evaluated everywhere. The link distances
+    and ``cond(J_p)`` (needed only where those hold) are evaluated exactly at anchor poses
+    (every ``step``-th, default :data:`ANCHOR_STEP`) and bounded at the poses near them, decided where the bound is
+    conclusive:
+
+    - a segment distance changes by at most the sum of the largest end displacements of the
+      two segments, so ``d >= d_anchor - move_a - move_b``;
+    - singular values are 1-Lipschitz in the matrix (Weyl):
+      ``|sigma(J) - sigma(J_anchor)| <= ||J - J_anchor||_F``.
+
+    Poses the bounds do not decide (close to a limit, or far from their anchor) are
+    evaluated exactly: no pose is skipped and no limit relaxed.
+    """
+    cfg = robot.config
+    step = ANCHOR_STEP if step is None else int(step)
+    n = len(P)
+    reach = np.asarray(robot.reachable(P, R), dtype=bool).reshape(n)
+    lo, hi = cfg.stroke
+    with np.errstate(invalid='ignore'):
+        q = geo.q
+        stroke = reach & (np.minimum(q - lo, hi - q).min(axis=-1) > 0)
+        base, plat = robot.joint_angles(geo, R)
+        base_ok = stroke & ((cfg.base_max_angle - base).min(axis=-1) > 0)
+        plat_ok = base_ok & ((cfg.platform_max_angle - plat).min(axis=-1) > 0)
+    # which limit fails first only matters where all before it hold
+    rows = np.flatnonzero(plat_ok)
+    link_ok = np.zeros(n, dtype=bool)
+    sing_ok = np.zeros(n, dtype=bool)
+    if len(rows):
+        link_ok[rows] = _link_ok(cfg, geo, rows, step)
+        rows = rows[link_ok[rows]]
+    if len(rows):
+        sing_ok[rows] = _singularity_ok(cfg, geo, rows, step)
+    stack = np.stack([reach, stroke, base_ok, plat_ok, link_ok, sing_ok])
+    ok = sing_ok
+    first = np.array(LIMITS)[np.argmax(~stack, axis=0)]
     return ok, np.where(ok, '', first)
 
 
