@@ -210,7 +210,7 @@ class Timers:
     functions are wrapped in the modules that call them, so nothing is edited)."""
 
     TARGETS = {
-        'setup': [(context, 'check_workspace'), (context, 'phi_bounds'),
+        'setup': [(context, 'workspace_band'),     # check_workspace + phi_bounds, cached
                   (map_module, 'initial_trajectory'), (PlanContext, '_band')],
         'parameter update': [(formulations.LinearisedProblem, 'set')],
         'solves': [(iteration, 'solve')],

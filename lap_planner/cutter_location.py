@@ -1,8 +1,6 @@
 """Time-stamped cutter-location data as a contour: quintic rest-to-rest splines of the
 positions and axes, and the rotation-minimising reference frame of the axis."""
 import numpy as np
-from scipy.integrate import solve_ivp
-from scipy.interpolate import make_interp_spline
 
 from .config import _array, _length, _shown
 from .contour_base import MAX_DURATION, REFERENCES, Contour, MotionSamples, cutting_direction
@@ -62,6 +60,9 @@ class CutterLocationContour(Contour):
         self.duration = float(t[-1] - t[0])
         self.times = t - t[0]
         bc = ([(1, np.zeros(3)), (2, np.zeros(3))], [(1, np.zeros(3)), (2, np.zeros(3))])
+        # imported here, not at the top: scipy.interpolate (0.85 s) and scipy.integrate (0.67 s)
+        # are for cutter-location contours alone (bench/bench_startup.py)
+        from scipy.interpolate import make_interp_spline
         self._position = make_interp_spline(self.times, positions, k=5, bc_type=bc)
         self._axis = make_interp_spline(self.times, axes, k=5, bc_type=bc)
         self.positions = positions
@@ -82,6 +83,7 @@ class CutterLocationContour(Contour):
         return w, wd, wdd
 
     def _integrate_frame(self):
+        from scipy.integrate import solve_ivp       # see __init__: cutter-location only
         w0 = self._axis_derivatives(np.array([0.0]))[0][0]
         seed = np.eye(3)[np.argmin(np.abs(w0))]
         u0 = seed - w0 * (seed @ w0)

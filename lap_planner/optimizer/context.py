@@ -8,7 +8,6 @@ import time
 
 import numpy as np
 
-from ..constraints.phi_bounds import check_workspace, phi_bounds
 from ..contours import MotionSamples
 from ..errors import ConfigError
 from .boundary import DEFAULT_MODES, Boundary
@@ -16,6 +15,7 @@ from .cancellation import PlanCancelled
 from .formulations import collocation_maps, subpoints
 from .pool import POOL
 from .results import Iteration
+from .setup_cache import workspace_band
 
 BAND_MARGIN = 0.005   # rad kept from the edges of the phi band
 
@@ -52,11 +52,11 @@ class PlanContext:
         reference: a closed contour returns the platform to its start pose, so phi winds like
         the reference)."""
         robot, samples, bc = self.robot, self.samples, self.boundary
-        reference = check_workspace(
+        # the workspace check and band scan are kept across plans (SETUP_CACHE)
+        reference, self.bounds = workspace_band(
             robot, samples, self.contour.reference_phi(samples.t, robot.home_rotation())[0],
             check=self.check_cancel)
         self.reference = reference
-        self.bounds = phi_bounds(robot, samples, reference, check=self.check_cancel)
         if bc.phi0 is not None:
             self.phi0 = bc.phi0
         else:
