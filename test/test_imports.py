@@ -1,0 +1,83 @@
+"""Start-up: importing the CLI and the model does not import what only some commands need
+(scipy.integrate and scipy.interpolate: cutter-location contours), in fresh processes."""
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+ENV = dict(os.environ, OMP_NUM_THREADS='1')
+CUTTER_LOCATION_ONLY = ('scipy.integrate', 'scipy.interpolate')
+
+
+WATCH = r"""
+import sys
+
+class Watch:
+    # records which modules were importing a watched one when it was first looked for;
+    # it finds nothing itself (the normal finders import the module)
+    chains = {}
+
+    def find_spec(self, name, path=None, target=None):
+        top = name.split('.')[0] + '.' + (name.split('.') + [''])[1]
+        if top in WATCHED and top not in self.chains:
+            frame, chain = sys._getframe(1), []
+            while frame is not None:
+                mod = frame.f_globals.get('__name__', '')
+                if mod and not mod.startswith(('importlib', '_frozen')) and (
+                        not chain or chain[-1] != mod):
+                    chain.append(mod)
+                frame = frame.f_back
+            self.chains[top] = chain
+        return None
+
+WATCHED = %r
+sys.meta_path.insert(0, Watch())
+%s
+import json
+print(json.dumps({m: Watch.chains.get(m) if m in sys.modules else None for m in WATCHED}))
+"""
+
+
+def importers(statement, modules=CUTTER_LOCATION_ONLY):
+    """For each of ``modules``: ``None`` if ``statement`` in a fresh interpreter does not
+    import it, else the modules that were importing it (innermost first)."""
+    proc = subprocess.run([sys.executable, '-c', WATCH % (tuple(modules), statement)],
+                          capture_output=True, text=True, env=ENV, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def test_the_model_and_contours_do_not_import_scipy_integrate_or_interpolate():
+    found = importers('import lap_planner.contours, lap_planner.summary, lap_planner.dynamics, '
+                      'lap_planner.verification, lap_planner.robots, lap_planner.config; '
+                      'import lap_planner.cutter_location')
+    assert found == dict.fromkeys(CUTTER_LOCATION_ONLY), found
+
+
+def test_import_lap_planner_cli_does_not_import_scipy_integrate():
+    chain = importers('import lap_planner.cli')['scipy.integrate']
+    if chain is not None and any(m.startswith('cvxpy') for m in chain):
+        # cvxpy imports scipy.stats, which imports scipy.integrate; lap_planner.cli imports
+        # cvxpy through lap_planner.optimizer (options -> solverwrapper, map -> formulations)
+        pytest.xfail('scipy.integrate comes with cvxpy (the LP/QPs without cvxpy remove it): '
+                     + ' <- '.join(chain))
+    assert chain is None, ' <- '.join(chain)
+
+
+def test_a_cutter_location_contour_still_integrates_its_frame(tmp_path):
+    """The lazily imported solver is found where it is used (a fresh process)."""
+    code = ('import sys, numpy as np\n'
+            'from lap_planner.contours import CutterLocationContour\n'
+            't = np.linspace(0, 1, 8)\n'
+            'pos = np.stack([0.01 * t, 0 * t, 0.2 + 0 * t], 1)\n'
+            'ax = np.tile([0.0, 0.0, 1.0], (8, 1))\n'
+            'c = CutterLocationContour(t, pos, ax)\n'
+            's = c.sample(np.linspace(0, 1, 5), 0.1)\n'
+            'assert np.allclose(s.R0[:, :, 2], [0, 0, 1])\n'
+            "print('scipy.integrate' in sys.modules)\n")
+    proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          env=ENV, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.strip() == 'True'
