@@ -13,6 +13,8 @@ For each robot: a P2 plan of ``--segments``; then, best of ``--repeats``:
   loop with the plain check (the code before the bounded check);
 - ``band``: ``check_workspace`` + ``phi_bounds`` on the plan's grid, against the same scan
   with the plain check;
+- ``repeat plan``: a P2 plan again in the same process, with the set-up cache off and the
+  plain check everywhere (the code before) against the package as it is;
 - the share of poses the bounds decided (exact link distances / condition numbers needed
   elsewhere), for each anchor step of ``--steps``.
 
@@ -33,6 +35,7 @@ from lap_planner import verification  # noqa: E402
 from lap_planner.constraints import phi_bounds as pb  # noqa: E402
 from lap_planner.contours import load_contour  # noqa: E402
 from lap_planner.optimizer import PlanOptions, plan  # noqa: E402
+from lap_planner.optimizer.setup_cache import SETUP_CACHE  # noqa: E402
 from lap_planner.paths import config_dir, default_contour  # noqa: E402
 from lap_planner.robots import load_robot  # noqa: E402
 
@@ -142,6 +145,26 @@ def main(argv=None):
         tb = best(lambda: band(robot, s, ref), args.repeats)
         print(f'| {name} | band | {len(s)} points | {tp:.4f} | {tb:.4f} | {tp / tb:.1f} |')
 
+        opts = PlanOptions(problem='p2', segments=args.segments)
+
+        def before():
+            saved = verification.kinematically_feasible, pb.kinematically_feasible
+            plain = (lambda r, s, phi, **kw: pb.plain_feasible(r, s, phi))
+            verification.kinematically_feasible = pb.kinematically_feasible = plain
+            SETUP_CACHE.enabled = False
+            try:
+                return plan(robot, contour, opts)
+            finally:
+                verification.kinematically_feasible, pb.kinematically_feasible = saved
+                SETUP_CACHE.enabled = True
+
+        r0, r1 = before(), plan(robot, contour, opts)
+        assert r0.objective == r1.objective and np.array_equal(r0.phi, r1.phi)
+        tp = best(before, args.repeats)
+        tb = best(lambda: plan(robot, contour, opts), args.repeats)
+        print(f'| {name} | repeat P2 plan, m = {args.segments} | | {tp:.4f} | {tb:.4f} | '
+              f'{tp / tb:.2f} |')
+
         for step in (int(x) for x in args.steps.split(',')):
             saved = pb.ANCHOR_STEP
             pb.ANCHOR_STEP = step
@@ -156,7 +179,8 @@ def main(argv=None):
             finally:
                 pb.ANCHOR_STEP = saved
             shares.append((name, step, dense.rows, len(t), scan.rows, tk, tband))
-    print('\nExactly evaluated poses (anchors + undecided) per anchor step:\n')
+    print('\nExactly evaluated poses (link: anchors + undecided; cond: undecided, its anchors '
+          'use eigvalsh) per anchor step:\n')
     print('| robot | step | 1 kHz: link distance | 1 kHz: cond | 1 kHz check s | '
           'band scan: link distance | band scan: cond | band s |')
     print('|---|---|---|---|---|---|---|---|')

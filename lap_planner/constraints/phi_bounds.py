@@ -258,15 +258,17 @@ def _first_infeasible(robot, samples, reference, offsets, chunk, check=None):
             break
         offs = offsets[start:start + chunk]
         c = len(offs)
-        rows = np.repeat(todo, c)
-        ok, why = _feasible(robot, samples, (reference[todo, None] + offs[None, :]).ravel(),
+        # offset by offset, the points in order: neighbouring poses are close, so the
+        # bounded check's anchors (kinematic_check) decide most of them
+        rows = np.tile(todo, c)
+        ok, why = _feasible(robot, samples, (offs[:, None] + reference[None, todo]).ravel(),
                             rows, check)
-        hit = ~ok.reshape(len(todo), c)
+        hit = ~ok.reshape(c, len(todo)).T
         found = hit.any(axis=1)
         j = np.argmax(hit, axis=1)
         done = todo[found]
         first[done] = start + j[found]
-        why_first[done] = why.reshape(len(todo), c)[found, j[found]]
+        why_first[done] = why.reshape(c, len(todo)).T[found, j[found]]
         todo = todo[~found]
     return first, why_first.astype(str)
 
@@ -307,10 +309,12 @@ def phi_bounds(robot, samples, reference, span=np.pi, step=0.05, refine=10, chun
         inside = np.where(first > 0, offsets[np.maximum(first - 1, 0)], 0.0)
         outside = np.where(any_hit, offsets[first], offsets[-1])
         limit = np.where(any_hit, why_first, 'span')
-        for _ in range(refine):
+        hits = np.flatnonzero(any_hit)      # where the scan found no limit, the span ends it
+        for _ in range(refine if len(hits) else 0):
             mid = 0.5 * (inside + outside)
-            good, _ = _feasible(robot, samples, reference + sign * mid, check=check)
-            good = good | ~any_hit
+            good = np.ones(len(mid), dtype=bool)
+            good[hits] = _feasible(robot, samples, reference[hits] + sign * mid[hits], hits,
+                                   check)[0]
             inside = np.where(good, mid, inside)
             outside = np.where(good, outside, mid)
         result[name] = (reference + sign * inside, limit)
