@@ -26,6 +26,7 @@ MAX_FORCE = 1e8                   # N, a given cutting force
 CSV_COLUMNS = ('t', 'x', 'y', 'z', 'wx', 'wy', 'wz')
 CIRCLE_KEYS = ('type', 'reference', 'radius', 'centre', 'duration', 'tilt_angle', 'force')
 CUTTER_LOCATION_KEYS = ('type', 'reference', 't', 'positions', 'axes', 'force')
+YAML_CSV = ('.yaml', '.yml', '.csv')      # never part programs (programs.reader.EXTENSIONS)
 
 
 def _force_profile(value, times):
@@ -96,16 +97,21 @@ def load_contour(path, reference=None, roots=None, robot=None):
     ``reference`` (``tool_tip`` | ``platform``) overrides the file's own statement; with
     ``roots``, only files inside those directories are read (:mod:`lap_planner.inputs`).
     """
-    from .programs import contour as programs
     path = Path(path)
-    if programs.is_program_file(path):
-        return programs.load_program(path, reference, roots, robot)
-    if path.suffix.lower() == '.csv':
+    suffix = path.suffix.lower()
+    if suffix not in YAML_CSV:
+        # lap_planner.programs (its readers, time laws and scipy.interpolate: ~40 ms and
+        # more) is imported for part programs and jobs only
+        from .programs import contour as programs
+        if programs.is_program_file(path):
+            return programs.load_program(path, reference, roots, robot)
+    if suffix == '.csv':
         text = inputs.read_text(path, 'contour', inputs.MAX_CSV_CONTOUR_BYTES, roots)
         data = dict(parse_csv(text, path), reference=reference or 'tool_tip')
     else:
         data = read_yaml(path, 'contour', inputs.MAX_YAML_CONTOUR_BYTES, roots)
         if isinstance(data, dict) and 'program' in data:          # a job file
+            from .programs import contour as programs
             from .programs.job import parse_job
             base = inputs.resolve_inside(path, roots, 'contour').parent
             return programs.job_contour(parse_job(data, base, str(path), roots), reference,

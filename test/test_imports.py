@@ -81,3 +81,16 @@ def test_a_cutter_location_contour_still_integrates_its_frame(tmp_path):
                           env=ENV, timeout=120)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert proc.stdout.strip() == 'True'
+
+
+def test_a_yaml_contour_is_read_without_the_part_program_readers():
+    found = importers('from lap_planner.contours import load_contour\n'
+                      'from lap_planner.paths import default_contour\n'
+                      'load_contour(default_contour())', ('lap_planner.programs',))
+    assert found == {'lap_planner.programs': None}, found
+
+
+def test_no_part_program_extension_is_taken_for_yaml_or_csv():
+    from lap_planner.contours import YAML_CSV
+    from lap_planner.programs.reader import EXTENSIONS
+    assert not set(EXTENSIONS) & set(YAML_CSV)
