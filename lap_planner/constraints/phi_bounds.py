@@ -273,7 +273,7 @@ def _first_infeasible(robot, samples, reference, offsets, chunk, check=None):
     return first, why_first.astype(str)
 
 
-def phi_bounds(robot, samples, reference, span=np.pi, step=0.05, refine=10, chunk=8,
+def phi_bounds(robot, samples, reference, span=np.pi, step=0.05, refine=10, chunk=4,
                check=None):
     """The connected feasible interval of ``phi`` around ``reference`` (N,) at every point.
 
@@ -289,7 +289,9 @@ def phi_bounds(robot, samples, reference, span=np.pi, step=0.05, refine=10, chun
     step : float
         Scan resolution, rad; the edges are then bisected ``refine`` times.
     chunk : int
-        Offsets scanned per vectorised pass (points that have hit a limit drop out).
+        Offsets scanned per vectorised pass (points that have hit a limit drop out; a
+        point scans at most ``chunk - 1`` offsets beyond its limit: 4 was 5-12 % faster
+        than 8 at m = 200 and 1000, the same band).
     check : callable, optional
         Called between pieces of the scan (at most ``POSES`` poses each); raises to cancel.
     """
