@@ -60,14 +60,14 @@ def plain_dense_check(robot, contour, rate, trajectory, force):
 
 
 def band(robot, samples, reference, plain=False):
-    saved = pb.kinematically_feasible
+    saved = pb._poses_feasible
     if plain:
-        pb.kinematically_feasible = lambda r, s, phi, **kw: pb.plain_feasible(r, s, phi)
+        pb._poses_feasible = pb.plain_poses_feasible
     try:
         ref = pb.check_workspace(robot, samples, reference)
         return pb.phi_bounds(robot, samples, ref)
     finally:
-        pb.kinematically_feasible = saved
+        pb._poses_feasible = saved
 
 
 class Counting:
@@ -148,14 +148,15 @@ def main(argv=None):
         opts = PlanOptions(problem='p2', segments=args.segments)
 
         def before():
-            saved = verification.kinematically_feasible, pb.kinematically_feasible
-            plain = (lambda r, s, phi, **kw: pb.plain_feasible(r, s, phi))
-            verification.kinematically_feasible = pb.kinematically_feasible = plain
+            saved = verification.kinematically_feasible, pb._poses_feasible
+            verification.kinematically_feasible = (
+                lambda r, s, phi, **kw: pb.plain_feasible(r, s, phi))
+            pb._poses_feasible = pb.plain_poses_feasible
             SETUP_CACHE.enabled = False
             try:
                 return plan(robot, contour, opts)
             finally:
-                verification.kinematically_feasible, pb.kinematically_feasible = saved
+                verification.kinematically_feasible, pb._poses_feasible = saved
                 SETUP_CACHE.enabled = True
 
         r0, r1 = before(), plan(robot, contour, opts)

@@ -166,8 +166,7 @@ def test_every_anchor_step_gives_the_same_answer(robots, circle, dense, step):
 
 def _plain_band(monkeypatch, robot, samples, ref):
     with monkeypatch.context() as m:
-        m.setattr(pb, 'kinematically_feasible',
-                  lambda r, s, phi, **kw: plain_feasible(r, s, phi))
+        m.setattr(pb, '_poses_feasible', pb.plain_poses_feasible)
         moved = pb.check_workspace(robot, samples, ref)
         return moved, pb.phi_bounds(robot, samples, moved)
 

@@ -69,8 +69,12 @@ def kinematically_feasible(robot, samples, phi, R=None, geo=None):
 def plain_feasible(robot, samples, phi):
     """:func:`kinematically_feasible` from the plain margins (every limit exactly at every
     pose): the reference the bounded check must equal."""
-    R = platform_orientation(samples.R0, phi)
-    margins = kinematic_margins(robot, samples.P, R)
+    return plain_poses_feasible(robot, samples.P, samples.R0, phi)
+
+
+def plain_poses_feasible(robot, P, R0, phi):
+    """:func:`plain_feasible` of poses ``P`` (N, 3), ``R0`` (N, 3, 3) at ``phi``."""
+    margins = kinematic_margins(robot, P, platform_orientation(R0, phi))
     stack = np.stack([margins[k] for k in LIMITS])
     ok = np.all(stack > 0, axis=0)
     first = np.array(LIMITS)[np.argmax(stack <= 0, axis=0)]
@@ -227,19 +231,29 @@ class InfeasibleReference(KinematicsError):
         super().__init__(f'{limit} limit violated at grid point {index}')
 
 
+def _poses_feasible(robot, P, R0, phi):
+    """:func:`kinematically_feasible` from the poses' ``P`` and ``R0`` alone (the scan needs
+    nothing else of the samples: no copies of their velocities and accelerations). The scans
+    call it through this module's name (benchmarks and tests put the plain check there)."""
+    R = platform_orientation(R0, phi)
+    return kinematic_check(robot, P, R, robot.geometry(P, R))
+
+
 def _feasible(robot, samples, phi, rows=None, check=None):
     """:func:`kinematically_feasible` at ``phi`` for the points ``rows`` of ``samples`` (all
     if None), ``POSES`` at a time, with ``check()`` (raises to cancel) between the pieces."""
     n = len(samples) if rows is None else len(rows)
+    P, R0 = samples.P, samples.R0
     if n <= POSES and check is None:
-        return kinematically_feasible(robot, samples if rows is None else samples.take(rows),
-                                      phi)
+        if rows is None:
+            return _poses_feasible(robot, P, R0, phi)
+        return _poses_feasible(robot, P[rows], R0[rows], phi)
     oks, whys = [], []
     for i in range(0, n, POSES):
         if check is not None:
             check()
         idx = np.arange(i, min(n, i + POSES)) if rows is None else rows[i:i + POSES]
-        ok, why = kinematically_feasible(robot, samples.take(idx), phi[i:i + POSES])
+        ok, why = _poses_feasible(robot, P[idx], R0[idx], phi[i:i + POSES])
         oks.append(ok)
         whys.append(why)
     return np.concatenate(oks), np.concatenate(whys)
