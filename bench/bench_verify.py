@@ -2,7 +2,7 @@
 package's) against the plain evaluation of every limit at every pose, in one process.
 
     .venv/bin/python bench/bench_verify.py [--robots stewart,hexaglide] [--segments 200]
-        [--repeats 5] [--steps 4,8,16]
+        [--repeats 5] [--steps 4,8,16] [--baseline main] [--baseline-segments 200,800]
 
 For each robot: a P2 plan of ``--segments``; then, best of ``--repeats``:
 
@@ -18,12 +18,19 @@ For each robot: a P2 plan of ``--segments``; then, best of ``--repeats``:
 - the share of poses the bounds decided (exact link distances / condition numbers needed
   elsewhere), for each anchor step of ``--steps``.
 
+With ``--baseline REF`` (a git revision of this repository, e.g. ``main``), the band scan of
+that revision's ``constraints/phi_bounds.py`` is timed against the package's and the plain
+check's, at each of ``--baseline-segments``.
+
 Every bounded answer is compared with the plain one (equal masks and limit names, equal
 band to 1e-9 rad); a difference stops the bench. Times depend on the machine's load: read
 the ratios (the load average is printed).
 """
 import argparse
+import importlib.util
 import os
+import subprocess
+import tempfile
 import time
 
 os.environ.setdefault('OMP_NUM_THREADS', '1')
@@ -47,6 +54,18 @@ def best(fn, repeats):
         fn()
         times.append(time.perf_counter() - start)
     return min(times)
+
+
+def interleaved(fns, repeats):
+    """Best time of each of ``fns``, run in turn ``repeats`` times (a load change then hits
+    all of them alike)."""
+    times = [float('inf')] * len(fns)
+    for _ in range(repeats):
+        for i, fn in enumerate(fns):
+            start = time.perf_counter()
+            fn()
+            times[i] = min(times[i], time.perf_counter() - start)
+    return times
 
 
 def plain_dense_check(robot, contour, rate, trajectory, force):
@@ -95,12 +114,55 @@ class Counting:
         pb.segment_distances, pb.condition_number = self.saved
 
 
+def baseline_module(ref):
+    """``lap_planner.constraints.phi_bounds`` as of git revision ``ref``, as a module."""
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    src = subprocess.run(['git', 'show', f'{ref}:lap_planner/constraints/phi_bounds.py'],
+                         cwd=root, capture_output=True, text=True, check=True).stdout
+    src = src.replace('from ..', 'from lap_planner.')
+    with tempfile.NamedTemporaryFile('w', suffix='.py', delete=False) as f:
+        f.write(src)
+    spec = importlib.util.spec_from_file_location('phi_bounds_baseline', f.name)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    os.unlink(f.name)
+    return module
+
+
+def compare_baseline(ref, segments, contour, robots, repeats):
+    old = baseline_module(ref)
+    print(f'\nBand scan (check_workspace + phi_bounds) of {ref} against the package, s:\n')
+    print(f'| robot | m | {ref} | now | now, plain check | {ref} / now |')
+    print('|---|---|---|---|---|---|')
+    for name in robots:
+        robot = load_robot(config_dir() / f'{name}.yaml')
+        for m in segments:
+            s = contour.grid(m, robot.config.tool_length)
+            ref_phi = contour.reference_phi(s.t, robot.home_rotation())[0]
+
+            def before():
+                return old.phi_bounds(robot, s, old.check_workspace(robot, s, ref_phi))
+
+            b0, b1 = before(), band(robot, s, ref_phi)
+            b2 = band(robot, s, ref_phi, plain=True)
+            for b in (b1, b2):
+                for side in ('lower', 'upper'):
+                    assert np.max(np.abs(getattr(b, side) - getattr(b0, side))) <= 1e-9
+                    assert np.array_equal(getattr(b, side + '_limit'),
+                                          getattr(b0, side + '_limit'))
+            t0, t1, t2 = interleaved([before, lambda: band(robot, s, ref_phi),
+                                      lambda: band(robot, s, ref_phi, plain=True)], repeats)
+            print(f'| {name} | {m} | {t0:.3f} | {t1:.3f} | {t2:.3f} | {t0 / t1:.2f} |')
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--robots', default='stewart,hexaglide')
     ap.add_argument('--segments', type=int, default=200)
     ap.add_argument('--repeats', type=int, default=5)
     ap.add_argument('--steps', default='4,8,16')
+    ap.add_argument('--baseline', default=None, help='git revision to compare the scan with')
+    ap.add_argument('--baseline-segments', default='200,800')
     args = ap.parse_args(argv)
     contour = load_contour(default_contour())
     print(f'load average {os.getloadavg()[0]:.2f}; times in s, best of {args.repeats}')
@@ -189,6 +251,9 @@ def main(argv=None):
         print(f'| {name} | {step} | {dense["link_distance"] / n:.1%} | '
               f'{dense["singularity"] / n:.1%} | {tk:.4f} | {scan["link_distance"]} | '
               f'{scan["singularity"]} | {tband:.4f} |')
+    if args.baseline:
+        compare_baseline(args.baseline, [int(x) for x in args.baseline_segments.split(',')],
+                         contour, args.robots.split(','), args.repeats)
     print(f'\nload average {os.getloadavg()[0]:.2f}')
 
 

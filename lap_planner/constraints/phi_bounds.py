@@ -21,6 +21,9 @@ _PAIRS = np.array([(i, j) for i in range(6) for j in range(i + 1, 6)])
 # two polls of the caller's cancel check (bench/cancel_latency.py; 2000 was not slower than
 # 8000 or one call for the band scan at m = 3000)
 POSES = 2000
+# poses per pass of the band scan at least (bench/bench_verify.py --baseline: passes of a
+# few hundred poses cost more in call overhead than the offsets scanned beyond a limit)
+SCAN_POSES = 800
 
 
 def kinematic_margins(robot, P, R):
@@ -84,6 +87,8 @@ def plain_poses_feasible(robot, P, R0, phi):
 # poses between two exactly evaluated anchors in kinematic_check (bench/bench_verify.py:
 # 8 was fastest at 1 kHz and in the band scan)
 ANCHOR_STEP = 8
+# fewer poses than this are evaluated exactly at once (the bounds' bookkeeping would cost more)
+FEW_POSES = 128
 # relative safety of the bounded tests against the rounding of the exact values (eigvalsh
 # of J^T J: ~1e-8 relative at cond = 100)
 _SAFETY = 1e-6
@@ -126,8 +131,11 @@ def _link_ok(cfg, geo, rows, step):
     """Link-distance limit at the poses ``rows``: exact at anchors, bounded between them,
     exact where the bound does not decide."""
     ok = np.zeros(len(rows), dtype=bool)
-    anchor_rows, near = _anchors(rows, step)
     limit = cfg.min_link_distance
+    if len(rows) < FEW_POSES:
+        with np.errstate(invalid='ignore'):
+            return _pair_distances(geo, rows).min(axis=-1) - limit > 0
+    anchor_rows, near = _anchors(rows, step)
     with np.errstate(invalid='ignore'):
         d = _pair_distances(geo, anchor_rows)
         move = _leg_moves(geo, rows, anchor_rows[near])
@@ -149,6 +157,8 @@ def _singularity_ok(cfg, geo, rows, step):
     """``cond(J_p) < max_condition`` at the poses ``rows``: singular values exact at anchors,
     bounded between them (Weyl), exact where the bound does not decide."""
     jac = geo.jacobian
+    if len(rows) < FEW_POSES:
+        return cfg.max_condition - condition_number(jac[rows]) > 0
     anchor_rows, near = _anchors(rows, step)
     here = jac if len(rows) == len(jac) else jac[rows]
     with np.errstate(invalid='ignore'):
@@ -267,11 +277,12 @@ def _first_infeasible(robot, samples, reference, offsets, chunk, check=None):
     first = np.full(n, k)
     why_first = np.full(n, '', dtype=object)
     todo = np.arange(n)
-    for start in range(0, k, chunk):
-        if not len(todo):
-            break
-        offs = offsets[start:start + chunk]
-        c = len(offs)
+    start = 0
+    while start < k and len(todo):
+        # at least SCAN_POSES poses per pass: with few points left (a coarse grid, the last
+        # points of a wide band) more offsets per pass, fewer passes
+        c = min(k - start, max(chunk, -(-SCAN_POSES // len(todo))))
+        offs = offsets[start:start + c]
         # offset by offset, the points in order: neighbouring poses are close, so the
         # bounded check's anchors (kinematic_check) decide most of them
         rows = np.tile(todo, c)
@@ -284,6 +295,7 @@ def _first_infeasible(robot, samples, reference, offsets, chunk, check=None):
         first[done] = start + j[found]
         why_first[done] = why.reshape(c, len(todo)).T[found, j[found]]
         todo = todo[~found]
+        start += c
     return first, why_first.astype(str)
 
 
