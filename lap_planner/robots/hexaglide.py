@@ -1,8 +1,11 @@
 """Hexaglide (6-PUS): sliders on straight rails, fixed-length rods to the platform."""
 import numpy as np
 
-from ..geometry import dot, skew
-from .base import LegGeometry, Robot, leg_body
+from ..config import GRAVITY
+from ..geometry import cross, dot, skew
+from .base import LegGeometry, Robot, dot_c, leg_body
+
+GRAVITY_LEGS = GRAVITY.reshape(3, 1, 1, 1)      # component-first, for (3, K, N, 6) arrays
 
 
 class Hexaglide(Robot):
@@ -17,7 +20,7 @@ class Hexaglide(Robot):
 
     def _discriminant(self, P, R):
         cfg = self.config
-        arms = np.einsum('...ij,kj->...ki', R, cfg.platform_joints)
+        arms = cfg.platform_joints @ np.swapaxes(R, -1, -2)       # R r_i (4x einsum's speed)
         d = np.asarray(P)[..., None, :] + arms - cfg.base_joints
         de = dot(d, cfg.rail_directions)
         return arms, d, de, de**2 - dot(d, d) + cfg.rod_lengths**2
@@ -35,9 +38,55 @@ class Hexaglide(Robot):
         joints = np.asarray(P)[..., None, :] + arms
         lhat = (joints - sliders) / cfg.rod_lengths[:, None]
         le = dot(lhat, e)[..., None]
-        jac = np.concatenate([lhat, np.cross(arms, lhat)], axis=-1) / le     # Eq. 10
+        jac = np.concatenate([lhat, cross(arms, lhat)], axis=-1) / le     # Eq. 10
         return LegGeometry(q=q, joints=joints, lower=sliders, direction=lhat, arms=arms,
                            jacobian=jac)
+
+    def geometry_dphi(self, geo, arms_dphi):
+        """With ``d = p - B0``: ``q' = d'.e + mode (d.e d'.e - d.d') / sqrt(disc)``,
+        ``l' = (s' - q' e) / l_rod``,
+        ``J_p' = ([l'; s' x l + s x l'] - J_p l'.e) / (l.e)`` (Eq. 10 differentiated)."""
+        cfg = self.config
+        e = cfg.rail_directions
+        d = geo.joints - cfg.base_joints
+        de, de_dphi = dot(d, e), dot(arms_dphi, e)
+        root = cfg.assembly_mode * (geo.q - de)                       # sqrt(disc)
+        q_dphi = de_dphi + cfg.assembly_mode * (de * de_dphi - dot(d, arms_dphi)) / root
+        lhat = geo.direction
+        dir_dphi = (arms_dphi - q_dphi[..., None] * e) / cfg.rod_lengths[:, None]
+        le = dot(lhat, e)[..., None]
+        le_dphi = dot(dir_dphi, e)[..., None]
+        jac = (np.concatenate([dir_dphi, cross(arms_dphi, lhat) + cross(geo.arms, dir_dphi)],
+                              axis=-1) - geo.jacobian * le_dphi) / le
+        return q_dphi, dir_dphi, jac
+
+    def leg_rates(self, pose, p_dot, p_ddot):
+        """``q_dot, q_ddot`` and ``y = S^T f_1 + T^T f_2 + W^T n_2`` per leg without the links'
+        3x3 maps: the slider's ``S = e l^T / (l.e)``, the rod's ``T = E - rho2 M``,
+        ``W = [l]x M``, ``M = (E - e l^T / (l.e)) / l_rod``, its moment ``n = -I_t alpha_k``
+        (its angular velocity is normal to its axis: no gyroscopic moment).
+        Component-first (3, K, 6, N)."""
+        cfg = self.config
+        e = self._rails_c
+        rod = cfg.rod_lengths[:, None]                               # per leg
+        lhat = pose.direction_c
+        le = dot_c(lhat, e)
+        q_dot = dot_c(lhat, p_dot) / le
+        v = p_dot - q_dot * e
+        q_ddot = (dot_c(lhat, p_ddot) + dot_c(v, v) / rod) / le
+        a = p_ddot - q_ddot * e
+        rho2 = cfg.link2.offset[:, None]
+        f_slider = -cfg.link1.mass * (q_ddot * e - GRAVITY_LEGS)
+        f_rod = -cfg.link2.mass * (p_ddot - rho2 * a / rod - GRAVITY_LEGS)
+        z = (-cfg.link2.inertia[:, 0, 0][:, None] * (a - dot_c(lhat, a) * lhat) / rod
+             - rho2 * f_rod)                                     # n x l - rho2 f_rod
+        y = f_rod + (dot_c(e, f_slider) / le) * lhat + (z - (dot_c(e, z) / le) * lhat) / rod
+        return q_dot, q_ddot, y
+
+    @property
+    def _rails_c(self):
+        """The rail directions component-first, (3, 1, 6, 1)."""
+        return self.config.rail_directions.T[:, None, :, None]
 
     def leg_motion(self, geo, p_dot, p_ddot):
         cfg = self.config
