@@ -1,7 +1,7 @@
 """Benchmark: start-up, imports and first plan of ``lap-planner plan`` in fresh processes.
 
     .venv/bin/python bench/bench_startup.py [--repeats 5] [--problem p2] [--segments 200]
-        [--importtime]
+        [--importtime] [--baseline /path/to/another/checkout]
 
 Each row is the best of ``--repeats`` fresh processes (wall time from this process):
 
@@ -14,6 +14,9 @@ Each row is the best of ``--repeats`` fresh processes (wall time from this proce
   the rest of the command (reading the files, checks, output) and a repeat ``plan()`` in the
   same process (what a running node sees).
 
+``--baseline DIR`` adds the same commands with another checkout's ``lap_planner`` first on
+``PYTHONPATH`` (e.g. ``/work/main``), interleaved with this one's (best of ``--repeats``).
+
 ``--importtime`` adds the largest cumulative imports of the plan command
 (``python -X importtime``). Wall times depend on the load: the load average is printed.
 """
@@ -22,6 +25,7 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -77,12 +81,40 @@ def wall(cmd, repeats):
     return best, out
 
 
+def compare(baseline, py, plan_argv, repeats):
+    """The commands with ``baseline``'s package against this checkout's, interleaved."""
+    here = os.path.dirname(HERE)
+    envs = {'baseline': dict(ENV, PYTHONPATH=os.path.abspath(baseline)),
+            'this checkout': dict(ENV, PYTHONPATH=here)}
+    cmds = [('import lap_planner.cli', [py, '-c', 'import lap_planner.cli']),
+            ('import lap_planner.contours, lap_planner.summary',
+             [py, '-c', 'import lap_planner.contours, lap_planner.summary']),
+            ('lap-planner model', [py, '-m', 'lap_planner.cli', 'model']),
+            (f'lap-planner {" ".join(plan_argv)}', [py, '-m', 'lap_planner.cli'] + plan_argv)]
+    print(f'\nAgainst {baseline} (interleaved, best of {repeats}), s:\n')
+    print('| command | baseline | this checkout |')
+    print('|---|---|---|')
+    for label, cmd in cmds:
+        best = dict.fromkeys(envs, float('inf'))
+        for _ in range(repeats):
+            for key, env in envs.items():
+                start = time.perf_counter()
+                # from a neutral directory: the current one would come first on sys.path
+                proc = subprocess.run(cmd, capture_output=True, text=True, env=env,
+                                      cwd=tempfile.gettempdir())
+                best[key] = min(best[key], time.perf_counter() - start)
+                if proc.returncode not in (0, 1):
+                    raise SystemExit(f'{cmd} ({key}) failed: {proc.stderr.strip()[-500:]}')
+        print(f'| {label} | {best["baseline"]:.3f} | {best["this checkout"]:.3f} |')
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--repeats', type=int, default=5)
     ap.add_argument('--problem', default='p2')
     ap.add_argument('--segments', type=int, default=200)
     ap.add_argument('--importtime', action='store_true')
+    ap.add_argument('--baseline', default=None, help='another checkout to compare with')
     args = ap.parse_args(argv)
     py = sys.executable
     plan_argv = ['plan', '--problem', args.problem, '--segments', str(args.segments), '--json']
@@ -130,6 +162,8 @@ def main(argv=None):
                          ('repeat command: the rest', r['main2'] - repeat),
                          ('interpreter exit', r['exit'])):
         print(f'| {label} | {value:.3f} |')
+    if args.baseline:
+        compare(args.baseline, py, plan_argv, args.repeats)
     if args.importtime:
         proc = subprocess.run([py, '-X', 'importtime'] + cli[1:] + plan_argv,
                               capture_output=True, text=True, env=ENV)
