@@ -180,8 +180,8 @@ def kinematic_check(robot, P, R, geo, step=None):
 
     Reach, strokes and joint angles are cheap and evaluated everywhere. The link distances
     and ``cond(J_p)`` (needed only where those hold) are evaluated exactly at anchor poses
-    (every ``step``-th, default :data:`ANCHOR_STEP`) and bounded at the poses near them, decided where the bound is
-    conclusive:
+    (every ``step``-th, default :data:`ANCHOR_STEP`) and bounded at the poses near them,
+    decided where the bound is conclusive:
 
     - a segment distance changes by at most the sum of the largest end displacements of the
       two segments, so ``d >= d_anchor - move_a - move_b``;
