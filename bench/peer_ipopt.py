@@ -211,7 +211,7 @@ class Timers:
     functions are wrapped in the modules that call them, so nothing is edited)."""
 
     TARGETS = {
-        'setup': [(context, 'check_workspace'), (context, 'phi_bounds'),
+        'setup': [(context, 'workspace_band'),     # check_workspace + phi_bounds, cached
                   (map_module, 'initial_trajectory'), (PlanContext, '_band')],
         # the default method's direct problems; the paper's (cvxpy) ones
         'parameter update': [(sparse_problems.SparseProblem, 'set'),
