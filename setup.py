@@ -22,7 +22,7 @@ setup(
         'numpy>=1.26,<3',
         'scipy>=1.11',
         'pyyaml>=6',
-        'cvxpy>=1.9.3,<1.10',     # optimizer/canonicalisation.py patches 1.9's COO backend
+        'cvxpy>=1.9.3,<1.10',     # the paper's method and the tests' reference LP/QPs; tested on 1.9
         'highspy>=1.7',
         'osqp>=0.6.5',
         'clarabel>=0.9',

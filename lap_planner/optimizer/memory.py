@@ -4,8 +4,9 @@ budget).
 A plan's memory has three parts (``bench/memory.py`` measures them against this estimate):
 
 - per collocation point (grid points, and the midpoints of the default method): the LP/QPs
-  of the stage in use (cvxpy's compiled parameter tensors and their transient copies
-  while compiling, the solver's KKT system), the linearisation and the exact evaluations;
+  of the stage in use (the solver's KKT system; the paper's method: cvxpy's compiled
+  parameter tensors and their transient copies while compiling), the linearisation and the
+  exact evaluations;
 - for the paper's condensed method, per (grid point)^2: the dense Eq. 33 maps and the
   dense LP/QP rows they make;
 - per dense verification instant, up to one chunk (``verification.CHUNK``): the motion,
@@ -19,6 +20,9 @@ a margin of ``SAFETY``: with the dense check in one chunk of 10 001 instants, 12
 133 and 254 MB for the paper's at m = 50, 200, 400 (+1.0 kB per grid point squared); with
 chunks of 4000 instants 69 and 216 MB (default, m = 200 and 1600) and 74 MB for m = 200 on a
 30 times longer contour (300 s): the estimate was 1.6-2.7 times the measurement in all.
+These were measured when the default method's LP/QPs were cvxpy problems too; the direct
+scipy.sparse problems hold less (about 12 kB per grid point, against cvxpy's 19 kB for P2's
+LP alone), so for the default method the estimate errs further on the safe side.
 """
 from ..constraints.phi_bounds import POSES
 from ..errors import ConfigError

@@ -116,8 +116,9 @@ class PlannerNode(ProgramMixin, ParameterHandling, ContourIntake, StatusReportin
 
     def _warm_up(self, p):
         """Plan once with the start-up robot, contour and options, publishing and recording
-        nothing: cvxpy compiles that grid size's LP/QPs (about 0.15 s at m = 200), first
-        code paths run, and the compiled problems are kept (``optimizer.pool.POOL``) for the
+        nothing: that grid size's LP/QPs are built (scipy.sparse data; the paper's method:
+        cvxpy compiles them), first code paths run, the workspace check and phi band are
+        cached (``optimizer.setup_cache``), and the built problems are kept (``optimizer.pool.POOL``) for the
         first ~/plan. A ~/plan arriving meanwhile runs at once (it builds its own problems)."""
         try:
             options = self._options(p)
