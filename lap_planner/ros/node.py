@@ -118,8 +118,9 @@ class PlannerNode(ProgramMixin, ParameterHandling, ContourIntake, StatusReportin
         """Plan once with the start-up robot, contour and options, publishing and recording
         nothing: that grid size's LP/QPs are built (scipy.sparse data; the paper's method:
         cvxpy compiles them), first code paths run, the workspace check and phi band are
-        cached (``optimizer.setup_cache``), and the built problems are kept (``optimizer.pool.POOL``) for the
-        first ~/plan. A ~/plan arriving meanwhile runs at once (it builds its own problems)."""
+        cached (``optimizer.setup_cache``), and the built problems are kept
+        (``optimizer.pool.POOL``) for the first ~/plan. A ~/plan arriving meanwhile runs at
+        once (it builds its own problems)."""
         try:
             options = self._options(p)
             if self._plan_memory_mb(self.contour, options) > p['memory_budget_mb']:
