@@ -22,23 +22,10 @@ from lap_planner.optimizer.solverwrapper import solve
 from lap_planner.optimizer.sparse_problems import SparseProblem
 from lap_planner.optimizer.stages import STAGES
 from lap_planner.programs.contour import ProgramContour
+from test_plan_hooks import IdleMiddle
 from test_program_contour import two_arcs
 
 SEGMENTS = 14
-
-
-class IdleMiddle(Contour):
-    """The paper's circle, not cutting in its middle third."""
-
-    def __init__(self, base):
-        self.base, self.duration = base, base.duration
-
-    def sample(self, t, tool_length):
-        return self.base.sample(t, tool_length)
-
-    def cutting_mask(self, t):
-        t = np.asarray(t, dtype=float)
-        return (t < self.duration / 3) | (t > 2 * self.duration / 3)
 
 
 class Window(Contour):

@@ -20,8 +20,8 @@ from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import CLARABEL, dims
 from cvxpy.reductions.solvers.conic_solvers.conic_solver import ConicSolver, dims_to_solver_dict
 from cvxpy.reductions.solvers.conic_solvers.highs_conif import HIGHS
 
-from .cancellation import PlanCancelled, active, run_cancellable, should_stop, stop_when
-from .solverwrapper import FALLBACK, OK, SolveResult, interrupt_on_cancel, quiet_highs_banner
+from .cancellation import PlanCancelled, active, run_cancellable, should_stop
+from .solverwrapper import interrupt_on_cancel, quiet_highs_banner, with_fallback
 
 
 class WarmStartHighs(HIGHS):
@@ -187,14 +187,5 @@ def solve(problem, backend, cancel=None):
     raises :class:`PlanCancelled` within about 0.1 s (m = 3000) of ``cancel()`` turning
     true (Clarabel: at its next iteration; compilation: see :func:`compile_problem`)."""
     start = time.perf_counter()
-    status = ''
     compile_problem(problem, backend, cancel or (lambda: False))
-    with stop_when(cancel):
-        for attempt in (backend, FALLBACK[backend]):
-            status = _attempt(problem, attempt)
-            if cancel is not None and cancel():
-                raise PlanCancelled('planning cancelled')
-            if not status.startswith('solver_error'):
-                break
-    value = problem.value if status in OK else float('nan')
-    return SolveResult(status=status, value=float(value), seconds=time.perf_counter() - start)
+    return with_fallback(problem, backend, cancel, _attempt, start)

@@ -115,12 +115,20 @@ def solve(problem, backend, cancel=None):
     if not getattr(problem, 'direct', False):
         from . import cvxpy_solvers      # the paper's method only: cvxpy on first use
         return cvxpy_solvers.solve(problem, backend, cancel)
-    start = time.perf_counter()
-    status = ''
     problem.solver_stats = None
+    return with_fallback(problem, backend, cancel, _attempt)
+
+
+def with_fallback(problem, backend, cancel, attempt, start=None):
+    """``attempt(problem, backend)``, then ``attempt(problem, FALLBACK[backend])`` if the
+    first ends in a solver error; the solves stop once ``cancel()`` is true (then
+    :class:`PlanCancelled`). Shared by both paths (``attempt``: this module's for direct
+    problems, :mod:`.cvxpy_solvers`' for cvxpy problems)."""
+    start = time.perf_counter() if start is None else start
+    status = ''
     with stop_when(cancel):
-        for attempt in (backend, FALLBACK[backend]):
-            status = _attempt(problem, attempt)
+        for name in (backend, FALLBACK[backend]):
+            status = attempt(problem, name)
             if cancel is not None and cancel():
                 raise PlanCancelled('planning cancelled')
             if not status.startswith('solver_error'):
