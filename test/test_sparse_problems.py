@@ -8,7 +8,6 @@ import sys
 import numpy as np
 import pytest
 
-from lap_planner.contours import Contour
 from lap_planner.optimizer import Boundary, PlanOptions, plan
 from lap_planner.optimizer import pool as pool_module
 from lap_planner.optimizer.context import PlanContext
@@ -22,22 +21,10 @@ from lap_planner.optimizer.solverwrapper import solve
 from lap_planner.optimizer.sparse_problems import SparseProblem
 from lap_planner.optimizer.stages import STAGES
 from lap_planner.programs.contour import ProgramContour
-from test_plan_hooks import IdleMiddle
+from test_plan_hooks import IdleMiddle, Window
 from test_program_contour import two_arcs
 
 SEGMENTS = 14
-
-
-class Window(Contour):
-    """``[start, start + duration]`` of another contour, with time starting at 0."""
-
-    def __init__(self, base, start, duration):
-        self.base, self.start, self.duration = base, float(start), float(duration)
-
-    def sample(self, t, tool_length):
-        s = self.base.sample(np.asarray(t, dtype=float) + self.start, tool_length)
-        s.t = np.asarray(t, dtype=float)
-        return s
 
 
 # (stage, force N for fixed-force stages, option overrides, plan set-up)
