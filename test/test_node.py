@@ -187,6 +187,9 @@ class Supervisor:
 
     def close(self):
         self.executor.shutdown()
+        # the spin thread must have left its wait set before the context goes (else rcl
+        # raises 'the given context is not valid' in that thread)
+        self._thread.join(timeout=5.0)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
 
