@@ -157,9 +157,31 @@ def _failed(problem, backend, why):
     return f'solver_error ({backend}): {why}'
 
 
+# Row screening (direct problems, Clarabel): once a problem has been solved in a plan, its
+# next solve keeps every row but the phi band's and the force bounds' (``force_rows``), and of
+# those only the SCREEN_KEEP share with the least slack at that previous solution; it then
+# checks every row at the answer and re-solves with the violated ones added. The reduced
+# problem is a relaxation, so an answer that meets every row is the full problem's optimum
+# (the same plans to 1e-7, test_screening). Measured idle, one process: Stewart P2 m = 200
+# 0.29 -> 0.24 s, Hexaglide P2 0.48 -> 0.39 s, Stewart P1 0.19 -> 0.15 s, Stewart P2 m = 800
+# 1.71 -> 1.42 s; every screened solve needed one round. SCREENING False solves whole.
+SCREENING = True
+SCREEN_KEEP = 0.2
+SCREEN_MIN_ROWS = 2000      # smaller problems are solved whole
+SCREEN_ROUNDS = 3           # then the whole problem
+SCREEN_TOL = 1e-7           # a row is violated beyond this (normalised rows are O(1))
+
+
 def _clarabel(problem, refined):
     P, q, A, b, n_eq = problem.data()
     solvers = problem.solvers()
+    previous = solvers.get('screen')
+    force_rows = getattr(problem, 'force_rows', None)
+    if (SCREENING and previous is not None and not refined and force_rows is not None
+            and len(force_rows) >= SCREEN_MIN_ROWS):
+        status = _screened(problem, P, q, A, b, n_eq, previous)
+        if status is not None:
+            return status
     settings = clarabel.DefaultSettings()
     settings.verbose = False
     settings.iterative_refinement_enable = refined
@@ -183,7 +205,46 @@ def _clarabel(problem, refined):
         return _failed(problem, 'clarabel', str(out.status))
     x = np.array(out.x) if status in OK else None
     problem.load_solution(x, status, problem.sign * out.obj_val, out.solve_time)
+    if x is not None:
+        solvers['screen'] = x
     return status
+
+
+def _screened(problem, P, q, A, b, n_eq, previous):
+    """Solve with the inequality rows nearest activity at ``previous`` (see SCREEN_KEEP);
+    returns the status, or None where the whole problem must be solved."""
+    rows = A.tocsr()
+    inner = slice(n_eq, len(b))
+    slack = (b[inner] - rows[inner] @ previous)[problem.force_rows]
+    keep = np.ones(len(b) - n_eq, dtype=bool)
+    keep[problem.force_rows] = False
+    nearest = np.argsort(slack, kind='stable')[:int(SCREEN_KEEP * len(slack))]
+    keep[problem.force_rows[nearest]] = True
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.iterative_refinement_enable = False
+    spent = 0.0
+    for _ in range(SCREEN_ROUNDS):
+        index = np.concatenate([np.arange(n_eq), n_eq + np.flatnonzero(keep)])
+        cones = [clarabel.ZeroConeT(n_eq), clarabel.NonnegativeConeT(len(index) - n_eq)]
+        try:
+            solver = clarabel.DefaultSolver(P, q, rows[index].tocsc(), b[index], cones,
+                                            settings)
+            solver.set_termination_callback(lambda info: should_stop())
+            out = solver.solve()
+        except Exception:       # noqa: BLE001 - the whole problem decides
+            return None
+        spent += out.solve_time
+        if CLARABEL_STATUS.get(str(out.status)) != 'optimal':
+            return None
+        x = np.array(out.x)
+        violated = (rows[inner] @ x - b[inner]) > SCREEN_TOL * (1.0 + np.abs(b[inner]))
+        if not np.any(violated & ~keep):
+            problem.load_solution(x, 'optimal', problem.sign * out.obj_val, spent)
+            problem.solvers()['screen'] = x
+            return 'optimal'
+        keep |= violated
+    return None
 
 
 def _highs(problem):

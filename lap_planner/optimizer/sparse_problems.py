@@ -343,8 +343,10 @@ class SparseProblem:
             le.add([(cols['move'], eye_n, None, -1.0)], np.zeros(n))
         Mp, Mv, Ma, Mf = self.maps
         band = Mp[:points]
+        band_first = le.count
         le.add([(z, band, None, 1.0)], data=[('upper', sp.identity(points))])
         le.add([(z, band, None, -1.0)], data=[('lower', -sp.identity(points))])
+        band_rows = np.arange(band_first, le.count)
         # the cutting force
         if stage.chooses_force:
             le.add([(cols['f'], eye_n, None, -1.0)], np.zeros(n))
@@ -365,6 +367,7 @@ class SparseProblem:
                 terms.append((cols['f'], tile(Mf), 'E', sign))
             return terms
         eye_g = sp.identity(6 * R, format='csr')
+        first = le.count
         if stage.quadratic:
             eq.add([(cols['g'], eye_g, None, 1.0)] + g_terms(-1.0), data=[('K', eye_g)])
             le.add([(cols['g'], eye_g, None, 1.0)], 1.0)
@@ -381,6 +384,9 @@ class SparseProblem:
         else:
             le.add(g_terms(1.0), 1.0, [('K', -eye_g)])
             le.add(g_terms(-1.0), 1.0, [('K', eye_g)])
+        # the phi band and the force-bound rows (Eq. 26), among the inequalities: the rows
+        # the solver may screen (solverwrapper.SCREEN_KEEP)
+        self.force_rows = np.concatenate([band_rows, np.arange(first, le.count)])
         if force_rate:
             G = grid_differences(n, R)
             rate = [(z, (G, TMa), 'Bt', 1.0), (z, (G, TMv), 'Ct', 1.0), (z, (G, TMp), 'Dt', 1.0)]
