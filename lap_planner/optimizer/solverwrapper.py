@@ -182,9 +182,7 @@ def _clarabel(problem, refined):
         status = _screened(problem, P, q, A, b, n_eq, previous)
         if status is not None:
             return status
-    settings = clarabel.DefaultSettings()
-    settings.verbose = False
-    settings.iterative_refinement_enable = refined
+    settings = _clarabel_settings(refined)
     solver = solvers.get('clarabel')
     try:
         if solver is not None and solver.is_data_update_allowed():
@@ -214,15 +212,14 @@ def _screened(problem, P, q, A, b, n_eq, previous):
     """Solve with the inequality rows nearest activity at ``previous`` (see SCREEN_KEEP);
     returns the status, or None where the whole problem must be solved."""
     rows = A.tocsr()
-    inner = slice(n_eq, len(b))
-    slack = (b[inner] - rows[inner] @ previous)[problem.force_rows]
-    keep = np.ones(len(b) - n_eq, dtype=bool)
+    inequalities, rhs = rows[n_eq:], b[n_eq:]
+    slack = (rhs - inequalities @ previous)[problem.force_rows]
+    keep = np.ones(len(rhs), dtype=bool)
     keep[problem.force_rows] = False
     nearest = np.argsort(slack, kind='stable')[:int(SCREEN_KEEP * len(slack))]
     keep[problem.force_rows[nearest]] = True
-    settings = clarabel.DefaultSettings()
-    settings.verbose = False
-    settings.iterative_refinement_enable = False
+    tolerance = SCREEN_TOL * (1.0 + np.abs(rhs))
+    settings = _clarabel_settings(refined=False)
     spent = 0.0
     for _ in range(SCREEN_ROUNDS):
         index = np.concatenate([np.arange(n_eq), n_eq + np.flatnonzero(keep)])
@@ -238,13 +235,21 @@ def _screened(problem, P, q, A, b, n_eq, previous):
         if CLARABEL_STATUS.get(str(out.status)) != 'optimal':
             return None
         x = np.array(out.x)
-        violated = (rows[inner] @ x - b[inner]) > SCREEN_TOL * (1.0 + np.abs(b[inner]))
+        violated = (inequalities @ x - rhs) > tolerance
         if not np.any(violated & ~keep):
             problem.load_solution(x, 'optimal', problem.sign * out.obj_val, spent)
             problem.solvers()['screen'] = x
             return 'optimal'
         keep |= violated
     return None
+
+
+def _clarabel_settings(refined):
+    """The project's Clarabel settings: quiet, iterative refinement only when asked."""
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.iterative_refinement_enable = refined
+    return settings
 
 
 def _highs(problem):
