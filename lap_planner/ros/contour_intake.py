@@ -22,6 +22,8 @@ from .node_status import ERROR, OK
 DRAIN_WAIT_S = 5.0            # longest wait for a contour callback already under way
 MAX_PENDING_CONTOURS = 100    # drained per ~/plan at most (then the newest wins anyway)
 MAX_PENDING_PROGRAMS = 10
+# what a bad message raises (the input's own errors, and numpy's on absurd values)
+REJECTED = (LapPlannerError, ValueError, ArithmeticError, MemoryError, IndexError)
 
 
 def arrival_ns(info):
@@ -90,18 +92,26 @@ class ContourIntake:
                             contour.reference_phi(samples.t, robot.home_rotation())[0])
             ident = rm.contour_identity(msg, self.topics['contour'], arrays)
             ident['reference'] = reference
-        except LapPlannerError as exc:
-            self._status('contour', ERROR, f'contour rejected: {exc}', {'poses': poses})
+        except REJECTED as exc:
+            self._reject('contour', exc, {'poses': poses})
             return
-        except (ValueError, ArithmeticError, MemoryError, IndexError) as exc:
-            self._status('contour', ERROR, f'contour rejected: {type(exc).__name__}: '
-                         f'{str(exc)[:200]}', {'poses': poses})
-            return
+        self._offer_request('contour', contour, msg, ident, arrival,
+                            f'{poses} poses, {contour.duration:.3f} s')
+
+    def _reject(self, what, exc, detail):
+        """Say why a ``~/contour`` or ``~/program`` message was refused (the request in use
+        stays)."""
+        why = str(exc) if isinstance(exc, LapPlannerError) else \
+            f'{type(exc).__name__}: {str(exc)[:200]}'
+        self._status(what, ERROR, f'{what} rejected: {why}', detail)
+
+    def _offer_request(self, what, contour, msg, ident, arrival, summary):
+        """Make a valid message's ``contour`` the request, unless a later one arrived
+        meanwhile (then it is superseded); report it."""
         if not self._use_request(contour, msg, ident, arrival):
-            self._superseded('contour', arrival)
+            self._superseded(what, arrival)
             return
-        self._status('contour', OK, f'contour accepted: {poses} poses, '
-                     f'{contour.duration:.3f} s', ident)
+        self._status(what, OK, f'{what} accepted: {summary}', ident)
 
     def _drain_requests(self):
         """Take every ``~/contour`` and ``~/program`` message already delivered (or being

@@ -30,14 +30,14 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
 
-from ..errors import ConfigError, LapPlannerError
+from ..errors import ConfigError
 from ..optimizer import plan
 from ..optimizer.windows import (ProgramResult, memory_estimate_program, plan_program,
                                  wants_windows)
-from .contour_intake import MAX_PENDING_PROGRAMS, arrival_ns  # noqa: F401
+from .contour_intake import MAX_PENDING_PROGRAMS, REJECTED, arrival_ns  # noqa: F401
 from .program_output import CHUNK_SECONDS, program_chunks, progress_values
 from .recording import qos_yaml
-from .node_status import ERROR, OK
+from .node_status import OK
 from .parameters import _memory_estimate_mb
 
 MAX_PROGRAM_BYTES = 64 << 20
@@ -119,18 +119,11 @@ class ProgramMixin:
                      'duration_s': contour.duration,
                      'sha256': hashlib.sha256(msg.data.encode('utf-8',
                                                               'surrogatepass')).hexdigest()}
-        except LapPlannerError as exc:
-            self._status('program', ERROR, f'program rejected: {exc}', {})
+        except REJECTED as exc:
+            self._reject('program', exc, {})
             return
-        except (ValueError, ArithmeticError, MemoryError, IndexError) as exc:
-            self._status('program', ERROR, f'program rejected: {type(exc).__name__}: '
-                         f'{str(exc)[:200]}', {})
-            return
-        if not self._use_request(contour, msg, ident, arrival):
-            self._superseded('program', arrival)
-            return
-        self._status('program', OK, f'program accepted: {ident["lines"]} lines, '
-                     f'{contour.duration:.1f} s', ident)
+        self._offer_request('program', contour, msg, ident, arrival,
+                            f'{ident["lines"]} lines, {contour.duration:.1f} s')
 
     @staticmethod
     def _use_windows(contour, options):
