@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .constraints.actuator_forces import bound_excess, force_bounds, normalised_excess
-from .constraints.phi_bounds import kinematically_feasible
+from .constraints.phi_bounds import DENSE_STEP, kinematically_feasible
 from .dynamics import actuator_forces
 
 
@@ -155,7 +155,7 @@ def dense_check(robot, contour, rate, trajectory, force, on_chunk=None, cancel=N
         if not message:
             # the motion's leg geometry is the poses' (Eq. 17 at ev.phi): not recomputed
             ok, why = kinematically_feasible(robot, ev.samples, ev.phi, R=ev.motion.R,
-                                             geo=ev.motion.geometry)
+                                             geo=ev.motion.geometry, step=DENSE_STEP)
             if not np.all(ok):
                 i = int(np.argmin(ok))
                 message = (f'the {why[i]} limit fails at t = {t[i]:.4f} s (phi = '

@@ -54,19 +54,20 @@ def kinematic_margins(robot, P, R):
             for k, v in margins.items()}
 
 
-def kinematically_feasible(robot, samples, phi, R=None, geo=None):
+def kinematically_feasible(robot, samples, phi, R=None, geo=None, step=None):
     """Mask (N,) of grid points whose pose at ``phi`` meets every kinematic limit, and the
     name of the first violated limit per point (``''`` where feasible).
 
     The same answer as :func:`kinematic_margins` (:func:`plain_feasible`), cheaper: the link
     distances and ``cond(J_p)`` are first bounded from exact values at nearby poses
-    (:func:`kinematic_check`); ``R`` and ``geo`` (the poses' leg geometry) are recomputed
-    unless given."""
+    (:func:`kinematic_check`, blocks of ``step`` poses: :data:`DENSE_STEP` suits a densely
+    sampled trajectory); ``R`` and ``geo`` (the poses' leg geometry) are recomputed unless
+    given."""
     if R is None:
         R = platform_orientation(samples.R0, phi)
     if geo is None:
         geo = robot.geometry(samples.P, R)
-    return kinematic_check(robot, samples.P, R, geo)
+    return kinematic_check(robot, samples.P, R, geo, step)
 
 
 def plain_feasible(robot, samples, phi):
@@ -84,35 +85,89 @@ def plain_poses_feasible(robot, P, R0, phi):
     return ok, np.where(ok, '', first)
 
 
-# poses between two exactly evaluated anchors in kinematic_check (bench/bench_verify.py:
-# 8 was fastest at 1 kHz and in the band scan)
+# poses per block of kinematic_check: one exactly evaluated anchor (the block's middle pose)
+# per block (bench/bench_verify.py --steps): the band scan's poses (neighbouring grid points)
+# lie further apart than the 1 kHz check's (DENSE_STEP; 4001 instants of a Stewart P2 plan:
+# 2.9 / 2.1 / 1.65 / 1.7 ms at 8 / 16 / 32 / 48, 4.0 ms before the block bounds)
 ANCHOR_STEP = 8
+DENSE_STEP = 32
 # fewer poses than this are evaluated exactly at once (the bounds' bookkeeping would cost more)
 FEW_POSES = 128
 # relative safety of the bounded tests against the rounding of the exact values (eigvalsh
 # of J^T J: ~1e-8 relative at cond = 100)
 _SAFETY = 1e-6
+# joint-angle cosines this close to the cosine of the limit are decided by the angle itself
+# (arccos and cos round by ~1e-16; anything further from the limit is decided by the cosine)
+_COS_BAND = 1e-12
+# the first violated limit's name per count of limits held (they are nested: each test runs
+# only where all before it hold)
+_FIRST = np.array(LIMITS + ('',))
 
 
-def _anchors(rows, step):
-    """Anchors for the poses ``rows`` (sorted): every ``step``-th of them and the last one;
-    returns the anchor rows and, per pose, the position of its nearest anchor among them."""
-    k = len(rows)
-    pick = np.arange(0, k, step)
-    if pick[-1] != k - 1:
-        pick = np.append(pick, k - 1)
-    near = np.minimum(np.rint(np.arange(k) / step).astype(int), len(pick) - 1)
-    return rows[pick], near
+def _blocks(k, step):
+    """Blocks of ``step`` consecutive positions among ``k``: their starts and anchors (the
+    middle position of each block; the block of position ``p`` is ``p // step``)."""
+    starts = np.arange(0, k, step)
+    return starts, (starts + np.minimum(starts + step, k) - 1) // 2
 
 
-def _leg_moves(geo, rows, anchor_rows):
-    """(len(rows), 6): how far each leg segment's ends are from those of the pose's anchor,
-    m (the larger of its two ends: no point of a segment moves more)."""
-    move = norm(geo.joints[rows] - geo.joints[anchor_rows])
+def _spread(x, starts, anchors):
+    """(blocks, ...) per block and component, the largest ``|x[p] - x[anchor]|`` over the
+    block's positions ``p`` (blocks of :func:`_blocks`): its norm bounds every pose's
+    distance from its anchor. Full blocks are reduced as one reshaped array, the shorter last
+    one on its own."""
+    shape = x.shape[1:]
+    x = x.reshape(len(x), -1)       # 2-D: numpy reduces (blocks, step, k) fastest
+    step = starts[1] - starts[0] if len(starts) > 1 else len(x)
+    full = len(x) // step
+    whole = x[:full * step].reshape(full, step, -1)
+    hi, lo = whole.max(axis=1), whole.min(axis=1)
+    if full < len(starts):
+        tail = x[full * step:]
+        hi = np.concatenate([hi, tail.max(axis=0, keepdims=True)])
+        lo = np.concatenate([lo, tail.min(axis=0, keepdims=True)])
+    a = x[anchors]
+    return np.maximum(hi - a, a - lo).reshape((len(starts),) + shape)
+
+
+def _row_min(x):
+    """``x.min(axis=-1)`` of (N, k) arrays, column by column (numpy's reduction over a short
+    last axis is ~15x slower); NaN propagates alike."""
+    out = np.minimum(x[:, 0], x[:, 1])
+    for k in range(2, x.shape[1]):
+        np.minimum(out, x[:, k], out=out)
+    return out
+
+
+def _row_max(x):
+    """``x.max(axis=-1)`` of (N, k) arrays, column by column (see :func:`_row_min`)."""
+    out = np.maximum(x[:, 0], x[:, 1])
+    for k in range(2, x.shape[1]):
+        np.maximum(out, x[:, k], out=out)
+    return out
+
+
+def _angles_ok(cosines, max_angle):
+    """Rows (N,) of joint cosines (N, 6) whose angles ``arccos(clip(c))`` are all below
+    ``max_angle`` (in (0, pi)): ``c > cos(max_angle)``, with the arccos itself only where a
+    cosine lies within :data:`_COS_BAND` of that (either side could round the other way)."""
+    limit = np.cos(max_angle)
+    smallest = _row_min(cosines)
+    ok = smallest > limit + _COS_BAND
+    near = np.flatnonzero(~ok & (smallest >= limit - _COS_BAND))
+    if len(near):
+        angles = np.arccos(np.clip(cosines[near], -1.0, 1.0))
+        ok[near] = (max_angle - angles).min(axis=-1) > 0
+    return ok
+
+
+def _moving_lower(geo):
+    """Whether the links' lower ends move between the poses (the Hexaglide's sliders; the
+    Stewart's base joints do not, whatever the array's layout)."""
     lower = geo.lower
-    if lower.ndim == 3 and lower.strides[0] != 0:      # moving lower ends (the sliders)
-        move = np.maximum(move, norm(lower[rows] - lower[anchor_rows]))
-    return move
+    if lower.ndim < 3 or lower.strides[0] == 0:
+        return False
+    return not np.all(lower == lower[:1])
 
 
 def _pair_distances(geo, rows):
@@ -127,49 +182,85 @@ def _gram(jac):
     return np.swapaxes(jac, -1, -2) @ jac
 
 
+def _link_sure(cfg, d, move):
+    """Where the anchors' pair distances ``d`` (k, 15), each leg's ends moved by at most
+    ``move`` (k, 6), surely keep every pair above ``min_link_distance``: first the nearest
+    pair against the largest move, then pair by pair where that does not decide."""
+    limit = cfg.min_link_distance
+    margin = _SAFETY * limit
+    sure = d.min(axis=-1) - 2.0 * move.max(axis=-1) - limit > margin
+    todo = np.flatnonzero(~sure)
+    if len(todo):
+        pair = (d[todo] - move[todo][:, _PAIRS[:, 0]] - move[todo][:, _PAIRS[:, 1]]).min(axis=-1)
+        sure[todo] = pair - limit > margin
+    return sure
+
+
 def _link_ok(cfg, geo, rows, step):
-    """Link-distance limit at the poses ``rows``: exact at anchors, bounded between them,
-    exact where the bound does not decide."""
-    ok = np.zeros(len(rows), dtype=bool)
+    """Link-distance limit at the poses ``rows``: exact at the blocks' anchors, bounded over
+    each block (the spread of its leg ends), then at its undecided poses (their own move from
+    the anchor), exact where neither bound decides."""
     limit = cfg.min_link_distance
     if len(rows) < FEW_POSES:
         with np.errstate(invalid='ignore'):
             return _pair_distances(geo, rows).min(axis=-1) - limit > 0
-    anchor_rows, near = _anchors(rows, step)
+    every = len(rows) == len(geo.joints)
+    moving = _moving_lower(geo)
+    ends = [geo.joints] + ([geo.lower] if moving else [])
+    if not every:
+        ends = [x[rows] for x in ends]
+    starts, anchors = _blocks(len(rows), step)
     with np.errstate(invalid='ignore'):
-        d = _pair_distances(geo, anchor_rows)
-        move = _leg_moves(geo, rows, anchor_rows[near])
-        # coarse: the nearest pair of the anchor, every leg moved by the largest move
-        sure = d.min(axis=-1)[near] - 2.0 * move.max(axis=-1) - limit > _SAFETY * limit
-        todo = np.flatnonzero(~sure)
-        if len(todo):       # per pair
-            pair = (d[near[todo]] - move[todo][:, _PAIRS[:, 0]]
-                    - move[todo][:, _PAIRS[:, 1]]).min(axis=-1)
-            sure[todo] = pair - limit > _SAFETY * limit
-        ok |= sure
-        todo = np.flatnonzero(~sure)
+        d = _pair_distances(geo, rows[anchors])
+        move = norm(_spread(ends[0], starts, anchors))
+        for x in ends[1:]:
+            move = np.maximum(move, norm(_spread(x, starts, anchors)))
+        ok = np.repeat(_link_sure(cfg, d, move), step)[:len(rows)]
+        todo = np.flatnonzero(~ok)
+        if len(todo):       # pose by pose: its own move from the block's anchor
+            block = todo // step
+            move = norm(ends[0][todo] - ends[0][anchors[block]])
+            for x in ends[1:]:
+                move = np.maximum(move, norm(x[todo] - x[anchors[block]]))
+            sure = _link_sure(cfg, d[block], move)
+            ok[todo] = sure
+            todo = todo[~sure]
         if len(todo):       # exact
             ok[todo] = _pair_distances(geo, rows[todo]).min(axis=-1) - limit > 0
     return ok
 
 
+def _weyl_sure(cfg, smin, smax, dj):
+    """Where singular values ``smin``/``smax`` of an anchor, the matrix moved by at most
+    ``dj`` (Frobenius), surely keep ``cond < max_condition`` (Weyl)."""
+    low = smin - dj
+    return ((smax + dj) < cfg.max_condition * (1.0 - _SAFETY) * low) & (low > 0)
+
+
 def _singularity_ok(cfg, geo, rows, step):
-    """``cond(J_p) < max_condition`` at the poses ``rows``: singular values exact at anchors,
-    bounded between them (Weyl), exact where the bound does not decide."""
+    """``cond(J_p) < max_condition`` at the poses ``rows``: singular values exact at the
+    blocks' anchors, bounded (Weyl) over each block (the spread of its ``J_p`` entries), then
+    at its undecided poses (their own distance from the anchor), exact where neither bound
+    decides."""
     jac = geo.jacobian
     if len(rows) < FEW_POSES:
         return cfg.max_condition - condition_number(jac[rows]) > 0
-    anchor_rows, near = _anchors(rows, step)
     here = jac if len(rows) == len(jac) else jac[rows]
+    flat = here.reshape(len(rows), -1)
+    starts, anchors = _blocks(len(rows), step)
     with np.errstate(invalid='ignore'):
-        eig = np.linalg.eigvalsh(_gram(jac[anchor_rows]))
-        smin, smax = np.sqrt(eig[:, 0])[near], np.sqrt(eig[:, -1])[near]
-        dj = norm((here - jac[anchor_rows[near]]).reshape(len(rows), -1))
-        low = smin - dj
-        sure = ((smax + dj) < cfg.max_condition * (1.0 - _SAFETY) * low) & (low > 0)
-    ok = sure
-    todo = np.flatnonzero(~sure)
-    if len(todo):
+        eig = np.linalg.eigvalsh(_gram(here[anchors]))
+        smin, smax = np.sqrt(eig[:, 0]), np.sqrt(eig[:, -1])
+        dj = norm(_spread(flat, starts, anchors))
+        ok = np.repeat(_weyl_sure(cfg, smin, smax, dj), step)[:len(rows)]
+        todo = np.flatnonzero(~ok)
+        if len(todo):       # pose by pose
+            block = todo // step
+            sure = _weyl_sure(cfg, smin[block], smax[block],
+                              norm(flat[todo] - flat[anchors[block]]))
+            ok[todo] = sure
+            todo = todo[~sure]
+    if len(todo):           # exact
         ok[todo] = cfg.max_condition - condition_number(jac[rows[todo]]) > 0
     return ok
 
@@ -178,18 +269,21 @@ def kinematic_check(robot, P, R, geo, step=None):
     """``(ok, first violated limit)`` of poses ``P`` (N, 3), ``R`` (N, 3, 3) with leg
     geometry ``geo``: exactly :func:`plain_feasible`'s answer, at a fraction of its cost.
 
-    Reach, strokes and joint angles are cheap and evaluated everywhere. The link distances
-    and ``cond(J_p)`` (needed only where those hold) are evaluated exactly at anchor poses
-    (every ``step``-th, default :data:`ANCHOR_STEP`) and bounded at the poses near them,
-    decided where the bound is conclusive:
+    Reach and strokes are cheap and evaluated everywhere, the joint angles as cosines
+    (:func:`_angles_ok`). The link distances and ``cond(J_p)`` (needed only where those hold)
+    are evaluated exactly at anchor poses (the middle of each block of ``step`` consecutive
+    poses, default :data:`ANCHOR_STEP`) and bounded at the other poses of the block, decided
+    where the bound is conclusive:
 
     - a segment distance changes by at most the sum of the largest end displacements of the
       two segments, so ``d >= d_anchor - move_a - move_b``;
     - singular values are 1-Lipschitz in the matrix (Weyl):
       ``|sigma(J) - sigma(J_anchor)| <= ||J - J_anchor||_F``.
 
-    Poses the bounds do not decide (close to a limit, or far from their anchor) are
-    evaluated exactly: no pose is skipped and no limit relaxed.
+    Each bound is tried first for a whole block at once (the displacement bounded by the
+    per-component spread of the block's values around the anchor's: no per-pose work), then
+    pose by pose in the blocks it did not decide. Poses neither decides (close to a limit,
+    or far from their anchor) are evaluated exactly: no pose is skipped and no limit relaxed.
     """
     cfg = robot.config
     step = ANCHOR_STEP if step is None else int(step)
@@ -197,11 +291,12 @@ def kinematic_check(robot, P, R, geo, step=None):
     reach = np.asarray(robot.reachable(P, R), dtype=bool).reshape(n)
     lo, hi = cfg.stroke
     with np.errstate(invalid='ignore'):
+        # q > lo exactly where q - lo > 0 (IEEE subtraction), as kinematic_margins tests it
         q = geo.q
-        stroke = reach & (np.minimum(q - lo, hi - q).min(axis=-1) > 0)
-        base, plat = robot.joint_angles(geo, R)
-        base_ok = stroke & ((cfg.base_max_angle - base).min(axis=-1) > 0)
-        plat_ok = base_ok & ((cfg.platform_max_angle - plat).min(axis=-1) > 0)
+        stroke = reach & (_row_min(q) > lo) & (_row_max(q) < hi)
+        base, plat = robot.joint_cosines(geo, R)
+        base_ok = stroke & _angles_ok(base, cfg.base_max_angle)
+        plat_ok = base_ok & _angles_ok(plat, cfg.platform_max_angle)
     # which limit fails first only matters where all before it hold
     rows = np.flatnonzero(plat_ok)
     link_ok = np.zeros(n, dtype=bool)
@@ -211,10 +306,10 @@ def kinematic_check(robot, P, R, geo, step=None):
         rows = rows[link_ok[rows]]
     if len(rows):
         sing_ok[rows] = _singularity_ok(cfg, geo, rows, step)
-    stack = np.stack([reach, stroke, base_ok, plat_ok, link_ok, sing_ok])
-    ok = sing_ok
-    first = np.array(LIMITS)[np.argmax(~stack, axis=0)]
-    return ok, np.where(ok, '', first)
+    # nested: the number of limits held is the position of the first violated one
+    held = (reach.view(np.int8) + stroke.view(np.int8) + base_ok.view(np.int8)
+            + plat_ok.view(np.int8) + link_ok.view(np.int8) + sing_ok.view(np.int8))
+    return sing_ok, _FIRST[held]
 
 
 @dataclass

@@ -444,11 +444,18 @@ class Robot:
         default ``+Z``; ``joint_limits.platform_joint_axes`` in the platform frame, default
         ``+W``); the deflection is the angle between the link and that axis.
         """
+        base, plat = self.joint_cosines(geo, R)
+        return np.arccos(np.clip(base, -1.0, 1.0)), np.arccos(np.clip(plat, -1.0, 1.0))
+
+    def joint_cosines(self, geo, R):
+        """Cosines (..., 6) of :meth:`joint_angles` (not clipped to [-1, 1]): the limit checks
+        compare them with the cosine of the limit, without an arccos per joint. The platform
+        axis ``a`` is turned into the fixed frame as ``l . (R a) = (R^T l) . a`` (one batched
+        3 x 3 product per leg set)."""
         cfg = self.config
         lhat = np.real(geo.direction)
-        base = np.arccos(np.clip(dot(lhat, cfg.base_joint_axes), -1.0, 1.0))
-        plat_axes = np.einsum('...ij,kj->...ki', np.real(R), cfg.platform_joint_axes)
-        plat = np.arccos(np.clip(dot(lhat, plat_axes), -1.0, 1.0))
+        base = dot(lhat, cfg.base_joint_axes)
+        plat = dot(lhat @ np.real(R), cfg.platform_joint_axes)
         return base, plat
 
     def home_rotation(self):
