@@ -55,6 +55,8 @@ def cutting_direction(tip_tangent, w, fallback=None):
     tangent = tip_tangent - dot(tip_tangent, w)[..., None] * w
     length = np.linalg.norm(tangent, axis=-1)
     ok = length > 1e-12
+    if np.all(ok):
+        return -tangent / length[:, None]
     if not np.any(ok):
         if fallback is not None:
             return fallback

@@ -31,15 +31,20 @@ class PaperCircle(Contour):
         self.force_profile = force
 
     def theta(self, t):
-        """``theta, theta_dot, theta_ddot`` at ``t`` (time scaled to ``duration``/10 s)."""
+        """``theta, theta_dot, theta_ddot`` at ``t`` (time scaled to ``duration``/10 s); the
+        quintic blends evaluated only at the instants inside them."""
         scale = 10.0 / self.duration
         tau = np.clip(np.asarray(t, dtype=float) * scale, 0.0, 10.0)
-        head = _quintic_blend(np.clip(tau, 0.0, 1.0))
-        tail = _quintic_blend(np.clip(10.0 - tau, 0.0, 1.0))
-        mid = tau < 9.0
-        th = np.where(tau < 1.0, head[0], np.where(mid, 0.2 * np.pi * tau, 2 * np.pi - tail[0]))
-        thd = np.where(tau < 1.0, head[1], np.where(mid, 0.2 * np.pi, tail[1]))
-        thdd = np.where(tau < 1.0, head[2], np.where(mid, 0.0, -tail[2]))
+        th = np.array(0.2 * np.pi * tau)
+        thd = np.full(tau.shape, 0.2 * np.pi)
+        thdd = np.zeros(tau.shape)
+        head = tau < 1.0
+        if np.any(head):
+            th[head], thd[head], thdd[head] = _quintic_blend(tau[head])
+        tail = tau >= 9.0
+        if np.any(tail):
+            b, bd, bdd = _quintic_blend(10.0 - tau[tail])
+            th[tail], thd[tail], thdd[tail] = 2 * np.pi - b, bd, -bdd
         return th, thd * scale, thdd * scale**2
 
     def reference_phi(self, t, home=None):
@@ -49,22 +54,30 @@ class PaperCircle(Contour):
         return -th, -thd, -thdd
 
     def sample(self, t, tool_length):
+        """The contour interface, written out component by component (the 1 kHz check samples
+        every instant): the same values as ``R0 = Rot(k, theta) @ tilt`` and the vector
+        products, whose other terms are exact zeros."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         th, thd, thdd = self.theta(t)
         c, s = np.cos(th), np.sin(th)
-        zero = np.zeros_like(th)
-        radial = np.stack([c, s, zero], axis=-1)
-        tangent = np.stack([-s, c, zero], axis=-1)
-        k = np.array([0.0, 0.0, 1.0])
-        rz = np.zeros(th.shape + (3, 3))
-        rz[..., 0, 0], rz[..., 0, 1], rz[..., 1, 0], rz[..., 1, 1] = c, -s, s, c
-        rz[..., 2, 2] = 1.0
-        R0 = rz @ self.tilt
-        w = R0[..., :, 2]
-        tip_tangent = self.radius * tangent + tool_length * np.cross(k, w)
-        return MotionSamples(
-            t=t, P=self.centre + self.radius * radial,
-            P_dot=self.radius * thd[:, None] * tangent,
-            P_ddot=self.radius * (thdd[:, None] * tangent - thd[:, None] ** 2 * radial),
-            R0=R0, omega0=thd[:, None] * k, alpha0=thdd[:, None] * k,
-            u_t=cutting_direction(tip_tangent, w))
+        n = len(th)
+        ct, st = self.tilt[0, 0], self.tilt[0, 2]
+        R0 = np.zeros((n, 3, 3))
+        R0[:, 0, 0], R0[:, 0, 1], R0[:, 0, 2] = c * ct, -s, c * st
+        R0[:, 1, 0], R0[:, 1, 1], R0[:, 1, 2] = s * ct, c, s * st
+        R0[:, 2, 0], R0[:, 2, 2] = -st, ct
+        w = R0[:, :, 2]
+        r = self.radius
+        P, P_dot, P_ddot, tip_tangent, omega0, alpha0 = (np.zeros((n, 3)) for _ in range(6))
+        P[:, 0], P[:, 1], P[:, 2] = self.centre[0] + r * c, self.centre[1] + r * s, self.centre[2]
+        # tangent (-s, c, 0), radial (c, s, 0)
+        P_dot[:, 0], P_dot[:, 1] = r * thd * -s, r * thd * c
+        thd2 = thd ** 2
+        P_ddot[:, 0] = r * (thdd * -s - thd2 * c)
+        P_ddot[:, 1] = r * (thdd * c - thd2 * s)
+        # r tangent + l_t (k x w), k x w = (-w_y, w_x, 0)
+        tip_tangent[:, 0] = r * -s + tool_length * -w[:, 1]
+        tip_tangent[:, 1] = r * c + tool_length * w[:, 0]
+        omega0[:, 2], alpha0[:, 2] = thd, thdd
+        return MotionSamples(t=t, P=P, P_dot=P_dot, P_ddot=P_ddot, R0=R0, omega0=omega0,
+                             alpha0=alpha0, u_t=cutting_direction(tip_tangent, w))
