@@ -22,6 +22,16 @@ With ``--baseline REF`` (a git revision of this repository, e.g. ``main``), the 
 that revision's ``constraints/phi_bounds.py`` is timed against the package's and the plain
 check's, at each of ``--baseline-segments``.
 
+With ``--dense REF`` only the 1 kHz dense check of a repeat P2 plan (``Evaluator.dense``:
+interpolation, contour samples, Eq. 16, force bounds, kinematic check, the gather of flagged
+instants and work) is timed, REF's whole package (exported with ``git archive`` and imported
+as ``lap_planner_base`` in this process) against the package's, interleaved: the whole check,
+its model part (``robot.motion`` + ``actuator_forces`` on the same chunks, each package's
+own) and the rest; then a repeat plan of each. Both plans, checks, flagged sub-points and
+work must agree (work to 1e-9 relative: sums in another order).
+
+    taskset -c 1 .venv/bin/python bench/bench_verify.py --dense dc30784 --repeats 20
+
 Every bounded answer is compared with the plain one (equal masks and limit names, equal
 band to 1e-9 rad); a difference stops the bench. Times depend on the machine's load: read
 the ratios (the load average is printed).
@@ -155,6 +165,111 @@ def compare_baseline(ref, segments, contour, robots, repeats):
             print(f'| {name} | {m} | {t0:.3f} | {t1:.3f} | {t2:.3f} | {t0 / t1:.2f} |')
 
 
+def base_package(ref):
+    """The package ``lap_planner`` of git revision ``ref``, imported as ``lap_planner_base``
+    (it imports itself relatively only)."""
+    import sys
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    where = tempfile.mkdtemp(prefix='lap_planner_base_')
+    tar = subprocess.run(['git', 'archive', ref, 'lap_planner'], cwd=root, capture_output=True,
+                         check=True).stdout
+    subprocess.run(['tar', '-x', '-C', where], input=tar, check=True)
+    os.rename(os.path.join(where, 'lap_planner'), os.path.join(where, 'lap_planner_base'))
+    sys.path.insert(0, where)
+    return importlib.import_module('lap_planner_base')
+
+
+class Captured:
+    """A package's plan with its last dense check's evaluator and state (``Evaluator.dense``
+    wrapped for the plan's duration)."""
+
+    def __init__(self, pkg, robot_file, contour_file, segments):
+        imp = importlib.import_module
+        self.pkg = pkg
+        ev_mod = imp(pkg + '.optimizer.evaluation')
+        self.robot = imp(pkg + '.robots').load_robot(robot_file)
+        self.contour = imp(pkg + '.contours').load_contour(contour_file)
+        self.opts = imp(pkg + '.optimizer').PlanOptions(problem='p2', segments=segments)
+        self.plan = imp(pkg + '.optimizer').plan
+        self.verification = imp(pkg + '.verification')
+        self.dynamics = imp(pkg + '.dynamics')
+        calls = []
+        dense = ev_mod.Evaluator.dense
+
+        def recording(ev, state):
+            calls.append((ev, state))
+            return dense(ev, state)
+
+        ev_mod.Evaluator.dense = recording
+        try:
+            self.result = self.plan(self.robot, self.contour, self.opts)
+        finally:
+            ev_mod.Evaluator.dense = dense
+        self.ev, self.state = calls[-1]
+        ctx = self.ev.ctx
+        self.interp = imp(pkg + '.optimizer.discretisation').interpolate(
+            ctx.samples.t, self.state.phi, self.state.phi_dot, ctx.options.scheme)
+
+    def dense(self):
+        self.ev._dense = None
+        return self.ev.dense(self.state)
+
+    def model(self):
+        """Eq. 16 alone on the dense check's chunks (motion and actuator forces; their
+        inputs prepared once, untimed)."""
+        if not hasattr(self, '_inputs'):
+            v, robot, traj = self.verification, self.robot, self.interp
+            self._inputs = [
+                (self.contour.sample(t, robot.config.tool_length), traj(t, 0), traj(t, 1),
+                 traj(t, 2), np.full(len(t), self.state.f[0]))
+                for t in v.dense_chunks(self.contour.duration, self.opts.verify_rate)]
+        for samples, phi, phi_dot, phi_ddot, f in self._inputs:
+            motion = self.robot.motion(samples, phi, phi_dot, phi_ddot)
+            self.dynamics.actuator_forces(self.robot, samples, phi, phi_dot, phi_ddot, f,
+                                          motion=motion)
+
+    def sample(self):
+        v = self.verification
+        for t in v.dense_chunks(self.contour.duration, self.opts.verify_rate):
+            self.contour.sample(t, self.robot.config.tool_length)
+
+    def repeat_plan(self):
+        return self.plan(self.robot, self.contour, self.opts)
+
+
+def compare_dense(ref, robots, segments, repeats):
+    """The dense check of a repeat P2 plan, ``ref``'s package against this one."""
+    base_package(ref)
+    print(f'\n1 kHz dense check of a repeat P2 plan (m = {segments}), {ref} against the package, '
+          f'ms, best of {repeats} (interleaved); load average {os.getloadavg()[0]:.2f}\n')
+    print(f'| robot | what | {ref} | now | {ref} - now | {ref} / now |')
+    print('|---|---|---|---|---|---|')
+    for name in robots:
+        robot_file, contour_file = config_dir() / f'{name}.yaml', default_contour()
+        old = Captured('lap_planner_base', robot_file, contour_file, segments)
+        new = Captured('lap_planner', robot_file, contour_file, segments)
+        assert np.array_equal(old.state.phi, new.state.phi), 'the plans differ'
+        assert old.result.objective == new.result.objective
+        c0, f0, w0 = old.dense()
+        c1, f1, w1 = new.dense()
+        assert (c0.force.__dict__, c0.rate, c0.kinematics_ok, c0.kinematics_error) == \
+            (c1.force.__dict__, c1.rate, c1.kinematics_ok, c1.kinematics_error), (c0, c1)
+        assert f0 == f1 and old.ev.finer_sub_points(old.state) == new.ev.finer_sub_points(
+            new.state)
+        for key in w0:
+            assert abs(w0[key] - w1[key]) <= 1e-9 * max(1.0, abs(w0[key])), (key, w0, w1)
+        times = interleaved([old.dense, new.dense, old.model, new.model, old.sample,
+                             new.sample], repeats)
+        d0, d1, m0, m1, s0, s1 = (1e3 * x for x in times)
+        for what, a, b in (('dense check', d0, d1), ('  model (motion + forces)', m0, m1),
+                           ('  rest', d0 - m0, d1 - m1), ('  of it contour.sample', s0, s1)):
+            print(f'| {name} | {what} | {a:.1f} | {b:.1f} | {a - b:.1f} | {a / b:.2f} |')
+        p0, p1 = interleaved([old.repeat_plan, new.repeat_plan], max(3, repeats // 2))
+        print(f'| {name} | repeat P2 plan | {1e3 * p0:.1f} | {1e3 * p1:.1f} | '
+              f'{1e3 * (p0 - p1):.1f} | {p0 / p1:.2f} |')
+    print(f'\nload average {os.getloadavg()[0]:.2f}')
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--robots', default='stewart,hexaglide')
@@ -163,7 +278,12 @@ def main(argv=None):
     ap.add_argument('--steps', default='4,8,16')
     ap.add_argument('--baseline', default=None, help='git revision to compare the scan with')
     ap.add_argument('--baseline-segments', default='200,800')
+    ap.add_argument('--dense', default=None, metavar='REF',
+                    help="only the dense check, REF's package against this one")
     args = ap.parse_args(argv)
+    if args.dense:
+        compare_dense(args.dense, args.robots.split(','), args.segments, args.repeats)
+        return
     contour = load_contour(default_contour())
     print(f'load average {os.getloadavg()[0]:.2f}; times in s, best of {args.repeats}')
     print('| robot | what | poses | plain | bounded | plain / bounded |')

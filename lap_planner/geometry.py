@@ -37,6 +37,24 @@ def dot(a, b):
     return np.einsum('...i,...i->...', a, b)
 
 
+def row_min(x):
+    """``x.min(axis=-1)`` of a (N, k) array, column by column: numpy's reduction over a
+    short last axis is ~15x slower (4001 x 6: 0.01 ms against 0.17 ms); NaN propagates
+    alike."""
+    out = np.minimum(x[:, 0], x[:, 1]) if x.shape[1] > 1 else x[:, 0].copy()
+    for k in range(2, x.shape[1]):
+        np.minimum(out, x[:, k], out=out)
+    return out
+
+
+def row_max(x):
+    """``x.max(axis=-1)`` of a (N, k) array, column by column (see :func:`row_min`)."""
+    out = np.maximum(x[:, 0], x[:, 1]) if x.shape[1] > 1 else x[:, 0].copy()
+    for k in range(2, x.shape[1]):
+        np.maximum(out, x[:, k], out=out)
+    return out
+
+
 def cross(a, b):
     """Cross product over the last axis (broadcasting), componentwise: ``np.cross`` spends
     most of its time on axis bookkeeping for the model's (N, 6, 3) arrays."""

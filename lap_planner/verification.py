@@ -7,12 +7,14 @@ violation. A plan fails when the dense-grid force violation exceeds ``max_fracti
 force range, or when a kinematic limit fails anywhere on the dense grid.
 """
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
-from .constraints.actuator_forces import bound_excess, force_bounds, normalised_excess
+from .constraints.actuator_forces import bound_excess, force_bounds
 from .constraints.phi_bounds import DENSE_STEP, kinematically_feasible
 from .dynamics import actuator_forces
+from .geometry import row_max
 
 
 @dataclass
@@ -57,7 +59,11 @@ class Verification:
 def force_violation(t, tau, lower, upper):
     """The worst excess of ``tau`` over its bounds (all ``(N, 6)``) at times ``t``."""
     excess = bound_excess(tau, lower, upper)
-    frac = excess / (upper - lower)
+    return _violation(t, excess, excess / (upper - lower))
+
+
+def _violation(t, excess, frac):
+    """:func:`force_violation` from the excess (N, 6) and its fraction of the range."""
     j, k = np.unravel_index(int(np.argmax(frac)), frac.shape)
     return Violation(newtons=float(excess.max()), fraction=float(frac[j, k]), time=float(t[j]),
                      actuator=int(k) + 1)
@@ -106,9 +112,23 @@ class DenseEvaluation:
     lower: np.ndarray        # (N, 6) speed-dependent force bounds, Eq. 26
     upper: np.ndarray
 
+    @cached_property
+    def excess(self):
+        """(N, 6) force-bound excess, N (computed once: the check and its callers share it)."""
+        return bound_excess(self.tau, self.lower, self.upper)
+
+    @cached_property
+    def excess_fractions(self):
+        """(N, 6) :attr:`excess` over the actuator's range (Eq. 26's normalised excess)."""
+        return self.excess / (self.upper - self.lower)
+
     def excess_fraction(self):
         """(N,) worst force-bound excess over the actuator's range, per instant."""
-        return normalised_excess(self.tau, self.lower, self.upper).max(axis=1)
+        return row_max(self.excess_fractions)
+
+    def violation(self):
+        """The worst force violation of these instants (:func:`force_violation`)."""
+        return _violation(self.t, self.excess, self.excess_fractions)
 
 
 def evaluate_dense(robot, contour, t, phi, phi_dot, phi_ddot, f):
@@ -144,7 +164,7 @@ def dense_check(robot, contour, rate, trajectory, force, on_chunk=None, cancel=N
             cancel()
         ev = evaluate_dense(robot, contour, t, trajectory(t, 0), trajectory(t, 1),
                             trajectory(t, 2), force(t))
-        v = force_violation(t, ev.tau, ev.lower, ev.upper)
+        v = ev.violation()
         if worst is None:
             worst = v
         else:

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError, KinematicsError
-from ..geometry import condition_number, norm, segment_distances
+from ..geometry import condition_number, norm, row_max, row_min, segment_distances
 from ..robots.base import platform_orientation
 
 LIMITS = ('reach', 'stroke', 'base_joint', 'platform_joint', 'link_distance', 'singularity')
@@ -130,29 +130,12 @@ def _spread(x, starts, anchors):
     return np.maximum(hi - a, a - lo).reshape((len(starts),) + shape)
 
 
-def _row_min(x):
-    """``x.min(axis=-1)`` of (N, k) arrays, column by column (numpy's reduction over a short
-    last axis is ~15x slower); NaN propagates alike."""
-    out = np.minimum(x[:, 0], x[:, 1])
-    for k in range(2, x.shape[1]):
-        np.minimum(out, x[:, k], out=out)
-    return out
-
-
-def _row_max(x):
-    """``x.max(axis=-1)`` of (N, k) arrays, column by column (see :func:`_row_min`)."""
-    out = np.maximum(x[:, 0], x[:, 1])
-    for k in range(2, x.shape[1]):
-        np.maximum(out, x[:, k], out=out)
-    return out
-
-
 def _angles_ok(cosines, max_angle):
     """Rows (N,) of joint cosines (N, 6) whose angles ``arccos(clip(c))`` are all below
     ``max_angle`` (in (0, pi)): ``c > cos(max_angle)``, with the arccos itself only where a
     cosine lies within :data:`_COS_BAND` of that (either side could round the other way)."""
     limit = np.cos(max_angle)
-    smallest = _row_min(cosines)
+    smallest = row_min(cosines)
     ok = smallest > limit + _COS_BAND
     near = np.flatnonzero(~ok & (smallest >= limit - _COS_BAND))
     if len(near):
@@ -293,7 +276,7 @@ def kinematic_check(robot, P, R, geo, step=None):
     with np.errstate(invalid='ignore'):
         # q > lo exactly where q - lo > 0 (IEEE subtraction), as kinematic_margins tests it
         q = geo.q
-        stroke = reach & (_row_min(q) > lo) & (_row_max(q) < hi)
+        stroke = reach & (row_min(q) > lo) & (row_max(q) < hi)
         base, plat = robot.joint_cosines(geo, R)
         base_ok = stroke & _angles_ok(base, cfg.base_max_angle)
         plat_ok = base_ok & _angles_ok(plat, cfg.platform_max_angle)

@@ -11,6 +11,7 @@ from ..constraints.actuator_forces import (force_bounds, normalised_excess, norm
                                            normalised_margin, pointwise_max_force)
 from ..dynamics import (Linearisation, cutting_wrench, force_split, linearise,
                         spindle_motor_power)
+from ..geometry import dot
 from ..verification import dense_check
 from .context import mask_force
 from .discretisation import interpolate
@@ -219,9 +220,11 @@ def work_done(robot, samples, state, tau, q_dot, motion=None):
     (Fig. 15): the residual is the discretisation error."""
     if motion is None:
         motion = robot.motion(samples, state.phi, state.phi_dot, state.phi_ddot)
-    twist = np.concatenate([samples.P_dot, motion.omega], axis=1)
-    cut = np.sum(cutting_wrench(robot.config, samples, state.f) * twist, axis=1)
-    act = np.sum(tau * q_dot, axis=1)
+    wrench = cutting_wrench(robot.config, samples, state.f)
+    # the wrench times the platform's twist (P_dot, omega), row by row (einsum: no temporary,
+    # no reduction over a short axis)
+    cut = dot(wrench[:, :3], samples.P_dot) + dot(wrench[:, 3:], motion.omega)
+    act = dot(tau, q_dot)
     motor = spindle_motor_power(robot, motion)
     w = {k: float(np.trapezoid(v, samples.t)) for k, v in
          (('actuators_J', act), ('cutting_J', cut), ('spindle_motor_J', motor))}
