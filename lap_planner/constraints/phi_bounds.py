@@ -104,30 +104,79 @@ _COS_BAND = 1e-12
 _FIRST = np.array(LIMITS + ('',))
 
 
-def _blocks(k, step):
-    """Blocks of ``step`` consecutive positions among ``k``: their starts and anchors (the
-    middle position of each block; the block of position ``p`` is ``p // step``)."""
-    starts = np.arange(0, k, step)
-    return starts, (starts + np.minimum(starts + step, k) - 1) // 2
-
-
-def _spread(x, starts, anchors):
+def _spread(x, starts, size, anchors):
     """(blocks, ...) per block and component, the largest ``|x[p] - x[anchor]|`` over the
-    block's positions ``p`` (blocks of :func:`_blocks`): its norm bounds every pose's
-    distance from its anchor. Full blocks are reduced as one reshaped array, the shorter last
-    one on its own."""
+    block's positions ``p`` (``size`` from each of ``starts``, up to ``len(x)``): its norm
+    bounds every pose's distance from its anchor. Blocks tiling all of ``x`` are reduced as
+    one reshaped array (the shorter last one on its own), others gathered."""
+    k = len(x)
     shape = x.shape[1:]
-    x = x.reshape(len(x), -1)       # 2-D: numpy reduces (blocks, step, k) fastest
-    step = starts[1] - starts[0] if len(starts) > 1 else len(x)
-    full = len(x) // step
-    whole = x[:full * step].reshape(full, step, -1)
-    hi, lo = whole.max(axis=1), whole.min(axis=1)
-    if full < len(starts):
-        tail = x[full * step:]
-        hi = np.concatenate([hi, tail.max(axis=0, keepdims=True)])
-        lo = np.concatenate([lo, tail.min(axis=0, keepdims=True)])
+    x = x.reshape(k, -1)       # 2-D: numpy reduces (blocks, size, c) fastest
+    if len(starts) == -(-k // size):        # all of them, in order
+        full = k // size
+        whole = x[:full * size].reshape(full, size, x.shape[1])
+        hi, lo = whole.max(axis=1, initial=-np.inf), whole.min(axis=1, initial=np.inf)
+        if full < len(starts):
+            tail = x[full * size:]
+            hi = np.concatenate([hi, tail.max(axis=0, keepdims=True)])
+            lo = np.concatenate([lo, tail.min(axis=0, keepdims=True)])
+    else:       # a block's positions, the last one repeated past the end
+        pos = np.minimum(starts[:, None] + np.arange(size), k - 1)
+        part = x[pos]
+        hi, lo = part.max(axis=1), part.min(axis=1)
     a = x[anchors]
     return np.maximum(hi - a, a - lo).reshape((len(starts),) + shape)
+
+
+# blocks the bound did not decide are split in SPLIT and tried again, down to FINE poses
+SPLIT, FINE = 4, 8
+
+
+def _bounded(k, step, exact_at, moved, pose_moved, sure, exact):
+    """One limit's verdict at ``k`` poses in order from exact values at a few of them:
+    blocks of ``step`` consecutive poses, each decided at once where its bound is conclusive;
+    the blocks it does not decide split in :data:`SPLIT` (new anchors) and tried again, down
+    to :data:`FINE` poses (blocks that small are not tried as a whole); then pose by pose;
+    exact where no bound decides. Callbacks:
+
+    - ``exact_at(anchors)``: the exact values (blocks, ...) at those positions;
+    - ``moved(starts, size, anchors)``: how far each block's poses may be from its anchor;
+    - ``pose_moved(positions, anchors)``: how far each pose is from its block's anchor;
+    - ``sure(values, moved)``: where the limit surely holds; ``exact(positions)``: the
+      limit evaluated exactly (bool).
+    """
+    ok = np.zeros(k, dtype=bool)
+    size = step
+    starts = np.arange(0, k, size)
+    while True:
+        ends = np.minimum(starts + size, k)
+        anchors = (starts + ends - 1) // 2
+        values = exact_at(anchors)
+        if size <= FINE:        # small blocks (the band scan's): straight to pose by pose
+            break
+        good = sure(values, moved(starts, size, anchors))
+        if good.any():
+            ok[np.minimum(starts[good, None] + np.arange(size), ends[good, None] - 1)] = True
+        bad = ~good
+        if not bad.any():
+            return ok
+        starts, ends = starts[bad], ends[bad]
+        size = max(FINE, -(-size // SPLIT))
+        starts = (starts[:, None] + np.arange(0, step, size)[None, :]).ravel()
+        starts = starts[starts < np.repeat(ends, -(-step // size))]
+        step = size
+    # pose by pose in the blocks left, against the block's anchor
+    offsets = np.arange(size)
+    positions = starts[:, None] + offsets
+    inside = positions < ends[:, None]
+    block = np.broadcast_to(np.arange(len(starts))[:, None], inside.shape)[inside]
+    positions = positions[inside]
+    todo = sure(values[block], pose_moved(positions, anchors[block]))
+    ok[positions[todo]] = True
+    positions = positions[~todo]
+    if len(positions):
+        ok[positions] = exact(positions)
+    return ok
 
 
 def _angles_ok(cosines, max_angle):
@@ -180,37 +229,35 @@ def _link_sure(cfg, d, move):
 
 
 def _link_ok(cfg, geo, rows, step):
-    """Link-distance limit at the poses ``rows``: exact at the blocks' anchors, bounded over
-    each block (the spread of its leg ends), then at its undecided poses (their own move from
-    the anchor), exact where neither bound decides."""
+    """Link-distance limit at the poses ``rows`` (:func:`_bounded`: the segments' distances
+    exact at anchors; a block's leg ends moved by at most their spread)."""
     limit = cfg.min_link_distance
+
+    def exact(pos):
+        return _pair_distances(geo, rows[pos]).min(axis=-1) - limit > 0
+
     if len(rows) < FEW_POSES:
         with np.errstate(invalid='ignore'):
-            return _pair_distances(geo, rows).min(axis=-1) - limit > 0
-    every = len(rows) == len(geo.joints)
-    moving = _moving_lower(geo)
-    ends = [geo.joints] + ([geo.lower] if moving else [])
-    if not every:
+            return exact(np.arange(len(rows)))
+    ends = [geo.joints] + ([geo.lower] if _moving_lower(geo) else [])
+    if len(rows) != len(geo.joints):
         ends = [x[rows] for x in ends]
-    starts, anchors = _blocks(len(rows), step)
-    with np.errstate(invalid='ignore'):
-        d = _pair_distances(geo, rows[anchors])
-        move = norm(_spread(ends[0], starts, anchors))
+
+    def moved(starts, size, anchors):
+        move = norm(_spread(ends[0], starts, size, anchors))
         for x in ends[1:]:
-            move = np.maximum(move, norm(_spread(x, starts, anchors)))
-        ok = np.repeat(_link_sure(cfg, d, move), step)[:len(rows)]
-        todo = np.flatnonzero(~ok)
-        if len(todo):       # pose by pose: its own move from the block's anchor
-            block = todo // step
-            move = norm(ends[0][todo] - ends[0][anchors[block]])
-            for x in ends[1:]:
-                move = np.maximum(move, norm(x[todo] - x[anchors[block]]))
-            sure = _link_sure(cfg, d[block], move)
-            ok[todo] = sure
-            todo = todo[~sure]
-        if len(todo):       # exact
-            ok[todo] = _pair_distances(geo, rows[todo]).min(axis=-1) - limit > 0
-    return ok
+            move = np.maximum(move, norm(_spread(x, starts, size, anchors)))
+        return move
+
+    def pose_moved(pos, anchors):
+        move = norm(ends[0][pos] - ends[0][anchors])
+        for x in ends[1:]:
+            move = np.maximum(move, norm(x[pos] - x[anchors]))
+        return move
+
+    with np.errstate(invalid='ignore'):
+        return _bounded(len(rows), step, lambda pos: _pair_distances(geo, rows[pos]), moved,
+                        pose_moved, lambda d, move: _link_sure(cfg, d, move), exact)
 
 
 def _weyl_sure(cfg, smin, smax, dj):
@@ -221,31 +268,29 @@ def _weyl_sure(cfg, smin, smax, dj):
 
 
 def _singularity_ok(cfg, geo, rows, step):
-    """``cond(J_p) < max_condition`` at the poses ``rows``: singular values exact at the
-    blocks' anchors, bounded (Weyl) over each block (the spread of its ``J_p`` entries), then
-    at its undecided poses (their own distance from the anchor), exact where neither bound
-    decides."""
+    """``cond(J_p) < max_condition`` at the poses ``rows`` (:func:`_bounded`: singular values
+    exact at anchors; a block's ``J_p`` moved by at most its entries' spread, Weyl)."""
     jac = geo.jacobian
+
+    def exact(pos):
+        return cfg.max_condition - condition_number(jac[rows[pos]]) > 0
+
     if len(rows) < FEW_POSES:
-        return cfg.max_condition - condition_number(jac[rows]) > 0
+        return exact(np.arange(len(rows)))
     here = jac if len(rows) == len(jac) else jac[rows]
     flat = here.reshape(len(rows), -1)
-    starts, anchors = _blocks(len(rows), step)
+
+    def singular_values(pos):
+        eig = np.linalg.eigvalsh(_gram(here[pos]))
+        return np.sqrt(eig[:, [0, -1]])
+
+    def sure(sv, dj):
+        return _weyl_sure(cfg, sv[:, 0], sv[:, 1], dj)
+
     with np.errstate(invalid='ignore'):
-        eig = np.linalg.eigvalsh(_gram(here[anchors]))
-        smin, smax = np.sqrt(eig[:, 0]), np.sqrt(eig[:, -1])
-        dj = norm(_spread(flat, starts, anchors))
-        ok = np.repeat(_weyl_sure(cfg, smin, smax, dj), step)[:len(rows)]
-        todo = np.flatnonzero(~ok)
-        if len(todo):       # pose by pose
-            block = todo // step
-            sure = _weyl_sure(cfg, smin[block], smax[block],
-                              norm(flat[todo] - flat[anchors[block]]))
-            ok[todo] = sure
-            todo = todo[~sure]
-    if len(todo):           # exact
-        ok[todo] = cfg.max_condition - condition_number(jac[rows[todo]]) > 0
-    return ok
+        return _bounded(len(rows), step, singular_values,
+                        lambda starts, size, anchors: norm(_spread(flat, starts, size, anchors)),
+                        lambda pos, anchors: norm(flat[pos] - flat[anchors]), sure, exact)
 
 
 def kinematic_check(robot, P, R, geo, step=None):
