@@ -450,12 +450,14 @@ class Robot:
     def joint_cosines(self, geo, R):
         """Cosines (..., 6) of :meth:`joint_angles` (not clipped to [-1, 1]): the limit checks
         compare them with the cosine of the limit, without an arccos per joint. The platform
-        axis ``a`` is turned into the fixed frame as ``l . (R a) = (R^T l) . a`` (one batched
-        3 x 3 product per leg set)."""
+        axes ``a_k`` are turned into the fixed frame as ``R a_k`` by one matrix product over
+        all poses (``(.., 3) x (3, 6)``)."""
         cfg = self.config
         lhat = np.real(geo.direction)
+        R = np.real(R)
         base = dot(lhat, cfg.base_joint_axes)
-        plat = dot(lhat @ np.real(R), cfg.platform_joint_axes)
+        axes = (R.reshape(-1, 3) @ cfg.platform_joint_axes.T).reshape(R.shape[:-1] + (6,))
+        plat = np.einsum('...ki,...ik->...k', lhat, axes)
         return base, plat
 
     def home_rotation(self):
