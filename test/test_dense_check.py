@@ -50,6 +50,23 @@ def test_the_block_bound_gives_the_exact_verdict_of_any_sequence(step):
         assert exact < len(x) // 2, exact
 
 
+def test_the_spread_is_the_same_in_either_layout_and_gathered():
+    """Grid-first and grid-last (component-first) arrays, all blocks or some: the largest
+    deviation from the anchor, per block and component, as a loop over blocks finds it."""
+    rng = np.random.default_rng(4)
+    x = rng.normal(size=(1001, 6, 3))
+    grid_last = np.moveaxis(np.ascontiguousarray(np.moveaxis(x, 0, -1)), -1, 0)
+    for size in (1, 7, 32, 1001, 2000):
+        starts = np.arange(0, len(x), size)
+        for pick in (slice(None), slice(1, None, 3)):
+            st = starts[pick]
+            anchors = (st + np.minimum(st + size, len(x)) - 1) // 2
+            expect = np.array([np.abs(x[a:a + size] - x[c]).max(axis=0)
+                               for a, c in zip(st, anchors)]).reshape((len(st), 6, 3))
+            for arr in (x, grid_last):
+                assert np.array_equal(pb._spread(arr, st, size, anchors), expect), size
+
+
 def test_row_min_and_row_max_equal_numpy_with_nan():
     rng = np.random.default_rng(3)
     for k in (1, 2, 6, 15):

@@ -107,24 +107,33 @@ _FIRST = np.array(LIMITS + ('',))
 def _spread(x, starts, size, anchors):
     """(blocks, ...) per block and component, the largest ``|x[p] - x[anchor]|`` over the
     block's positions ``p`` (``size`` from each of ``starts``, up to ``len(x)``): its norm
-    bounds every pose's distance from its anchor. Blocks tiling all of ``x`` are reduced as
-    one reshaped array (the shorter last one on its own), others gathered."""
+    bounds every pose's distance from its anchor. Blocks tiling all of ``x`` are reduced
+    over a reshaped view, in the array's own layout (grid first or grid last: no copy), the
+    shorter last one on its own; other blocks are gathered."""
     k = len(x)
     shape = x.shape[1:]
-    x = x.reshape(k, -1)       # 2-D: numpy reduces (blocks, size, c) fastest
-    if len(starts) == -(-k // size):        # all of them, in order
+    c = int(np.prod(shape, dtype=int))
+    a = x[anchors].reshape(len(anchors), c)
+    if len(starts) != -(-k // size):        # some blocks: a block's positions, the last one
+        pos = np.minimum(starts[:, None] + np.arange(size), k - 1)      # repeated past k
+        part = x[pos].reshape(len(starts), size, c)
+        hi, lo = part.max(axis=1), part.min(axis=1)
+    else:
         full = k // size
-        whole = x[:full * size].reshape(full, size, x.shape[1])
-        hi, lo = whole.max(axis=1, initial=-np.inf), whole.min(axis=1, initial=np.inf)
+        grid_last = np.moveaxis(x, 0, -1)
+        if grid_last.flags.c_contiguous:    # component-first: (c, blocks, size) views
+            g = grid_last.reshape(c, k)
+            whole = g[:, :full * size].reshape(c, full, size)
+            hi, lo = whole.max(axis=2, initial=-np.inf).T, whole.min(axis=2, initial=np.inf).T
+            tail = g[:, full * size:].T
+        else:                               # grid first: (blocks, size, c)
+            g = x.reshape(k, c)
+            whole = g[:full * size].reshape(full, size, c)
+            hi, lo = whole.max(axis=1, initial=-np.inf), whole.min(axis=1, initial=np.inf)
+            tail = g[full * size:]
         if full < len(starts):
-            tail = x[full * size:]
             hi = np.concatenate([hi, tail.max(axis=0, keepdims=True)])
             lo = np.concatenate([lo, tail.min(axis=0, keepdims=True)])
-    else:       # a block's positions, the last one repeated past the end
-        pos = np.minimum(starts[:, None] + np.arange(size), k - 1)
-        part = x[pos]
-        hi, lo = part.max(axis=1), part.min(axis=1)
-    a = x[anchors]
     return np.maximum(hi - a, a - lo).reshape((len(starts),) + shape)
 
 
@@ -278,7 +287,9 @@ def _singularity_ok(cfg, geo, rows, step):
     if len(rows) < FEW_POSES:
         return exact(np.arange(len(rows)))
     here = jac if len(rows) == len(jac) else jac[rows]
-    flat = here.reshape(len(rows), -1)
+
+    def distance(pos, anchors):     # ||J - J_anchor||_F per pose
+        return norm((here[pos] - here[anchors]).reshape(len(pos), -1))
 
     def singular_values(pos):
         eig = np.linalg.eigvalsh(_gram(here[pos]))
@@ -289,8 +300,9 @@ def _singularity_ok(cfg, geo, rows, step):
 
     with np.errstate(invalid='ignore'):
         return _bounded(len(rows), step, singular_values,
-                        lambda starts, size, anchors: norm(_spread(flat, starts, size, anchors)),
-                        lambda pos, anchors: norm(flat[pos] - flat[anchors]), sure, exact)
+                        lambda starts, size, anchors: norm(
+                            _spread(here, starts, size, anchors).reshape(len(starts), -1)),
+                        distance, sure, exact)
 
 
 def kinematic_check(robot, P, R, geo, step=None):
