@@ -105,24 +105,29 @@ class Counting:
 
     def __init__(self):
         self.rows = {'link_distance': 0, 'singularity': 0}
-        self.saved = (pb.segment_distances, pb.condition_number)
+        self.saved = (pb.segment_distances, pb.segment_distances_c, pb.condition_number)
 
     def __enter__(self):
-        seg, cond = self.saved
+        seg, seg_c, cond = self.saved
 
         def segment_distances(a0, a1, b0, b1):
             self.rows['link_distance'] += a0.shape[0]
             return seg(a0, a1, b0, b1)
 
+        def segment_distances_c(a0, a1, b0, b1):        # component-first: (3, poses, pairs)
+            self.rows['link_distance'] += a0.shape[1]
+            return seg_c(a0, a1, b0, b1)
+
         def condition_number(jac):
             self.rows['singularity'] += jac.shape[0]
             return cond(jac)
 
-        pb.segment_distances, pb.condition_number = segment_distances, condition_number
+        pb.segment_distances, pb.segment_distances_c = segment_distances, segment_distances_c
+        pb.condition_number = condition_number
         return self
 
     def __exit__(self, *exc):
-        pb.segment_distances, pb.condition_number = self.saved
+        pb.segment_distances, pb.segment_distances_c, pb.condition_number = self.saved
 
 
 def baseline_module(ref):

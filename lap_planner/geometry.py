@@ -98,22 +98,38 @@ def vee_log(rotation):
 def segment_distances(a0, a1, b0, b1):
     """Smallest distance between segments ``a0-a1`` and ``b0-b1`` (Ericson, 5.1.9).
 
-    All inputs ``(..., 3)`` real; returns ``(...)``.
-    """
+    All inputs ``(..., 3)`` real; returns ``(...)``. Computed component by component on
+    contiguous copies (:func:`segment_distances_c`)."""
+    return segment_distances_c(*(np.ascontiguousarray(np.moveaxis(x, -1, 0))
+                                 for x in np.broadcast_arrays(a0, a1, b0, b1)))
+
+
+def segment_distances_c(a0, a1, b0, b1):
+    """:func:`segment_distances` of component-first segment ends ``(3, ...)``: each
+    component a contiguous row (the arithmetic of a (..., 3) layout runs over strided
+    data, ~5x slower)."""
     d1 = a1 - a0
     d2 = b1 - b0
     r = a0 - b0
-    a = dot(d1, d1)
-    e = dot(d2, d2)
-    f = dot(d2, r)
-    c = dot(d1, r)
-    b = dot(d1, d2)
+
+    def dot3(u, v):
+        out = u[0] * v[0]
+        out += u[1] * v[1]
+        out += u[2] * v[2]
+        return out
+
+    a = dot3(d1, d1)
+    e = dot3(d2, d2)
+    f = dot3(d2, r)
+    c = dot3(d1, r)
+    b = dot3(d1, d2)
     denom = a * e - b * b
     with np.errstate(divide='ignore', invalid='ignore'):
-        s = np.where(denom > 1e-15 * a * e, np.clip((b * f - c * e) / denom, 0.0, 1.0), 0.0)
+        s = np.where(denom > 1e-15 * a * e,
+                     np.minimum(np.maximum((b * f - c * e) / denom, 0.0), 1.0), 0.0)
         t = (b * s + f) / e
-        s = np.where(t < 0.0, np.clip(-c / a, 0.0, 1.0),
-                     np.where(t > 1.0, np.clip((b - c) / a, 0.0, 1.0), s))
-    t = np.clip(t, 0.0, 1.0)
-    diff = (a0 + d1 * s[..., None]) - (b0 + d2 * t[..., None])
-    return np.sqrt(dot(diff, diff))
+        s = np.where(t < 0.0, np.minimum(np.maximum(-c / a, 0.0), 1.0),
+                     np.where(t > 1.0, np.minimum(np.maximum((b - c) / a, 0.0), 1.0), s))
+    t = np.minimum(np.maximum(t, 0.0), 1.0)
+    diff = r + d1 * s - d2 * t
+    return np.sqrt(dot3(diff, diff))

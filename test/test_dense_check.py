@@ -56,6 +56,10 @@ def test_the_spread_is_the_same_in_either_layout_and_gathered():
     rng = np.random.default_rng(4)
     x = rng.normal(size=(1001, 6, 3))
     grid_last = np.moveaxis(np.ascontiguousarray(np.moveaxis(x, 0, -1)), -1, 0)
+    # (3, 6, N) in memory, as the model's leg vectors: components in another order
+    legs_last = np.ascontiguousarray(x.transpose(2, 1, 0)).transpose(2, 1, 0)
+    assert pb._grid_last_order(grid_last) == (0, 1) and pb._grid_last_order(legs_last) == (1, 0)
+    assert pb._grid_last_order(x) is None
     for size in (1, 7, 32, 1001, 2000):
         starts = np.arange(0, len(x), size)
         for pick in (slice(None), slice(1, None, 3)):
@@ -63,7 +67,7 @@ def test_the_spread_is_the_same_in_either_layout_and_gathered():
             anchors = (st + np.minimum(st + size, len(x)) - 1) // 2
             expect = np.array([np.abs(x[a:a + size] - x[c]).max(axis=0)
                                for a, c in zip(st, anchors)]).reshape((len(st), 6, 3))
-            for arr in (x, grid_last):
+            for arr in (x, grid_last, legs_last):
                 assert np.array_equal(pb._spread(arr, st, size, anchors), expect), size
 
 

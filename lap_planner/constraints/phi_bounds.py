@@ -12,7 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError, KinematicsError
-from ..geometry import condition_number, norm, row_max, row_min, segment_distances
+from ..geometry import (condition_number, norm, row_max, row_min, segment_distances,
+                        segment_distances_c)
 from ..robots.base import platform_orientation
 
 LIMITS = ('reach', 'stroke', 'base_joint', 'platform_joint', 'link_distance', 'singularity')
@@ -107,9 +108,9 @@ _FIRST = np.array(LIMITS + ('',))
 def _spread(x, starts, size, anchors):
     """(blocks, ...) per block and component, the largest ``|x[p] - x[anchor]|`` over the
     block's positions ``p`` (``size`` from each of ``starts``, up to ``len(x)``): its norm
-    bounds every pose's distance from its anchor. Blocks tiling all of ``x`` are reduced
-    over a reshaped view, in the array's own layout (grid first or grid last: no copy), the
-    shorter last one on its own; other blocks are gathered."""
+    bounds every pose's distance from its anchor. Blocks tiling all of ``x`` are reduced in
+    the array's own layout, without a copy: grid first as a reshaped view (the shorter last
+    block on its own), grid last (component-first) row by row; other blocks are gathered."""
     k = len(x)
     shape = x.shape[1:]
     c = int(np.prod(shape, dtype=int))
@@ -120,21 +121,34 @@ def _spread(x, starts, size, anchors):
         hi, lo = part.max(axis=1), part.min(axis=1)
     else:
         full = k // size
-        grid_last = np.moveaxis(x, 0, -1)
-        if grid_last.flags.c_contiguous:    # component-first: (c, blocks, size) views
-            g = grid_last.reshape(c, k)
-            whole = g[:, :full * size].reshape(c, full, size)
-            hi, lo = whole.max(axis=2, initial=-np.inf).T, whole.min(axis=2, initial=np.inf).T
-            tail = g[:, full * size:].T
-        else:                               # grid first: (blocks, size, c)
+        order = _grid_last_order(x)
+        if order is not None:       # component-first: each component's row, block by block
+            g = np.moveaxis(x, 0, -1).transpose(order + (len(shape),)).reshape(c, k)
+            hi = np.maximum.reduceat(g, starts, axis=1).T
+            lo = np.minimum.reduceat(g, starts, axis=1).T
+            if order != tuple(range(len(shape))):    # the components back in x's order
+                back = (0,) + tuple(1 + int(i) for i in np.argsort(order))
+                permuted = (-1,) + tuple(shape[i] for i in order)
+                hi, lo = (v.reshape(permuted).transpose(back).reshape(len(v), c)
+                          for v in (hi, lo))
+        else:                       # grid first: (blocks, size, c) views
             g = x.reshape(k, c)
             whole = g[:full * size].reshape(full, size, c)
             hi, lo = whole.max(axis=1, initial=-np.inf), whole.min(axis=1, initial=np.inf)
-            tail = g[full * size:]
-        if full < len(starts):
-            hi = np.concatenate([hi, tail.max(axis=0, keepdims=True)])
-            lo = np.concatenate([lo, tail.min(axis=0, keepdims=True)])
+            if full < len(starts):
+                tail = g[full * size:]
+                hi = np.concatenate([hi, tail.max(axis=0, keepdims=True)])
+                lo = np.concatenate([lo, tail.min(axis=0, keepdims=True)])
     return np.maximum(hi - a, a - lo).reshape((len(starts),) + shape)
+
+
+def _grid_last_order(x):
+    """The order of ``x``'s component axes (after the grid, axis 0) in which its memory is
+    ``(components..., grid)`` C-contiguous (the component-first model's layout), or None."""
+    comp = x.strides[1:]
+    order = tuple(int(i) for i in np.argsort([-abs(st) for st in comp], kind='stable'))
+    view = np.moveaxis(x, 0, -1).transpose(order + (x.ndim - 1,))
+    return order if view.flags.c_contiguous else None
 
 
 # blocks the bound did not decide are split in SPLIT and tried again, down to FINE poses
@@ -211,11 +225,39 @@ def _moving_lower(geo):
     return not np.all(lower == lower[:1])
 
 
-def _pair_distances(geo, rows):
-    """(len(rows), 15) exact distances between the leg segments of the poses ``rows``."""
-    low, top = geo.lower[rows], geo.joints[rows]
+# poses per piece of _pair_distances: its ~40 temporaries (poses x 15 pairs) stay in the
+# cache (4001 poses at once: 9.0 ms; in pieces of 500: ~4 ms)
+_PAIR_POSES = 500
+
+
+def _pair_distances(low, top):
+    """(k, 15) exact distances between the leg segments ``low``-``top`` (k, 6, 3) of k poses
+    (component-first: :func:`segment_distances_c`)."""
     i, j = _PAIRS[:, 0], _PAIRS[:, 1]
-    return segment_distances(low[:, i], top[:, i], low[:, j], top[:, j])
+    low, top = (np.ascontiguousarray(np.moveaxis(x, -1, 0)) for x in (low, top))   # (3, k, 6)
+    pieces = [segment_distances_c(low[:, p][..., i], top[:, p][..., i], low[:, p][..., j],
+                                  top[:, p][..., j])
+              for p in (slice(a, a + _PAIR_POSES) for a in range(0, low.shape[1], _PAIR_POSES))]
+    return pieces[0] if len(pieces) == 1 else np.concatenate(pieces)
+
+
+# poses gathered at once from an array whose poses are scattered in memory (the
+# component-first model's layout) above which the gather reads a grid-first copy instead
+_FEW_GATHERED = 256
+
+
+def _gatherer(x):
+    """``x[positions]`` of an array over the poses (grid first); many positions are read
+    from a grid-first contiguous copy of ``x``, made once (a component-first array keeps a
+    pose's components far apart: a gather would touch a cache line per number)."""
+    copy = []
+    scattered = not (x.flags.c_contiguous or x.strides[0] == 0)
+
+    def take(pos):
+        if scattered and not copy and len(pos) > _FEW_GATHERED:
+            copy.append(np.ascontiguousarray(x))
+        return (copy[0] if copy else x)[pos]
+    return take
 
 
 def _gram(jac):
@@ -241,32 +283,37 @@ def _link_ok(cfg, geo, rows, step):
     """Link-distance limit at the poses ``rows`` (:func:`_bounded`: the segments' distances
     exact at anchors; a block's leg ends moved by at most their spread)."""
     limit = cfg.min_link_distance
+    every = len(rows) == len(geo.joints)
+    top = geo.joints if every else geo.joints[rows]
+    low = geo.lower if every or geo.lower.strides[0] == 0 else geo.lower[rows]
+    top_at, low_at = _gatherer(top), _gatherer(low)
+
+    def distances(pos):
+        return _pair_distances(low_at(pos), top_at(pos))
 
     def exact(pos):
-        return _pair_distances(geo, rows[pos]).min(axis=-1) - limit > 0
+        return distances(pos).min(axis=-1) - limit > 0
 
     if len(rows) < FEW_POSES:
         with np.errstate(invalid='ignore'):
             return exact(np.arange(len(rows)))
-    ends = [geo.joints] + ([geo.lower] if _moving_lower(geo) else [])
-    if len(rows) != len(geo.joints):
-        ends = [x[rows] for x in ends]
+    fixed = not _moving_lower(geo)
 
     def moved(starts, size, anchors):
-        move = norm(_spread(ends[0], starts, size, anchors))
-        for x in ends[1:]:
-            move = np.maximum(move, norm(_spread(x, starts, size, anchors)))
+        move = norm(_spread(top, starts, size, anchors))
+        if not fixed:
+            move = np.maximum(move, norm(_spread(low, starts, size, anchors)))
         return move
 
     def pose_moved(pos, anchors):
-        move = norm(ends[0][pos] - ends[0][anchors])
-        for x in ends[1:]:
-            move = np.maximum(move, norm(x[pos] - x[anchors]))
+        move = norm(top_at(pos) - top_at(anchors))
+        if not fixed:
+            move = np.maximum(move, norm(low_at(pos) - low_at(anchors)))
         return move
 
     with np.errstate(invalid='ignore'):
-        return _bounded(len(rows), step, lambda pos: _pair_distances(geo, rows[pos]), moved,
-                        pose_moved, lambda d, move: _link_sure(cfg, d, move), exact)
+        return _bounded(len(rows), step, distances, moved, pose_moved,
+                        lambda d, move: _link_sure(cfg, d, move), exact)
 
 
 def _weyl_sure(cfg, smin, smax, dj):
@@ -280,19 +327,20 @@ def _singularity_ok(cfg, geo, rows, step):
     """``cond(J_p) < max_condition`` at the poses ``rows`` (:func:`_bounded`: singular values
     exact at anchors; a block's ``J_p`` moved by at most its entries' spread, Weyl)."""
     jac = geo.jacobian
+    here = jac if len(rows) == len(jac) else jac[rows]
+    at = _gatherer(here)
 
     def exact(pos):
-        return cfg.max_condition - condition_number(jac[rows[pos]]) > 0
+        return cfg.max_condition - condition_number(at(pos)) > 0
 
     if len(rows) < FEW_POSES:
         return exact(np.arange(len(rows)))
-    here = jac if len(rows) == len(jac) else jac[rows]
 
     def distance(pos, anchors):     # ||J - J_anchor||_F per pose
-        return norm((here[pos] - here[anchors]).reshape(len(pos), -1))
+        return norm((at(pos) - at(anchors)).reshape(len(pos), -1))
 
     def singular_values(pos):
-        eig = np.linalg.eigvalsh(_gram(here[pos]))
+        eig = np.linalg.eigvalsh(_gram(at(pos)))
         return np.sqrt(eig[:, [0, -1]])
 
     def sure(sv, dj):
