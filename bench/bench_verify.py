@@ -259,8 +259,9 @@ def compare_dense(ref, robots, segments, repeats):
         c0, f0, w0 = old.dense()
         c1, f1, w1 = new.dense()
         assert (c0.rate, c0.kinematics_ok) == (c1.rate, c1.kinematics_ok), (c0, c1)
-        if same:
-            assert c0 == c1, (c0, c1)
+        if same:        # (two packages' classes: compare the fields)
+            assert (c0.force.__dict__, c0.kinematics_error) == \
+                (c1.force.__dict__, c1.kinematics_error), (c0, c1)
             assert f0 == f1 and old.ev.finer_sub_points(old.state) == new.ev.finer_sub_points(
                 new.state)
             for key in w0:
