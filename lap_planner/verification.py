@@ -118,17 +118,29 @@ class DenseEvaluation:
         return bound_excess(self.tau, self.lower, self.upper)
 
     @cached_property
-    def excess_fractions(self):
-        """(N, 6) :attr:`excess` over the actuator's range (Eq. 26's normalised excess)."""
-        return self.excess / (self.upper - self.lower)
+    def _exceeding(self):
+        """The instants with an excess (or NaN forces), and their excess over the actuator's
+        range (Eq. 26's normalised excess, elsewhere 0): most instants of a plan have none."""
+        rows = np.flatnonzero(~(row_max(self.excess) <= 0.0))
+        return rows, self.excess[rows] / (self.upper[rows] - self.lower[rows])
 
     def excess_fraction(self):
         """(N,) worst force-bound excess over the actuator's range, per instant."""
-        return row_max(self.excess_fractions)
+        rows, frac = self._exceeding
+        out = np.zeros(len(self.t))
+        if len(rows):
+            out[rows] = row_max(frac)
+        return out
 
     def violation(self):
-        """The worst force violation of these instants (:func:`force_violation`)."""
-        return _violation(self.t, self.excess, self.excess_fractions)
+        """The worst force violation of these instants: :func:`force_violation`'s, from the
+        instants with an excess alone (the first largest fraction is among them)."""
+        rows, frac = self._exceeding
+        if not len(rows):
+            return Violation(newtons=0.0, fraction=0.0, time=float(self.t[0]), actuator=1)
+        v = _violation(self.t[rows], self.excess[rows], frac)
+        v.newtons = float(self.excess.max())
+        return v
 
 
 def evaluate_dense(robot, contour, t, phi, phi_dot, phi_ddot, f):

@@ -177,16 +177,27 @@ def test_the_circle_samples_equal_the_products_bit_for_bit(circle):
                 assert np.array_equal(getattr(a, key), getattr(b, key)), key
 
 
+def _same(v, w):
+    """Violations equal field by field (NaN equal to NaN)."""
+    return all(np.array_equal(a, b, equal_nan=True) for a, b in
+               zip(dataclasses.astuple(v), dataclasses.astuple(w)))
+
+
 def test_the_dense_evaluation_shares_one_excess(robots, circle):
-    """The violation and the per-instant fraction from the cached excess equal the plain
-    functions of the forces."""
+    """The violation and the per-instant fraction from the instants with an excess equal the
+    plain functions of the forces: with excesses, without any, and with a NaN force."""
     robot = robots['hexaglide']
     traj = trajectory(robot, circle)
     t = verification.dense_times(circle.duration, 1000.0)[:3001]
-    ev = verification.evaluate_dense(robot, circle, t, traj(t, 0), traj(t, 1), traj(t, 2),
-                                     np.full(len(t), 300.0))
-    plain = verification.force_violation(t, ev.tau, ev.lower, ev.upper)
-    assert ev.violation() == plain and plain.newtons > 0
-    frac = (np.maximum(np.maximum(ev.tau - ev.upper, ev.lower - ev.tau), 0.0)
-            / (ev.upper - ev.lower)).max(axis=1)
-    assert np.array_equal(ev.excess_fraction(), frac)
+    for force_n in (300.0, 0.0):
+        ev = verification.evaluate_dense(robot, circle, t, traj(t, 0), traj(t, 1), traj(t, 2),
+                                         np.full(len(t), force_n))
+        worst = verification.force_violation(t, ev.tau, ev.lower, ev.upper)
+        assert (worst.newtons > 0) == (force_n > 0), worst
+        for tau in (ev.tau, np.where(np.arange(len(t))[:, None] == 7, np.nan, ev.tau)):
+            e = dataclasses.replace(ev, tau=tau)
+            plain = verification.force_violation(t, e.tau, e.lower, e.upper)
+            assert _same(e.violation(), plain), (force_n, e.violation(), plain)
+            frac = (np.maximum(np.maximum(e.tau - e.upper, e.lower - e.tau), 0.0)
+                    / (e.upper - e.lower)).max(axis=1)
+            assert np.array_equal(e.excess_fraction(), frac, equal_nan=True)
