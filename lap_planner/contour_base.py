@@ -53,7 +53,9 @@ def cutting_direction(tip_tangent, w, fallback=None):
     or ``fallback`` (N, 3) where none on the grid is defined.
     """
     tangent = tip_tangent - dot(tip_tangent, w)[..., None] * w
-    length = np.linalg.norm(tangent, axis=-1)
+    # |tangent| summed in norm's order, component by component (no reduction over a short
+    # axis): the same values as np.linalg.norm(tangent, axis=-1)
+    length = np.sqrt(tangent[..., 0] ** 2 + tangent[..., 1] ** 2 + tangent[..., 2] ** 2)
     ok = length > 1e-12
     if np.all(ok):
         return -tangent / length[:, None]
