@@ -7,8 +7,9 @@ package's) against the plain evaluation of every limit at every pose, in one pro
 For each robot: a P2 plan of ``--segments``; then, best of ``--repeats``:
 
 - ``kinematics``: every kinematic limit at the 10 001 instants of the plan's dense grid,
-  ``phi_bounds.kinematically_feasible`` (given the motion's leg geometry, as
-  ``verification.dense_check`` calls it) against ``phi_bounds.plain_feasible``;
+  ``phi_bounds.kinematically_feasible`` (given the motion's leg geometry and blocks of
+  ``DENSE_STEP``, as ``verification.dense_check`` calls it) against
+  ``phi_bounds.plain_feasible``;
 - ``dense_check``: the whole 1 kHz verification (Eq. 16 model included), against the same
   loop with the plain check (the code before the bounded check);
 - ``band``: ``check_workspace`` + ``phi_bounds`` on the plan's grid, against the same scan
@@ -314,11 +315,12 @@ def main(argv=None):
                                          force(t))
         geo, R = ev.motion.geometry, ev.motion.R
         a = pb.plain_feasible(robot, ev.samples, ev.phi)
-        b = pb.kinematically_feasible(robot, ev.samples, ev.phi, R=R, geo=geo)
+        b = pb.kinematically_feasible(robot, ev.samples, ev.phi, R=R, geo=geo,
+                                      step=pb.DENSE_STEP)
         assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
         tp = best(lambda: pb.plain_feasible(robot, ev.samples, ev.phi), args.repeats)
-        tb = best(lambda: pb.kinematically_feasible(robot, ev.samples, ev.phi, R=R, geo=geo),
-                  args.repeats)
+        tb = best(lambda: pb.kinematically_feasible(robot, ev.samples, ev.phi, R=R, geo=geo,
+                                                    step=pb.DENSE_STEP), args.repeats)
         print(f'| {name} | kinematics | {len(t)} | {tp:.4f} | {tb:.4f} | {tp / tb:.1f} |')
 
         c0 = plain_dense_check(robot, contour, 1000.0, traj, force)
