@@ -69,6 +69,12 @@ def test_the_spread_is_the_same_in_either_layout_and_gathered():
                                for a, c in zip(st, anchors)]).reshape((len(st), 6, 3))
             for arr in (x, grid_last, legs_last):
                 assert np.array_equal(pb._spread(arr, st, size, anchors), expect), size
+    # as many blocks as a tiling has, but not the tiling: gathered, not reduced as a view
+    st = np.append(np.arange(0, 900, 100), 950)
+    anchors = st + 3
+    expect = np.array([np.abs(x[a:a + 100] - x[c]).max(axis=0) for a, c in zip(st, anchors)])
+    for arr in (x, grid_last, legs_last):
+        assert np.array_equal(pb._spread(arr[:1000], st, 100, anchors), expect)
 
 
 def test_row_min_and_row_max_equal_numpy_with_nan():

@@ -115,8 +115,9 @@ def _spread(x, starts, size, anchors):
     shape = x.shape[1:]
     c = int(np.prod(shape, dtype=int))
     a = x[anchors].reshape(len(anchors), c)
-    if len(starts) != -(-k // size):        # some blocks: a block's positions, the last one
-        pos = np.minimum(starts[:, None] + np.arange(size), k - 1)      # repeated past k
+    tiling = len(starts) == -(-k // size) and np.array_equal(starts, np.arange(0, k, size))
+    if not tiling:      # some blocks: a block's positions, the last one repeated past k
+        pos = np.minimum(starts[:, None] + np.arange(size), k - 1)
         part = x[pos].reshape(len(starts), size, c)
         hi, lo = part.max(axis=1), part.min(axis=1)
     else:
