@@ -16,7 +16,7 @@ import numpy as np
 
 from .config import GRAVITY
 from .geometry import dot
-from .robots.base import blocks
+from .robots.base import blocks, cross_c
 
 
 def effective_wrench(body):
@@ -51,15 +51,33 @@ def generalised_force(motion, wrench):
     return total
 
 
+def cutting_wrench_c(config, samples, f):
+    """:func:`cutting_wrench` component-first, (6, N), for ``f`` (N,) or a scalar."""
+    w, u_t = samples.w.T, samples.u_t.T
+    u_n = cross_c(w, u_t)
+    k, lt, rt = config.k_r, config.tool_length, config.tool_radius
+    out = np.empty((6, len(samples)))
+    np.multiply(u_n, k, out=out[:3])
+    out[:3] += u_t
+    np.multiply(u_t, -k, out=out[3:])
+    out[3:] += u_n
+    out[3:] *= lt
+    out[3:] += rt * w
+    out *= f
+    return out
+
+
 def actuator_forces(robot, samples, phi, phi_dot, phi_ddot, f, motion=None):
     """Full nonlinear inverse dynamics, Eq. 16: actuator forces ``tau`` (N, 6), N."""
     if motion is None:
         motion = robot.motion(samples, phi, phi_dot, phi_ddot)
-    wrench = cutting_wrench(robot.config, samples, np.broadcast_to(f, (len(samples),)))
-    return np.concatenate([
-        -np.linalg.solve(np.swapaxes(pose.geometry.jacobian, -1, -2),
-                         (wrench[part] + rates.inertial)[..., None])[..., 0]
-        for part, pose, rates in motion.parts])          # piece by piece, as computed
+    n = len(samples)
+    wrench = cutting_wrench_c(robot.config, samples, np.broadcast_to(f, (n,)))
+    tau = np.empty((6, n), np.result_type(wrench, motion.parts[0][2].inertial_c))
+    for part, pose, rates in motion.parts:          # piece by piece, as computed
+        rhs = rates.inertial_c[:, 0] + wrench[:, part]
+        tau[:, part] = pose.solver().solve(rhs)
+    return np.negative(tau.T)
 
 
 @dataclass
@@ -76,24 +94,28 @@ class ForceSplit:
 
 def force_split(robot, samples, phi, phi_dot, phi_ddot):
     """``tau0`` and ``A1 = d tau / d f`` of Eq. 16 from one pose, one rate level and one
-    ``J_p^T`` solve for both right-hand sides (:class:`ForceSplit`), in cache-sized pieces."""
+    ``J_p^T`` factorisation for both right-hand sides (:class:`ForceSplit`), in cache-sized
+    pieces."""
     n = len(samples)
     args = [np.broadcast_to(x, (n,)) for x in (phi, phi_dot, phi_ddot)]
     pieces = blocks(n)
-    parts = [_force_split(robot, samples.take(b) if len(pieces) > 1 else samples,
-                          *(x[b] for x in args)) for b in pieces]
-    return parts[0] if len(parts) == 1 else ForceSplit(
-        **{k: np.concatenate([getattr(p, k) for p in parts]) for k in parts[0].__dict__})
-
-
-def _force_split(robot, samples, phi, phi_dot, phi_ddot):
-    pose = robot.pose(samples, phi)
-    rates = robot.rate_level(pose, samples, phi_dot, phi_ddot)
-    unit = cutting_wrench(robot.config, samples, np.ones(len(samples)))
-    x = np.linalg.solve(np.swapaxes(pose.geometry.jacobian, -1, -2),
-                        np.stack([rates.inertial, unit], axis=-1))
-    return ForceSplit(tau0=-x[..., 0], a1=-x[..., 1], q=pose.geometry.q, q_dot=rates.q_dot,
-                      R=pose.R)
+    rows = np.empty((4, 6, n))
+    R = np.empty((n, 3, 3))
+    for b in pieces:
+        sub = samples.take(b) if len(pieces) > 1 else samples
+        pose = robot.pose(sub, args[0][b])
+        rates = robot.rate_level(pose, sub, args[1][b], args[2][b])
+        rhs = np.empty((6, 2, b.stop - b.start))
+        rhs[:, 0] = rates.inertial_c[:, 0]
+        rhs[:, 1] = cutting_wrench_c(robot.config, sub, 1.0)
+        x = pose.solver().solve(rhs)
+        np.negative(x[:, 0], out=rows[0][:, b])
+        np.negative(x[:, 1], out=rows[1][:, b])
+        rows[2][:, b] = pose.q_c
+        rows[3][:, b] = rates.q_dot_c[0]
+        R[b] = pose.R
+    tau0, a1, q, q_dot = rows.transpose(0, 2, 1).copy()
+    return ForceSplit(tau0=tau0, a1=a1, q=q, q_dot=q_dot, R=R)
 
 
 @dataclass
@@ -124,13 +146,13 @@ def parametric_coefficients(robot, samples, phi):
     n = len(samples)
     one, zero = np.ones(n), np.zeros(n)
     pose = robot.pose(samples, phi)
-    g0, gp, gm, ga = robot.rate_level(pose, samples, np.stack([zero, one, -one, zero]),
-                                      np.stack([zero, zero, zero, one])).inertial
-    unit = cutting_wrench(robot.config, samples, one)
-    x = -np.linalg.solve(np.swapaxes(pose.geometry.jacobian, -1, -2),
-                         np.stack([g0, unit, (gp - gm) / 2.0, (gp + gm) / 2.0 - g0, ga - g0],
-                                  axis=-1))
-    return Parametric(*(x[..., k] for k in range(5)))
+    g = robot.rate_level(pose, samples, np.stack([zero, one, -one, zero]),
+                         np.stack([zero, zero, zero, one])).inertial_c
+    g0, gp, gm, ga = (g[:, k] for k in range(4))
+    unit = cutting_wrench_c(robot.config, samples, 1.0)
+    x = -pose.solver().solve(
+        np.stack([g0, unit, (gp - gm) / 2.0, (gp + gm) / 2.0 - g0, ga - g0], axis=1))
+    return Parametric(*(x[:, k].T for k in range(5)))
 
 
 COMPLEX_STEP = 1e-30
@@ -193,26 +215,46 @@ def linearise(robot, samples, phi, phi_dot, phi_ddot, f):
 
 
 def _linearise(robot, samples, phi, phi_dot, phi_ddot, f):
-    """:func:`linearise` on one cache-sized piece of the grid."""
-    n = len(samples)
+    """:func:`linearise` on one cache-sized piece of the grid, component-first (6, N)."""
     pose = robot.pose(samples, phi)
     rates = robot.rate_level(pose, samples,
                              np.stack([phi_dot, phi_dot + 1, phi_dot - 1, phi_dot]),
                              np.stack([phi_ddot, phi_ddot, phi_ddot, phi_ddot + 1]))
-    unit = cutting_wrench(robot.config, samples, np.ones(n))
-    g0, gp, gm, ga = rates.inertial
-    inv_t = np.linalg.inv(np.swapaxes(pose.geometry.jacobian, -1, -2))       # J_p^-T
-    x = -(inv_t @ np.stack([g0 + f[:, None] * unit, (gp - gm) / 2.0, ga - g0, unit], axis=-1))
-    tau, C, B, E = (x[..., k] for k in range(4))
+    unit = cutting_wrench_c(robot.config, samples, 1.0)
+    g = rates.inertial_c
+    rhs = np.empty((6, 4, len(samples)))
+    np.multiply(unit, f, out=rhs[:, 0])
+    rhs[:, 0] += g[:, 0]
+    np.subtract(g[:, 1], g[:, 2], out=rhs[:, 1])
+    rhs[:, 1] *= 0.5
+    np.subtract(g[:, 3], g[:, 0], out=rhs[:, 2])
+    rhs[:, 3] = unit
+    solver = pose.solver()
+    x = solver.solve(rhs)
+    out = np.empty((10,) + unit.shape)
+    tau, C, B, E, D, K, q, q_dot, qd_phi, qd_phi_dot = out
+    for k, y in enumerate((tau, C, B, E)):
+        np.negative(x[:, k], out=y)
     h = COMPLEX_STEP
     cs_pose, jac_dphi = robot.pose_step(samples, pose, h)      # analytic d/dphi of the pose
     cs = robot.rate_level(cs_pose, samples, phi_dot, phi_ddot)
-    rhs = cs.inertial.imag / h + np.einsum('nji,nj->ni', jac_dphi, tau)
-    D = -(inv_t @ rhs[..., None])[..., 0]
-    K = tau - B * phi_ddot[:, None] - C * phi_dot[:, None] - D * phi[:, None] - E * f[:, None]
-    qd = rates.q_dot
-    return Linearisation(tau=tau, B=B, C=C, D=D, E=E, K=K, q=pose.geometry.q, q_dot=qd[0],
-                         q_dot_dphi=cs.q_dot.imag / h, q_dot_dphi_dot=(qd[1] - qd[2]) / 2.0)
+    rhs = cs.inertial_c[:, 0].imag / h
+    rhs += np.einsum('kin,in->kn', jac_dphi, tau)              # J_p'^T tau
+    np.negative(solver.solve(rhs), out=D)
+    np.multiply(B, phi_ddot, out=K)
+    K += C * phi_dot
+    K += D * phi
+    K += E * f
+    np.subtract(tau, K, out=K)
+    qd = rates.q_dot_c
+    q[:] = pose.q_c
+    q_dot[:] = qd[0]
+    np.divide(cs.q_dot_c[0].imag, h, out=qd_phi)
+    np.subtract(qd[1], qd[2], out=qd_phi_dot)
+    qd_phi_dot *= 0.5
+    tau, C, B, E, D, K, q, q_dot, qd_phi, qd_phi_dot = out.transpose(0, 2, 1).copy()
+    return Linearisation(tau=tau, B=B, C=C, D=D, E=E, K=K, q=q, q_dot=q_dot,
+                         q_dot_dphi=qd_phi, q_dot_dphi_dot=qd_phi_dot)
 
 
 def energy(robot, motion):

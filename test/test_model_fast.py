@@ -120,7 +120,10 @@ def test_a_batch_of_rate_levels_equals_separate_evaluations(robot, circle):
 
 
 def test_parametric_coefficients_equal_the_reference(robot, circle):
-    """Eq. 25's ``A0..A4`` from one pose = five tiled reference evaluations."""
+    """Eq. 25's ``A0..A4`` from one pose = five tiled reference evaluations, to 1e-12 of the
+    force or to twice the reference's own float64 error (against extended precision) where
+    that is larger: at zero speed the spindle's gyroscopic terms (``spin^2 I_s``, ~1e4)
+    cancel to ~1e-11 N m in both paths."""
     s, phi, pd, pdd, f = _states(robot, circle, 29, n=40)
     par = parametric_coefficients(robot, s, phi)
     n = len(s)
@@ -129,6 +132,10 @@ def test_parametric_coefficients_equal_the_reference(robot, circle):
                           ((zero, zero, zero), (one, zero, zero), (-one, zero, zero),
                            (zero, one, zero), (zero, zero, one)))
     scale = max(np.abs(x).max() for x in (t0, tp, tm, ta, tf))
+    floor = max(_reference_error(robot, s, phi, a, b, c) for a, b, c in
+                ((zero, zero, zero), (one, zero, zero), (-one, zero, zero), (zero, one, zero)))
+    assert floor < 1e-11 * scale
+    scale = max(scale, 2.0 * floor / RTOL)
     _close(par.A0, t0, scale, 'A0')
     _close(par.A1, tf - t0, scale, 'A1')
     _close(par.A2, (tp - tm) / 2.0, scale, 'A2')
@@ -154,17 +161,28 @@ def _solve_extended(A, b):
     return x
 
 
+def _extended_truth(robot, s, phi, pd, pdd, f):
+    """Eq. 16 by the reference evaluated in extended precision (64-bit mantissa)."""
+    mot = ref.motion(robot, s, *(np.asarray(x, dtype=np.longdouble) for x in (phi, pd, pdd)))
+    assert mot['jacobian'].dtype == np.longdouble
+    total = ref.cutting_wrench(robot.config, s, np.asarray(f, dtype=np.longdouble))
+    for body in mot['bodies']:
+        c = ref._generalised(body, ref._effective_wrench(body))
+        total = total + (c.sum(axis=1) if c.ndim == 3 else c)
+    return -_solve_extended(np.swapaxes(mot['jacobian'], -1, -2), total)
+
+
+def _reference_error(robot, s, phi, pd, pdd, f):
+    """The float64 reference's own largest error in ``tau``, N."""
+    truth = _extended_truth(robot, s, phi, pd, pdd, f)
+    return float(np.abs(ref.actuator_forces(robot, s, phi, pd, pdd, f) - truth).max())
+
+
 def test_fast_path_is_as_accurate_as_the_reference(robot, circle):
     """Against the reference evaluated in extended precision (64-bit mantissa), the fast
     ``tau`` is within twice the reference's own float64 error and 1e-11 of the force."""
     s, phi, pd, pdd, f = _states(robot, circle, 30, n=40)
-    mot = ref.motion(robot, s, *(np.asarray(x, dtype=np.longdouble) for x in (phi, pd, pdd)))
-    assert mot['jacobian'].dtype == np.longdouble
-    total = ref.cutting_wrench(robot.config, s, f.astype(np.longdouble))
-    for body in mot['bodies']:
-        c = ref._generalised(body, ref._effective_wrench(body))
-        total = total + (c.sum(axis=1) if c.ndim == 3 else c)
-    truth = -_solve_extended(np.swapaxes(mot['jacobian'], -1, -2), total)
+    truth = _extended_truth(robot, s, phi, pd, pdd, f)
     scale = float(np.abs(truth).max())
     old_error = float(np.abs(ref.actuator_forces(robot, s, phi, pd, pdd, f) - truth).max())
     new_error = float(np.abs(actuator_forces(robot, s, phi, pd, pdd, f) - truth).max())
@@ -202,7 +220,7 @@ def test_analytic_pose_derivatives_equal_the_complex_step(robot, circle):
     h = 1e-30
     step, jac_dphi = robot.pose_step(s, robot.pose(s, phi), h)
     cs = robot.pose(s, phi + 1j * h)
-    pairs = ((jac_dphi, cs.geometry.jacobian.imag / h),
+    pairs = ((jac_dphi.transpose(2, 1, 0), cs.geometry.jacobian.imag / h),
              (step.geometry.q.imag / h, cs.geometry.q.imag / h),
              (step.direction_c.imag / h, cs.direction_c.imag / h),
              (step.arms_c.imag / h, cs.arms_c.imag / h))

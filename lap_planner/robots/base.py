@@ -6,6 +6,8 @@ virtual rotation), ``R = R0 Rot(e_z, phi)`` (Eq. 17), ``omega = omega0 + phi_dot
 (6x6) maps ``dX`` to the displacement of its mass centre and its rotation.
 """
 from dataclasses import dataclass
+from functools import cached_property
+from itertools import combinations
 
 import numpy as np
 
@@ -82,38 +84,91 @@ class LegGeometry:
 class Pose:
     """The position level along a grid for one ``phi(t)``: what every rate level shares.
 
-    Computed once per point by :meth:`Robot.pose` (the orientation, the legs' geometry with
-    ``J_p``, the platform's and the spindle's inertias in the fixed frame); the rate level
-    (:meth:`Robot.rate_level`) may then be evaluated for a batch of ``(phi_dot, phi_ddot)``.
-    The ``*_c`` copies are component-first, legs before the grid (``(3, 1, 6, N)``,
-    ``(3, 3, 1, N)``), the layout the rate level computes in: numpy's inner loops then run
-    over ``N``, not over the 3 components or the 6 legs.
+    Computed once per point by :meth:`Robot.pose` and kept component-first with the grid
+    last (vectors ``(3, N)``, leg vectors ``(3, 6, N)``, matrices ``(3, 3, N)``): numpy's
+    inner loops then run over the grid, not over 3 components or 6 legs, and a component
+    or a leg is a contiguous row. The rate level (:meth:`Robot.rate_level`) may then be
+    evaluated for a batch of ``(phi_dot, phi_ddot)``. The usual layouts (``R`` (N, 3, 3),
+    :attr:`geometry`, the inertias) are views made on use.
     """
 
-    R: np.ndarray                 # (N, 3, 3), Eq. 17
-    geometry: LegGeometry
-    platform_inertia: np.ndarray  # (N, 3, 3) about the mass centre, fixed frame
-    spindle_inertia: np.ndarray   # (N, 3, 3)
-    arms_c: np.ndarray            # (3, 1, 6, N) R r_i
-    direction_c: np.ndarray       # (3, 1, 6, N) l_i
-    q_c: np.ndarray               # (6, N) actuator coordinates
-    platform_inertia_c: np.ndarray  # (3, 3, 1, N)
-    spindle_inertia_c: np.ndarray   # (3, 3, 1, N)
+    Rc: np.ndarray                  # (3, 3, N) R, Eq. 17
+    arms_c: np.ndarray              # (3, 6, N) R r_i
+    direction_c: np.ndarray         # (3, 6, N) l_i
+    q_c: np.ndarray                 # (6, N) actuator coordinates
+    jacobian_c: np.ndarray          # (6, 6, N) J_p^T: [k, i] = J_p[i, k] (Eq. 10)
+    joints_c: np.ndarray            # (3, 6, N) p_i
+    lower_c: np.ndarray             # (3, 6, N) B_i or the slider S_i
+    platform_inertia_c: np.ndarray  # (3, 3, N) about the mass centre, fixed frame
+    spindle_inertia_c: np.ndarray   # (3, 3, N)
+    given_c: np.ndarray             # (5, 3, N) the samples' w, omega0, alpha0, P_dot, P_ddot
+
+    @property
+    def R(self):
+        return self.Rc.transpose(2, 0, 1)
+
+    @property
+    def geometry(self):
+        """The legs' :class:`LegGeometry` in the usual layout (views)."""
+        legs = (lambda x: None if x is None else x.transpose(2, 1, 0))
+        jac = self.jacobian_c
+        return LegGeometry(q=self.q_c.T, joints=legs(self.joints_c), lower=legs(self.lower_c),
+                           direction=legs(self.direction_c), arms=legs(self.arms_c),
+                           jacobian=None if jac is None else jac.transpose(2, 1, 0))
+
+    @property
+    def platform_inertia(self):
+        return self.platform_inertia_c.transpose(2, 0, 1)
+
+    @property
+    def spindle_inertia(self):
+        return self.spindle_inertia_c.transpose(2, 0, 1)
+
+    pivot: tuple = (0, 1, 2)        # legs of the solver's pivot block (Robot.pivot_legs)
+
+    def solver(self):
+        """:class:`TransposedJacobian` of this pose's ``J_p`` (factored once, on first use)."""
+        if getattr(self, '_solver', None) is None:
+            self._solver = TransposedJacobian(self.jacobian_c, self.pivot)
+        return self._solver
 
 
 @dataclass
 class Rates:
-    """The rate level for a batch of ``(phi_dot, phi_ddot)`` at one :class:`Pose`: leading
-    axes ``(..., N)`` (the batch's, then the grid's)."""
+    """The rate level for a batch of ``(phi_dot, phi_ddot)`` at one :class:`Pose`,
+    component-first with the batch flattened to ``K`` and the grid last: vectors
+    ``(3, K, N)``, leg vectors ``(3, K, 6, N)``, leg scalars ``(K, 6, N)``. The usual
+    layouts, leading axes ``(*batch, N)``, are views made on use."""
 
-    omega: np.ndarray        # (..., N, 3) platform, Eq. 18
-    alpha: np.ndarray        # (..., N, 3) Eq. 19
-    p_dot: np.ndarray        # (..., N, 6, 3) platform joints
-    p_ddot: np.ndarray       # (..., N, 6, 3)
-    q_dot: np.ndarray        # (..., N, 6)
-    q_ddot: np.ndarray       # (..., N, 6)
-    inertial: np.ndarray     # (..., N, 6) sum_b J_b^T F_b over the 14 bodies (Eq. 16)
+    omega_c: np.ndarray       # (3, K, N) platform, Eq. 18
+    alpha_c: np.ndarray       # (3, K, N) Eq. 19
+    p_dot_c: np.ndarray       # (3, K, 6, N) platform joints
+    p_ddot_c: np.ndarray      # (3, K, 6, N)
+    q_dot_c: np.ndarray       # (K, 6, N)
+    q_ddot_c: np.ndarray      # (K, 6, N)
+    inertial_c: np.ndarray    # (6, K, N) sum_b J_b^T F_b over the 14 bodies (Eq. 16)
+    batch: tuple = ()
 
+    def _out(self, x):
+        """(c, K, N) -> (*batch, N, c); (3, K, 6, N) -> (*batch, N, 6, 3)."""
+        x = x.transpose((1, 3, 2, 0) if x.ndim == 4 else (1, 2, 0))
+        return x.reshape(self.batch + x.shape[1:])
+
+    def _out_legs(self, x):
+        """(K, 6, N) -> (*batch, N, 6)."""
+        x = x.transpose(0, 2, 1)
+        return x.reshape(self.batch + x.shape[1:])
+
+    omega = property(lambda self: self._out(self.omega_c))
+    alpha = property(lambda self: self._out(self.alpha_c))
+    p_dot = property(lambda self: self._out(self.p_dot_c))
+    p_ddot = property(lambda self: self._out(self.p_ddot_c))
+    inertial = property(lambda self: self._out(self.inertial_c))
+    q_dot = property(lambda self: self._out_legs(self.q_dot_c))
+    q_ddot = property(lambda self: self._out_legs(self.q_ddot_c))
+
+
+NOT_ALONG_THE_GRID = ('batch', 'pivot')
 
 BLOCK = 1024     # points per piece of the model's evaluations (bench/bench_model.py)
 
@@ -126,27 +181,21 @@ def blocks(n, size=None):
     return [slice(a, b) for a, b in zip(edges[:-1], edges[1:])]
 
 
-_GRID_AXIS = {'arms_c': 3, 'direction_c': 3, 'q_c': 1, 'platform_inertia_c': 3,
-              'spindle_inertia_c': 3}
+def _join(values):
+    """One array from pieces along the grid (the last axis)."""
+    if values[0] is None or len(values) == 1:
+        return values[0]
+    return np.concatenate(values, axis=-1)
 
 
 def concatenate(parts):
-    """One :class:`Pose`, :class:`Rates` or :class:`LegGeometry` from pieces along the grid
-    (unbatched: the grid is the leading axis but for the component-first copies)."""
+    """One :class:`Pose` or :class:`Rates` from pieces along the grid (the last axis)."""
     first = parts[0]
     out = {}
     for key in first.__dataclass_fields__:
         values = [getattr(p, key) for p in parts]
-        if isinstance(values[0], LegGeometry):
-            out[key] = concatenate(values)
-        else:
-            out[key] = np.concatenate(values, axis=_GRID_AXIS.get(key, 0))
+        out[key] = values[0] if key in NOT_ALONG_THE_GRID else _join(values)
     return type(first)(**out)
-
-
-def leg_components(v):
-    """Component-first, legs-before-grid copy ``(3, 1, 6, N)`` of leg vectors (N, 6, 3)."""
-    return np.ascontiguousarray(np.transpose(v, (2, 1, 0)))[:, None]
 
 
 def components(v):
@@ -154,23 +203,109 @@ def components(v):
     return np.ascontiguousarray(np.moveaxis(v, -1, 0))[:, None]
 
 
-def cross_c(a, b):
-    """Cross product of component-first vectors (3, ...)."""
-    return np.stack([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
+def cross_c(a, b, out=None):
+    """Cross product of component-first vectors (3, ...), into ``out`` if given (no
+    stacking copy)."""
+    if out is None:
+        out = np.empty(np.broadcast_shapes(a.shape, b.shape), np.result_type(a, b))
+    np.multiply(a[1], b[2], out=out[0])
+    out[0] -= a[2] * b[1]
+    np.multiply(a[2], b[0], out=out[1])
+    out[1] -= a[0] * b[2]
+    np.multiply(a[0], b[1], out=out[2])
+    out[2] -= a[1] * b[0]
+    return out
 
 
 def dot_c(a, b):
     """Dot product of component-first vectors (3, ...) -> (...)."""
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+    out = a[0] * b[0]
+    out += a[1] * b[1]
+    out += a[2] * b[2]
+    return out
 
 
-def matvec_c(M, v):
+def matvec_c(M, v, out=None):
     """``M v`` for component-first matrices (3, 3, ...) and vectors (3, ...)."""
-    return np.stack([M[i, 0] * v[0] + M[i, 1] * v[1] + M[i, 2] * v[2] for i in range(3)])
+    if out is None:
+        out = np.empty((3,) + np.broadcast_shapes(M.shape[2:], v.shape[1:]),
+                       np.result_type(M, v))
+    for i in range(3):
+        np.multiply(M[i, 0], v[0], out=out[i])
+        out[i] += M[i, 1] * v[1]
+        out[i] += M[i, 2] * v[2]
+    return out
+
+
+def matmul_c(A, B):
+    """``A B`` for component-first 3x3 matrices (3, 3, N) (einsum: no (N, 3, 3) copies)."""
+    return np.einsum('ikn,kjn->ijn', A, B)
+
+
+def _inverse3_c(A):
+    """``A^-1`` (3, 3, N) of component-first 3x3 matrices by their adjugate (rows
+    ``a_j x a_k`` of the columns), with the determinant and the Hadamard ratio
+    ``|det A| / prod |a_j|`` (1 for orthogonal columns, 0 for singular ones)."""
+    adj = cross_c(A[:, [1, 2, 0]], A[:, [2, 0, 1]])     # adj[c, j] = (a_{j+1} x a_{j+2})[c]
+    det = dot_c(A[:, 0], adj[:, 0])
+    lengths = np.sqrt(np.abs(dot_c(A, A.conj())).prod(axis=0))
+    with np.errstate(divide='ignore', invalid='ignore'):
+        return adj.transpose(1, 0, 2) / det, np.abs(det) / lengths
 
 
 GRAVITY_C = GRAVITY.reshape(3, 1, 1)        # component-first, for (3, K, N) arrays
+
+WELL_CONDITIONED = 0.05     # Hadamard ratio of the pivot block below which LAPACK solves
+
+
+class TransposedJacobian:
+    """``J_p^T`` (6, 6, N) factored for many right-hand sides: ``x = J_p^-T b`` (Eq. 16).
+
+    Two 3x3 blocks of columns (legs): ``J_p^T = [[P, Q], [S1, S2]]`` with ``P`` the
+    directions of three legs ``pivot`` (chosen per robot, :attr:`Robot.pivot_legs`), so
+    ``x_2 = (S2 - S1 P^-1 Q)^-1 (b_2 - S1 P^-1 b_1)``, ``x_1 = P^-1 (b_1 - Q x_2)``, with
+    explicit 3x3 inverses: vectorised over the grid, ~2x faster than LAPACK's batched 6x6
+    solves. Points where ``P`` or the Schur complement are ill-conditioned (Hadamard ratio
+    below :data:`WELL_CONDITIONED`, resp. 1e-9) are solved by LAPACK (partial pivoting)."""
+
+    def __init__(self, jacobian_c, pivot=(0, 1, 2)):
+        pivot = list(pivot)
+        rest = [i for i in range(6) if i not in pivot]
+        self.order = pivot + rest
+        self.jacobian_c = jacobian_c
+        self.P_inv, ratio_p = _inverse3_c(jacobian_c[:3, pivot])
+        self.Q = jacobian_c[:3, rest]
+        self.S1 = jacobian_c[3:, pivot]
+        self.X = matmul_c(self.P_inv, self.Q)                   # P^-1 Q
+        self.schur_inv, ratio_s = _inverse3_c(jacobian_c[3:, rest] - matmul_c(self.S1, self.X))
+        self.fallback = np.flatnonzero(~((ratio_p >= WELL_CONDITIONED) & (ratio_s >= 1e-9)))
+
+    def solve(self, b):
+        """``J_p^-T b`` for ``b`` (6, ..., N) -> (6, ..., N)."""
+        pi, xi = self.P_inv, self.X
+        t = _matvec_batch(pi, b[:3])
+        x2 = _matvec_batch(self.schur_inv, b[3:] - _matvec_batch(self.S1, t))
+        x1 = t - _matvec_batch(xi, x2)
+        x = np.empty(np.broadcast_shapes(b.shape, (6,) + b.shape[1:]),
+                     np.result_type(b, self.P_inv))
+        x[self.order[:3]] = x1
+        x[self.order[3:]] = x2
+        if len(self.fallback):
+            bad = self.fallback
+            A = np.moveaxis(self.jacobian_c[..., bad], -1, 0)        # (M, 6, 6) J_p^T
+            rhs = np.moveaxis(b[..., bad], (0, -1), (-1, 0))          # (M, ..., 6)
+            rhs = rhs.reshape(len(bad), -1, 6).transpose(0, 2, 1)    # (M, 6, k)
+            sol = np.linalg.solve(A, rhs).transpose(0, 2, 1).reshape(
+                (len(bad),) + b.shape[1:-1] + (6,))
+            x[..., bad] = np.moveaxis(sol, (-1, 0), (0, -1))
+        return x
+
+
+def _matvec_batch(M, v):
+    """``M v`` for matrices (3, 3, N) and vectors (3, N) or (3, K, N)."""
+    if v.ndim == 2:
+        return np.einsum('ikn,kn->in', M, v)
+    return np.einsum('ikn,kmn->imn', M, v)
 
 
 class RobotMotion:
@@ -179,38 +314,56 @@ class RobotMotion:
 
     Each field is joined from the pieces on first use (the 1 kHz verification reads a few
     of them); ``bodies`` (the 14 bodies' own motion, :class:`BodyMotion`: energy, kinematic
-    tests) is built on first use too. Eq. 16 needs only ``inertial`` and ``jacobian``.
+    tests) is built on first use too. Eq. 16 needs only the pieces' ``inertial_c`` and
+    ``jacobian_c``.
     """
 
     def __init__(self, robot, samples, parts):
         self._robot, self._samples, self.parts = robot, samples, parts
         self._joined = {}
 
-    def _join(self, key, field):
+    def _field(self, which, key):
+        """One component-first field of the poses (``which = 1``) or rates (2), joined."""
         if key not in self._joined:
-            values = [field(pose, rates) for _, pose, rates in self.parts]
-            self._joined[key] = (values[0] if len(values) == 1 else
-                                 concatenate(values) if hasattr(values[0], '__dataclass_fields__')
-                                 else np.concatenate(values))
+            self._joined[key] = _join([getattr(part[which], key) for part in self.parts])
         return self._joined[key]
 
-    pose = property(lambda self: self._join('pose', lambda p, r: p))
-    rates = property(lambda self: self._join('rates', lambda p, r: r))
-    R = property(lambda self: self._join('R', lambda p, r: p.R))
-    geometry = property(lambda self: self._join('geometry', lambda p, r: p.geometry))
-    omega = property(lambda self: self._join('omega', lambda p, r: r.omega))
-    alpha = property(lambda self: self._join('alpha', lambda p, r: r.alpha))
-    q_dot = property(lambda self: self._join('q_dot', lambda p, r: r.q_dot))
-    q_ddot = property(lambda self: self._join('q_ddot', lambda p, r: r.q_ddot))
-    inertial = property(lambda self: self._join('inertial', lambda p, r: r.inertial))
+    @property
+    def pose(self):
+        if len(self.parts) == 1:
+            return self.parts[0][1]
+        first = self.parts[0][1]
+        return Pose(**{k: getattr(first, k) if k in NOT_ALONG_THE_GRID else self._field(1, k)
+                       for k in Pose.__dataclass_fields__})
+
+    @property
+    def rates(self):
+        if len(self.parts) == 1:
+            return self.parts[0][2]
+        rates = {k: self._field(2, k) for k in Rates.__dataclass_fields__ if k != 'batch'}
+        return Rates(**rates, batch=self.parts[0][2].batch)
+
+    @property
+    def R(self):
+        return self._field(1, 'Rc').transpose(2, 0, 1)
+
+    @property
+    def geometry(self):
+        return self.pose.geometry
+
+    omega = property(lambda self: self._field(2, 'omega_c')[:, 0].T)
+    alpha = property(lambda self: self._field(2, 'alpha_c')[:, 0].T)
+    q_dot = property(lambda self: self._field(2, 'q_dot_c')[0].T)
+    q_ddot = property(lambda self: self._field(2, 'q_ddot_c')[0].T)
+    inertial = property(lambda self: self._field(2, 'inertial_c')[:, 0].T)
 
     @property
     def q(self):
-        return self.geometry.q
+        return self._field(1, 'q_c').T
 
     @property
     def jacobian(self):
-        return self.geometry.jacobian
+        return self._field(1, 'jacobian_c').transpose(2, 1, 0)
 
     @property
     def bodies(self):
@@ -218,6 +371,11 @@ class RobotMotion:
         if 'bodies' not in self._joined:
             self._joined['bodies'] = self._robot.bodies(self._samples, self.pose, self.rates)
         return self._joined['bodies']
+
+
+def _axisymmetric(inertia):
+    """A body-frame inertia ``diag(a, a, c)``: axisymmetric about the body's z axis."""
+    return np.array_equal(inertia, np.diag([inertia[0, 0], inertia[0, 0], inertia[2, 2]]))
 
 
 def platform_orientation(R0, phi):
@@ -290,48 +448,104 @@ class Robot:
 
     def pose(self, samples, phi):
         """The position level (:class:`Pose`) for ``phi`` (N,) along the grid; complex
-        ``phi`` for complex-step differentiation."""
+        ``phi`` for complex-step differentiation. ``R = R0 Rot(e_z, phi)`` (Eq. 17) as its
+        columns ``c u + s v``, ``c v - s u``, ``w``; the inertias by :meth:`fixed_inertia`."""
         cfg = self.config
-        R = platform_orientation(samples.R0, np.broadcast_to(phi, (len(samples),)))
-        Rt = np.swapaxes(R, -1, -2)
-        geo = self.geometry(samples.P, R)
-        Ip, Is = R @ cfg.platform.inertia @ Rt, R @ cfg.spindle.inertia @ Rt
-        return Pose(R=R, geometry=geo, platform_inertia=Ip, spindle_inertia=Is,
-                    arms_c=leg_components(geo.arms),
-                    direction_c=leg_components(geo.direction),
-                    q_c=np.ascontiguousarray(geo.q.T),
-                    platform_inertia_c=np.moveaxis(Ip, 0, -1)[:, :, None],
-                    spindle_inertia_c=np.moveaxis(Is, 0, -1)[:, :, None])
+        n = len(samples)
+        phi = np.broadcast_to(phi, (n,))
+        c, s = np.cos(phi), np.sin(phi)
+        R0 = samples.R0.transpose(1, 2, 0)                    # (3, 3, N) view
+        Rc = np.empty((3, 3, n), dtype=np.result_type(phi, float))
+        np.multiply(R0[:, 0], c, out=Rc[:, 0])
+        Rc[:, 0] += R0[:, 1] * s
+        np.multiply(R0[:, 1], c, out=Rc[:, 1])
+        Rc[:, 1] -= R0[:, 0] * s
+        Rc[:, 2] = R0[:, 2]
+        given = np.empty((6, 3, n))
+        for k, x in enumerate((samples.omega0, samples.alpha0, samples.P_dot, samples.P_ddot)):
+            given[k + 1] = x.T
+        given[0] = R0[:, 2]
+        cross_c(given[1], given[0], out=given[5])             # omega0 x w (Eq. 19)
+        arms = np.matmul(cfg.platform_joints, Rc)             # (3, 6, N) R r_i
+        q, joints, lower, direction, jac = self.geometry_c(samples.P.T, arms)
+        return Pose(Rc=Rc, arms_c=arms, direction_c=direction, q_c=q, jacobian_c=jac,
+                    joints_c=joints, lower_c=lower,
+                    platform_inertia_c=self.fixed_inertia(cfg.platform.inertia, Rc, given[0]),
+                    spindle_inertia_c=self.fixed_inertia(cfg.spindle.inertia, Rc, given[0]),
+                    given_c=given, pivot=self.pivot_legs)
 
-    def geometry_dphi(self, geo, arms_dphi):
-        """``d q / d phi``, ``d l / d phi``, ``d J_p / d phi`` of :meth:`geometry` given
-        ``d s / d phi = w x s``. Subclasses implement."""
+    @staticmethod
+    def fixed_inertia(inertia, Rc, w):
+        """``R I R^T`` (3, 3, N) of a body-frame inertia ``I``; for ``I = diag(a, a, c)``
+        (axisymmetric about the spindle axis ``w``) ``a E + (c - a) w w^T``, no product."""
+        if _axisymmetric(inertia):
+            a, c = inertia[0, 0], inertia[2, 2]
+            out = (c - a) * (w[:, None] * w[None])
+            out[[0, 1, 2], [0, 1, 2]] += a
+            return out
+        return np.einsum('aln,bln->abn', np.matmul(inertia.T, Rc), Rc)
+
+    def geometry_c(self, P, arms):
+        """Component-first leg geometry from ``P`` (3, N) and ``arms`` (3, 6, N):
+        ``q`` (6, N), ``joints``, ``lower``, ``direction`` (3, 6, N) and ``J_p^T`` (6, 6, N)
+        (:attr:`Pose.jacobian_c`). Subclasses implement."""
+        raise NotImplementedError
+
+    @cached_property
+    def pivot_legs(self):
+        """The three legs whose directions make the best-conditioned pivot block of
+        ``J_p^T`` (:class:`TransposedJacobian`): the largest smallest Hadamard ratio at the
+        home pose turned about its axis through a full turn."""
+        cfg = self.config
+        turns = np.linspace(-np.pi, np.pi, 37)
+        R = self.home_rotation() @ rot_z(turns)
+        P = np.broadcast_to(cfg.home_position, (len(turns), 3))
+        if not np.all(self.reachable(P, R)):
+            return (0, 1, 2)
+        cols = np.swapaxes(self.geometry(P, R).jacobian, -1, -2)[:, :3]      # (T, 3, 6)
+        best, pick = -1.0, (0, 1, 2)
+        for tri in combinations(range(6), 3):
+            block = cols[:, :, list(tri)]
+            ratio = np.abs(np.linalg.det(block)) / np.prod(np.linalg.norm(block, axis=1), -1)
+            if np.min(ratio) > best + 1e-9:
+                best, pick = float(np.min(ratio)), tri
+        return pick
+
+    def geometry_dphi_c(self, pose, arms_dphi):
+        """``d q / d phi`` (6, N), ``d l / d phi`` (3, 6, N), ``d J_p^T / d phi`` (6, 6, N) of
+        :meth:`geometry_c` given ``d s / d phi = w x s``. Subclasses implement."""
         raise NotImplementedError
 
     def pose_step(self, samples, pose, h):
         """The pose at ``phi + i h`` to first order (what the rate level needs of it:
-        ``q``, ``l``, ``s``, ``J_p`` and the inertias), from the analytic ``d/dphi``:
+        ``q``, ``l``, ``s`` and the inertias), from the analytic ``d/dphi``:
         ``R' = [w]x R``, so ``s' = w x s`` and ``I' = [w]x I - I [w]x`` (Eq. 17). Complex
         step through the rate level only, with no complex geometry; returns
-        ``(complex pose, d J_p / d phi)``."""
-        geo = pose.geometry
-        w = samples.w
-        arms_dphi = np.cross(w[:, None, :], geo.arms)
-        q_dphi, dir_dphi, jac_dphi = self.geometry_dphi(geo, arms_dphi)
-        W = skew(w)
-        Ip, Is = pose.platform_inertia, pose.spindle_inertia
-        ih = 1j * h
-        cgeo = LegGeometry(q=geo.q + ih * q_dphi, joints=None, lower=None,
-                           direction=geo.direction + ih * dir_dphi,
-                           arms=geo.arms + ih * arms_dphi, jacobian=None)
-        Ip_c = Ip + ih * (W @ Ip - Ip @ W)
-        Is_c = Is + ih * (W @ Is - Is @ W)
-        cpose = Pose(R=None, geometry=cgeo, platform_inertia=None, spindle_inertia=None,
-                     arms_c=leg_components(cgeo.arms),
-                     direction_c=leg_components(cgeo.direction),
-                     q_c=np.ascontiguousarray(cgeo.q.T),
-                     platform_inertia_c=np.moveaxis(Ip_c, 0, -1)[:, :, None],
-                     spindle_inertia_c=np.moveaxis(Is_c, 0, -1)[:, :, None])
+        ``(complex pose, d J_p^T / d phi)`` (6, 6, N)."""
+        cfg = self.config
+        w = pose.given_c[0]
+        arms_dphi = cross_c(w[:, None], pose.arms_c)
+        q_dphi, dir_dphi, jac_dphi = self.geometry_dphi_c(pose, arms_dphi)
+
+        def step(x, dx):
+            out = np.empty(x.shape, complex)
+            out.real, out.imag = x, h * dx
+            return out
+
+        def inertia_step(body, inertia):
+            # [w]x I - I [w]x = [w]x I + ([w]x I)^T for symmetric I; none for I axisymmetric
+            # about w (Pose.fixed_inertia's closed form is independent of phi)
+            if _axisymmetric(body.inertia):
+                return inertia
+            wi = cross_c(w[:, None], inertia)
+            return step(inertia, wi + wi.transpose(1, 0, 2))
+
+        cpose = Pose(Rc=None, arms_c=step(pose.arms_c, arms_dphi),
+                     direction_c=step(pose.direction_c, dir_dphi),
+                     q_c=step(pose.q_c, q_dphi), jacobian_c=None, joints_c=None, lower_c=None,
+                     platform_inertia_c=inertia_step(cfg.platform, pose.platform_inertia_c),
+                     spindle_inertia_c=inertia_step(cfg.spindle, pose.spindle_inertia_c),
+                     given_c=pose.given_c, pivot=pose.pivot)
         return cpose, jac_dphi
 
     def leg_rates(self, pose, p_dot, p_ddot):
@@ -345,49 +559,47 @@ class Robot:
         ``(K, N)`` (a batch of rate sets shares the pose), with the generalised inertial force
         ``sum_b J_b^T F_b`` (Eq. 7, 16) of all 14 bodies, each summed in closed form.
 
-        Computed component-first (``(3, K, N)``, legs ``(3, K, 6, N)``); the results are
-        views in the usual layout."""
+        Computed component-first (``(3, K, N)``, legs ``(3, K, 6, N)``)."""
         cfg = self.config
-        n = len(samples)
+        n = pose.q_c.shape[-1]
         pd, pdd = np.broadcast_arrays(np.asarray(phi_dot), np.asarray(phi_ddot))
         batch = pd.shape[:-1]
         pd, pdd = pd.reshape(-1, n), pdd.reshape(-1, n)                 # (K, N)
-        w, om0, al0, P_dot, P_ddot = (components(x) for x in (
-            samples.w, samples.omega0, samples.alpha0, samples.P_dot, samples.P_ddot))
+        w, om0, al0, P_dot, P_ddot, om0_w = pose.given_c[:, :, None]      # (3, 1, N)
         omega = om0 + pd * w                                             # Eq. 18, (3, K, N)
-        alpha = al0 + pd * cross_c(om0, w) + pdd * w                      # Eq. 19
-        s = pose.arms_c
+        alpha = pd * om0_w
+        alpha += pdd * w
+        alpha += al0                                                     # Eq. 19
+        s = pose.arms_c[:, None]                                         # (3, 1, 6, N)
         om, al = omega[:, :, None], alpha[:, :, None]                   # (3, K, 1, N)
-        om_s = cross_c(om, s)
-        p_dot = P_dot[:, :, None] + om_s                                 # (3, K, 6, N)
-        p_ddot = P_ddot[:, :, None] + cross_c(al, s) + cross_c(om, om_s)
+        om_s = cross_c(om, s)                                            # (3, K, 6, N)
+        p_dot = om_s + P_dot[:, :, None]
+        p_ddot = cross_c(al, s)
+        p_ddot += cross_c(om, om_s)
+        p_ddot += P_ddot[:, :, None]
         q_dot, q_ddot, y = self.leg_rates(pose, p_dot, p_ddot)
         # platform (J = I) and spindle (J_s^T F = [f; rho_w x f + n]), Eq. 7, 20-23
         Ip, Is = pose.platform_inertia_c, pose.spindle_inertia_c
         rho_w = float(cfg.spindle.offset) * w
         spin = cfg.spindle_speed
-        om_rho = cross_c(omega, rho_w)
-        acc_s = P_ddot + cross_c(alpha, rho_w) + cross_c(omega, om_rho)
-        f_s = -cfg.spindle.mass * (acc_s - GRAVITY_C)
+        acc_s = cross_c(alpha, rho_w)
+        acc_s += cross_c(omega, cross_c(omega, rho_w))
+        acc_s += P_ddot - GRAVITY_C
+        f_s = -cfg.spindle.mass * acc_s
         omega_s = omega + spin * w
         alpha_s = alpha + spin * cross_c(omega, w)
-        moment = -(matvec_c(Ip, alpha) + cross_c(omega, matvec_c(Ip, omega))
-                   + matvec_c(Is, alpha_s) + cross_c(omega_s, matvec_c(Is, omega_s)))
-        force = -cfg.platform.mass * (P_ddot - GRAVITY_C) + f_s + y.sum(axis=-2)
-        moment = moment + cross_c(rho_w, f_s) + cross_c(s, y).sum(axis=-2)
-        inertial = np.concatenate([force, moment])
-
-        def out(x):             # (c, K, N) -> (*batch, N, c)
-            x = np.moveaxis(x, 0, -1)
-            return x.reshape(batch + x.shape[1:])
-
-        def out_legs(x):        # (3, K, 6, N) -> (*batch, N, 6, 3); (K, 6, N) -> (*batch, N, 6)
-            x = np.transpose(x, (1, 3, 2, 0)) if x.ndim == 4 else np.swapaxes(x, -1, -2)
-            return x.reshape(batch + x.shape[1:])
-
-        return Rates(omega=out(omega), alpha=out(alpha), p_dot=out_legs(p_dot),
-                     p_ddot=out_legs(p_ddot), q_dot=out_legs(q_dot), q_ddot=out_legs(q_ddot),
-                     inertial=out(inertial))
+        inertial = np.empty((6,) + omega.shape[1:], np.result_type(omega, y, Ip, Is))
+        force, moment = inertial[:3], inertial[3:]
+        np.add(y.sum(axis=-2), f_s, out=force)
+        force -= cfg.platform.mass * (P_ddot - GRAVITY_C)
+        cross_c(s, y).sum(axis=-2, out=moment)
+        moment += cross_c(rho_w, f_s)
+        moment -= matvec_c(Ip, alpha)
+        moment -= cross_c(omega, matvec_c(Ip, omega))
+        moment -= matvec_c(Is, alpha_s)
+        moment -= cross_c(omega_s, matvec_c(Is, omega_s))
+        return Rates(omega_c=omega, alpha_c=alpha, p_dot_c=p_dot, p_ddot_c=p_ddot,
+                     q_dot_c=q_dot, q_ddot_c=q_ddot, inertial_c=inertial, batch=batch)
 
     def motion(self, samples, phi, phi_dot=0.0, phi_ddot=0.0):
         """Full motion of all 14 bodies along the grid, for the redundant angle ``phi(t)``.

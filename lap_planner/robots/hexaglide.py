@@ -1,9 +1,11 @@
 """Hexaglide (6-PUS): sliders on straight rails, fixed-length rods to the platform."""
+from functools import cached_property
+
 import numpy as np
 
 from ..config import GRAVITY
 from ..geometry import cross, dot, skew
-from .base import LegGeometry, Robot, dot_c, leg_body
+from .base import LegGeometry, Robot, cross_c, dot_c, leg_body
 
 GRAVITY_LEGS = GRAVITY.reshape(3, 1, 1, 1)      # component-first, for (3, K, N, 6) arrays
 
@@ -42,23 +44,59 @@ class Hexaglide(Robot):
         return LegGeometry(q=q, joints=joints, lower=sliders, direction=lhat, arms=arms,
                            jacobian=jac)
 
-    def geometry_dphi(self, geo, arms_dphi):
+    def geometry_c(self, P, arms):
+        """:meth:`geometry` component-first (:meth:`Robot.geometry_c`)."""
+        e, rod = self._rails_c, self._rods_c
+        joints = arms + P[:, None]
+        d = joints - self._base_c
+        de = dot_c(d, e)
+        disc = de**2 - dot_c(d, d) + rod**2
+        q = de + self._mode_c * np.sqrt(disc)
+        sliders = q * e
+        sliders += self._base_c
+        lhat = (joints - sliders) / rod
+        le = dot_c(lhat, e)
+        jac = np.empty((6,) + lhat.shape[1:], lhat.dtype)
+        np.divide(lhat, le, out=jac[:3])
+        cross_c(arms, lhat, out=jac[3:])
+        jac[3:] /= le                                                    # Eq. 10
+        return q, joints, sliders, lhat, jac
+
+    def geometry_dphi_c(self, pose, arms_dphi):
         """With ``d = p - B0``: ``q' = d'.e + mode (d.e d'.e - d.d') / sqrt(disc)``,
         ``l' = (s' - q' e) / l_rod``,
-        ``J_p' = ([l'; s' x l + s x l'] - J_p l'.e) / (l.e)`` (Eq. 10 differentiated)."""
-        cfg = self.config
-        e = cfg.rail_directions
-        d = geo.joints - cfg.base_joints
-        de, de_dphi = dot(d, e), dot(arms_dphi, e)
-        root = cfg.assembly_mode * (geo.q - de)                       # sqrt(disc)
-        q_dphi = de_dphi + cfg.assembly_mode * (de * de_dphi - dot(d, arms_dphi)) / root
-        lhat = geo.direction
-        dir_dphi = (arms_dphi - q_dphi[..., None] * e) / cfg.rod_lengths[:, None]
-        le = dot(lhat, e)[..., None]
-        le_dphi = dot(dir_dphi, e)[..., None]
-        jac = (np.concatenate([dir_dphi, cross(arms_dphi, lhat) + cross(geo.arms, dir_dphi)],
-                              axis=-1) - geo.jacobian * le_dphi) / le
+        ``J_p'^T = ([l'; s' x l + s x l'] - J_p^T l'.e) / (l.e)`` (Eq. 10 differentiated)."""
+        e, rod, mode = self._rails_c, self._rods_c, self._mode_c
+        d = pose.joints_c - self._base_c
+        de, de_dphi = dot_c(d, e), dot_c(arms_dphi, e)
+        root = mode * (pose.q_c - de)                                  # sqrt(disc)
+        q_dphi = de_dphi + mode * (de * de_dphi - dot_c(d, arms_dphi)) / root
+        lhat = pose.direction_c
+        dir_dphi = (arms_dphi - q_dphi * e) / rod
+        le = dot_c(lhat, e)
+        le_dphi = dot_c(dir_dphi, e)
+        jac = np.empty((6,) + lhat.shape[1:], lhat.dtype)
+        jac[:3] = dir_dphi
+        cross_c(arms_dphi, lhat, out=jac[3:])
+        jac[3:] += cross_c(pose.arms_c, dir_dphi)
+        jac -= pose.jacobian_c * le_dphi
+        jac /= le
         return q_dphi, dir_dphi, jac
+
+    @cached_property
+    def _base_c(self):
+        """The rails' origins ``B0_i`` component-first, (3, 6, 1)."""
+        return np.ascontiguousarray(self.config.base_joints.T)[:, :, None]
+
+    @cached_property
+    def _rods_c(self):
+        """The rod lengths per leg, (6, 1)."""
+        return np.asarray(self.config.rod_lengths, float)[:, None]
+
+    @cached_property
+    def _mode_c(self):
+        """The assembly mode per leg, (6, 1)."""
+        return np.broadcast_to(np.asarray(self.config.assembly_mode, float), (6,))[:, None]
 
     def leg_rates(self, pose, p_dot, p_ddot):
         """``q_dot, q_ddot`` and ``y = S^T f_1 + T^T f_2 + W^T n_2`` per leg without the links'
@@ -67,9 +105,9 @@ class Hexaglide(Robot):
         (its angular velocity is normal to its axis: no gyroscopic moment).
         Component-first (3, K, 6, N)."""
         cfg = self.config
-        e = self._rails_c
-        rod = cfg.rod_lengths[:, None]                               # per leg
-        lhat = pose.direction_c
+        e = self._rails_c[:, None]                                   # (3, 1, 6, 1)
+        rod = self._rods_c                                           # per leg
+        lhat = pose.direction_c[:, None]
         le = dot_c(lhat, e)
         q_dot = dot_c(lhat, p_dot) / le
         v = p_dot - q_dot * e
@@ -83,10 +121,10 @@ class Hexaglide(Robot):
         y = f_rod + (dot_c(e, f_slider) / le) * lhat + (z - (dot_c(e, z) / le) * lhat) / rod
         return q_dot, q_ddot, y
 
-    @property
+    @cached_property
     def _rails_c(self):
-        """The rail directions component-first, (3, 1, 6, 1)."""
-        return self.config.rail_directions.T[:, None, :, None]
+        """The rail directions component-first, (3, 6, 1)."""
+        return np.ascontiguousarray(self.config.rail_directions.T)[:, :, None]
 
     def leg_motion(self, geo, p_dot, p_ddot):
         cfg = self.config

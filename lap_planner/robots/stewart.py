@@ -1,9 +1,11 @@
 """Stewart platform (6-UPS): six extensible legs from base joints ``B_i`` to ``p_i``."""
+from functools import cached_property
+
 import numpy as np
 
 from ..config import GRAVITY
 from ..geometry import cross, dot, norm, skew
-from .base import LegGeometry, Robot, dot_c, leg_body
+from .base import LegGeometry, Robot, cross_c, dot_c, leg_body
 
 GRAVITY_LEGS = GRAVITY.reshape(3, 1, 1, 1)      # component-first, for (3, K, N, 6) arrays
 
@@ -29,14 +31,32 @@ class StewartPlatform(Robot):
         return LegGeometry(q=q, joints=joints, lower=lower, direction=lhat, arms=arms,
                            jacobian=jac)
 
-    def geometry_dphi(self, geo, arms_dphi):
+    def geometry_c(self, P, arms):
+        """:meth:`geometry` component-first (:meth:`Robot.geometry_c`): ``L = p - B``,
+        ``q = |L|``, ``l = L / q``, ``J_p^T = [l; s x l]`` (Eq. 10)."""
+        joints = arms + P[:, None]
+        L = joints - self._base_c
+        q = np.sqrt(dot_c(L, L))
+        jac = np.empty((6,) + L.shape[1:], L.dtype)
+        lhat = np.divide(L, q, out=jac[:3])
+        cross_c(arms, lhat, out=jac[3:])
+        return q, joints, np.broadcast_to(self._base_c, L.shape), lhat, jac
+
+    @cached_property
+    def _base_c(self):
+        """The base joints component-first, (3, 6, 1)."""
+        return np.ascontiguousarray(self.config.base_joints.T)[:, :, None]
+
+    def geometry_dphi_c(self, pose, arms_dphi):
         """``L' = s'``, ``q' = l.s'``, ``l' = (s' - q' l) / q``,
-        ``J_p' = [l'; s' x l + s x l']`` (Eq. 10 differentiated)."""
-        lhat = geo.direction
-        q_dphi = dot(lhat, arms_dphi)
-        dir_dphi = (arms_dphi - q_dphi[..., None] * lhat) / geo.q[..., None]
-        jac = np.concatenate([dir_dphi, cross(arms_dphi, lhat) + cross(geo.arms, dir_dphi)],
-                             axis=-1)
+        ``J_p'^T = [l'; s' x l + s x l']`` (Eq. 10 differentiated)."""
+        lhat = pose.direction_c
+        q_dphi = dot_c(lhat, arms_dphi)
+        jac = np.empty((6,) + lhat.shape[1:], lhat.dtype)
+        dir_dphi = np.subtract(arms_dphi, q_dphi * lhat, out=jac[:3])
+        dir_dphi /= pose.q_c
+        moment = cross_c(arms_dphi, lhat, out=jac[3:])
+        moment += cross_c(pose.arms_c, dir_dphi)
         return q_dphi, dir_dphi, jac
 
     def leg_rates(self, pose, p_dot, p_ddot):
@@ -47,7 +67,7 @@ class StewartPlatform(Robot):
         the links' angular velocity is normal to their axis (no gyroscopic moment), their
         axial moment sees no angular acceleration. Component-first (3, K, 6, N)."""
         cfg = self.config
-        lhat, q = pose.direction_c, pose.q_c
+        lhat, q = pose.direction_c[:, None], pose.q_c                   # (3, 1, 6, N)
         q_dot = dot_c(lhat, p_dot)
         l_dot = (p_dot - q_dot * lhat) / q
         lp = dot_c(lhat, p_ddot)
