@@ -72,12 +72,8 @@ def actuator_forces(robot, samples, phi, phi_dot, phi_ddot, f, motion=None):
     if motion is None:
         motion = robot.motion(samples, phi, phi_dot, phi_ddot)
     n = len(samples)
-    wrench = cutting_wrench_c(robot.config, samples, np.broadcast_to(f, (n,)))
-    tau = np.empty((6, n), np.result_type(wrench, motion.parts[0][2].inertial_c))
-    for part, pose, rates in motion.parts:          # piece by piece, as computed
-        rhs = rates.inertial_c[:, 0] + wrench[:, part]
-        tau[:, part] = pose.solver().solve(rhs)
-    return np.negative(tau.T)
+    rhs = motion.inertial_c + cutting_wrench_c(robot.config, samples, np.broadcast_to(f, (n,)))
+    return np.negative(motion.pose.solver().solve(rhs).T)
 
 
 @dataclass

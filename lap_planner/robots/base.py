@@ -101,7 +101,8 @@ class Pose:
     lower_c: np.ndarray             # (3, 6, N) B_i or the slider S_i
     platform_inertia_c: np.ndarray  # (3, 3, N) about the mass centre, fixed frame
     spindle_inertia_c: np.ndarray   # (3, 3, N)
-    given_c: np.ndarray             # (5, 3, N) the samples' w, omega0, alpha0, P_dot, P_ddot
+    given_c: np.ndarray             # (8, 3, N) the samples' w, omega0, alpha0, P_dot, P_ddot,
+    #                                 omega0 x w, P_ddot - g, w x (P_ddot - g)
 
     @property
     def R(self):
@@ -125,11 +126,12 @@ class Pose:
         return self.spindle_inertia_c.transpose(2, 0, 1)
 
     pivot: tuple = (0, 1, 2)        # legs of the solver's pivot block (Robot.pivot_legs)
+    unit_columns: bool = False      # J_p^T's direction rows are unit vectors (no scaling)
 
     def solver(self):
         """:class:`TransposedJacobian` of this pose's ``J_p`` (factored once, on first use)."""
         if getattr(self, '_solver', None) is None:
-            self._solver = TransposedJacobian(self.jacobian_c, self.pivot)
+            self._solver = TransposedJacobian(self.jacobian_c, self.pivot, self.unit_columns)
         return self._solver
 
 
@@ -168,7 +170,7 @@ class Rates:
     q_ddot = property(lambda self: self._out_legs(self.q_ddot_c))
 
 
-NOT_ALONG_THE_GRID = ('batch', 'pivot')
+NOT_ALONG_THE_GRID = ('batch', 'pivot', 'unit_columns')
 
 BLOCK = 1024     # points per piece of the model's evaluations (bench/bench_model.py)
 
@@ -242,15 +244,19 @@ def matmul_c(A, B):
     return np.einsum('ikn,kjn->ijn', A, B)
 
 
-def _inverse3_c(A):
+def _inverse3_c(A, unit_columns=False):
     """``A^-1`` (3, 3, N) of component-first 3x3 matrices by their adjugate (rows
-    ``a_j x a_k`` of the columns), with the determinant and the Hadamard ratio
-    ``|det A| / prod |a_j|`` (1 for orthogonal columns, 0 for singular ones)."""
+    ``a_j x a_k`` of the columns), with the Hadamard ratio ``|det A| / prod |a_j|`` (1 for
+    orthogonal columns, 0 for singular ones; ``|det A|`` for columns known to be unit)."""
     adj = cross_c(A[:, [1, 2, 0]], A[:, [2, 0, 1]])     # adj[c, j] = (a_{j+1} x a_{j+2})[c]
     det = dot_c(A[:, 0], adj[:, 0])
-    lengths = np.sqrt(np.abs(dot_c(A, A.conj())).prod(axis=0))
     with np.errstate(divide='ignore', invalid='ignore'):
-        return adj.transpose(1, 0, 2) / det, np.abs(det) / lengths
+        inverse = adj.transpose(1, 0, 2) / det
+        ratio = np.abs(det)
+        if not unit_columns:
+            squares = (A * A.conj()).real if np.iscomplexobj(A) else A * A
+            ratio /= np.sqrt(squares.sum(axis=0).prod(axis=0))
+    return inverse, ratio
 
 
 GRAVITY_C = GRAVITY.reshape(3, 1, 1)        # component-first, for (3, K, N) arrays
@@ -266,19 +272,23 @@ class TransposedJacobian:
     ``x_2 = (S2 - S1 P^-1 Q)^-1 (b_2 - S1 P^-1 b_1)``, ``x_1 = P^-1 (b_1 - Q x_2)``, with
     explicit 3x3 inverses: vectorised over the grid, ~2x faster than LAPACK's batched 6x6
     solves. Points where ``P`` or the Schur complement are ill-conditioned (Hadamard ratio
-    below :data:`WELL_CONDITIONED`, resp. 1e-9) are solved by LAPACK (partial pivoting)."""
+    below :data:`WELL_CONDITIONED`) or a singular ``J_p`` are solved by LAPACK (partial
+    pivoting)."""
 
-    def __init__(self, jacobian_c, pivot=(0, 1, 2)):
+    def __init__(self, jacobian_c, pivot=(0, 1, 2), unit_columns=False):
         pivot = list(pivot)
         rest = [i for i in range(6) if i not in pivot]
         self.order = pivot + rest
         self.jacobian_c = jacobian_c
-        self.P_inv, ratio_p = _inverse3_c(jacobian_c[:3, pivot])
+        self.P_inv, ratio_p = _inverse3_c(jacobian_c[:3, pivot], unit_columns)
         self.Q = jacobian_c[:3, rest]
         self.S1 = jacobian_c[3:, pivot]
         self.X = matmul_c(self.P_inv, self.Q)                   # P^-1 Q
-        self.schur_inv, ratio_s = _inverse3_c(jacobian_c[3:, rest] - matmul_c(self.S1, self.X))
-        self.fallback = np.flatnonzero(~((ratio_p >= WELL_CONDITIONED) & (ratio_s >= 1e-9)))
+        self.schur_inv, ratio_s = _inverse3_c(jacobian_c[3:, rest] - matmul_c(self.S1, self.X),
+                                              True)
+        # a singular J_p (a zero or non-finite Schur determinant): LAPACK says so
+        self.fallback = np.flatnonzero(~((ratio_p >= WELL_CONDITIONED) & (ratio_s > 0.0)
+                                         & np.isfinite(ratio_s)))
 
     def solve(self, b):
         """``J_p^-T b`` for ``b`` (6, ..., N) -> (6, ..., N)."""
@@ -308,62 +318,67 @@ def _matvec_batch(M, v):
     return np.einsum('ikn,kmn->imn', M, v)
 
 
+class JoinedPose:
+    """The :class:`Pose` of a grid computed in pieces: each field joined from the pieces on
+    first use (the 1 kHz verification reads ``R``, the legs' geometry and ``J_p^T``; the
+    rate level's copies stay in the pieces)."""
+
+    def __init__(self, poses):
+        self._poses = poses
+
+    def __getattr__(self, key):         # only for attributes not yet set
+        if key not in Pose.__dataclass_fields__:
+            raise AttributeError(key)
+        values = [getattr(p, key) for p in self._poses]
+        value = values[0] if key in NOT_ALONG_THE_GRID else _join(values)
+        setattr(self, key, value)
+        return value
+
+    R = Pose.R
+    geometry = Pose.geometry
+    platform_inertia = Pose.platform_inertia
+    spindle_inertia = Pose.spindle_inertia
+    solver = Pose.solver
+
+
 class RobotMotion:
     """Everything the dynamics needs along a grid: a :class:`Pose` and its :class:`Rates`,
-    possibly as pieces of the grid (``parts``: ``(slice, Pose, Rates)``, see :data:`BLOCK`).
+    computed in pieces of the grid (``parts``: ``(slice, Pose, Rates)``, see :data:`BLOCK`).
 
     Each field is joined from the pieces on first use (the 1 kHz verification reads a few
-    of them); ``bodies`` (the 14 bodies' own motion, :class:`BodyMotion`: energy, kinematic
-    tests) is built on first use too. Eq. 16 needs only the pieces' ``inertial_c`` and
-    ``jacobian_c``.
+    of them; :class:`JoinedPose`); ``bodies`` (the 14 bodies' own motion,
+    :class:`BodyMotion`: energy, kinematic tests) is built on first use too. Eq. 16 needs
+    only ``inertial_c`` and the joined pose's ``J_p^T`` factorisation.
     """
 
     def __init__(self, robot, samples, parts):
         self._robot, self._samples, self.parts = robot, samples, parts
         self._joined = {}
+        self.pose = parts[0][1] if len(parts) == 1 else JoinedPose([p[1] for p in parts])
 
-    def _field(self, which, key):
-        """One component-first field of the poses (``which = 1``) or rates (2), joined."""
+    def _rates_field(self, key):
+        """One component-first field of the rates, joined along the grid."""
         if key not in self._joined:
-            self._joined[key] = _join([getattr(part[which], key) for part in self.parts])
+            self._joined[key] = _join([getattr(rates, key) for _, _, rates in self.parts])
         return self._joined[key]
-
-    @property
-    def pose(self):
-        if len(self.parts) == 1:
-            return self.parts[0][1]
-        first = self.parts[0][1]
-        return Pose(**{k: getattr(first, k) if k in NOT_ALONG_THE_GRID else self._field(1, k)
-                       for k in Pose.__dataclass_fields__})
 
     @property
     def rates(self):
         if len(self.parts) == 1:
             return self.parts[0][2]
-        rates = {k: self._field(2, k) for k in Rates.__dataclass_fields__ if k != 'batch'}
+        rates = {k: self._rates_field(k) for k in Rates.__dataclass_fields__ if k != 'batch'}
         return Rates(**rates, batch=self.parts[0][2].batch)
 
-    @property
-    def R(self):
-        return self._field(1, 'Rc').transpose(2, 0, 1)
-
-    @property
-    def geometry(self):
-        return self.pose.geometry
-
-    omega = property(lambda self: self._field(2, 'omega_c')[:, 0].T)
-    alpha = property(lambda self: self._field(2, 'alpha_c')[:, 0].T)
-    q_dot = property(lambda self: self._field(2, 'q_dot_c')[0].T)
-    q_ddot = property(lambda self: self._field(2, 'q_ddot_c')[0].T)
-    inertial = property(lambda self: self._field(2, 'inertial_c')[:, 0].T)
-
-    @property
-    def q(self):
-        return self._field(1, 'q_c').T
-
-    @property
-    def jacobian(self):
-        return self._field(1, 'jacobian_c').transpose(2, 1, 0)
+    R = property(lambda self: self.pose.R)
+    geometry = property(lambda self: self.pose.geometry)
+    q = property(lambda self: self.pose.q_c.T)
+    jacobian = property(lambda self: self.pose.jacobian_c.transpose(2, 1, 0))
+    omega = property(lambda self: self._rates_field('omega_c')[:, 0].T)
+    alpha = property(lambda self: self._rates_field('alpha_c')[:, 0].T)
+    q_dot = property(lambda self: self._rates_field('q_dot_c')[0].T)
+    q_ddot = property(lambda self: self._rates_field('q_ddot_c')[0].T)
+    inertial_c = property(lambda self: self._rates_field('inertial_c')[:, 0])
+    inertial = property(lambda self: self.inertial_c.T)
 
     @property
     def bodies(self):
@@ -407,6 +422,7 @@ class Robot:
     """A linearly actuated platform manipulator (LAP) built from a :class:`RobotConfig`."""
 
     kind = ''
+    unit_columns = False        # J_p^T's direction rows are unit vectors (Pose.unit_columns)
 
     def __init__(self, config):
         self.config = config
@@ -461,18 +477,20 @@ class Robot:
         np.multiply(R0[:, 1], c, out=Rc[:, 1])
         Rc[:, 1] -= R0[:, 0] * s
         Rc[:, 2] = R0[:, 2]
-        given = np.empty((6, 3, n))
+        given = np.empty((8, 3, n))
         for k, x in enumerate((samples.omega0, samples.alpha0, samples.P_dot, samples.P_ddot)):
             given[k + 1] = x.T
         given[0] = R0[:, 2]
         cross_c(given[1], given[0], out=given[5])             # omega0 x w (Eq. 19)
+        np.subtract(given[4], GRAVITY[:, None], out=given[6])   # P_ddot - g
+        cross_c(given[0], given[6], out=given[7])             # w x (P_ddot - g)
         arms = np.matmul(cfg.platform_joints, Rc)             # (3, 6, N) R r_i
         q, joints, lower, direction, jac = self.geometry_c(samples.P.T, arms)
         return Pose(Rc=Rc, arms_c=arms, direction_c=direction, q_c=q, jacobian_c=jac,
                     joints_c=joints, lower_c=lower,
                     platform_inertia_c=self.fixed_inertia(cfg.platform.inertia, Rc, given[0]),
                     spindle_inertia_c=self.fixed_inertia(cfg.spindle.inertia, Rc, given[0]),
-                    given_c=given, pivot=self.pivot_legs)
+                    given_c=given, pivot=self.pivot_legs, unit_columns=self.unit_columns)
 
     @staticmethod
     def fixed_inertia(inertia, Rc, w):
@@ -545,8 +563,45 @@ class Robot:
                      q_c=step(pose.q_c, q_dphi), jacobian_c=None, joints_c=None, lower_c=None,
                      platform_inertia_c=inertia_step(cfg.platform, pose.platform_inertia_c),
                      spindle_inertia_c=inertia_step(cfg.spindle, pose.spindle_inertia_c),
-                     given_c=pose.given_c, pivot=pose.pivot)
+                     given_c=pose.given_c, pivot=pose.pivot, unit_columns=pose.unit_columns)
         return cpose, jac_dphi
+
+    @cached_property
+    def _rotor(self):
+        """The platform and spindle as one rotor about ``w`` (both inertias axisymmetric
+        about the body's z axis), or None: ``(m_s rho, m_s + m_p, A, c_s spin, C)`` for
+        :meth:`_rotor_wrench`."""
+        cfg = self.config
+        if not (_axisymmetric(cfg.platform.inertia) and _axisymmetric(cfg.spindle.inertia)):
+            return None
+        (a_p, c_p), (a_s, c_s) = ((b.inertia[0, 0], b.inertia[2, 2])
+                                  for b in (cfg.platform, cfg.spindle))
+        m_s, rho = float(cfg.spindle.mass), float(cfg.spindle.offset)
+        return (m_s * rho, m_s + float(cfg.platform.mass), a_p + a_s + m_s * rho**2,
+                c_s * cfg.spindle_speed, c_p - a_p + c_s - a_s - m_s * rho**2)
+
+    def _rotor_wrench(self, omega, alpha, w, P_ddot_g, w_P_ddot_g, force, moment):
+        """Add the platform's and the spindle's ``F_p + J_s^T F_s`` (Eq. 7, 20-23) to
+        ``force``, ``moment`` (3, K, N) in closed form for inertias ``a E + (c - a) w w^T``:
+        with ``o = omega x w``, the spindle's mass centre accelerates by
+        ``P_ddot + rho (alpha x w + (w.omega) omega - |omega|^2 w)`` and the moments about
+        ``P`` sum to ``A alpha + (c_s spin + C (w.omega)) o + C (w.alpha) w
+        + m_s rho w x (P_ddot - g)`` (parallel axes: ``A = a_p + a_s + m_s rho^2``,
+        ``C = c_p - a_p + c_s - a_s - m_s rho^2``); no ``spin^2`` terms left to cancel."""
+        m_rho, mass, A, gyro, C = self._rotor
+        w_omega = dot_c(w, omega)
+        turn = cross_c(alpha, w)                                    # alpha x w
+        turn += w_omega * omega
+        turn -= dot_c(omega, omega) * w
+        turn *= m_rho
+        force -= turn
+        force -= mass * P_ddot_g
+        o = cross_c(omega, w)
+        o *= gyro + C * w_omega
+        moment -= o
+        moment -= A * alpha
+        moment -= (C * dot_c(w, alpha)) * w
+        moment -= m_rho * w_P_ddot_g
 
     def leg_rates(self, pose, p_dot, p_ddot):
         """``q_dot, q_ddot`` (K, 6, N) and ``y`` (3, K, 6, N): the two links' wrenches on
@@ -565,7 +620,7 @@ class Robot:
         pd, pdd = np.broadcast_arrays(np.asarray(phi_dot), np.asarray(phi_ddot))
         batch = pd.shape[:-1]
         pd, pdd = pd.reshape(-1, n), pdd.reshape(-1, n)                 # (K, N)
-        w, om0, al0, P_dot, P_ddot, om0_w = pose.given_c[:, :, None]      # (3, 1, N)
+        w, om0, al0, P_dot, P_ddot, om0_w, P_ddot_g, w_P_ddot_g = pose.given_c[:, :, None]
         omega = om0 + pd * w                                             # Eq. 18, (3, K, N)
         alpha = pd * om0_w
         alpha += pdd * w
@@ -578,21 +633,26 @@ class Robot:
         p_ddot += cross_c(om, om_s)
         p_ddot += P_ddot[:, :, None]
         q_dot, q_ddot, y = self.leg_rates(pose, p_dot, p_ddot)
+        inertial = np.empty((6,) + omega.shape[1:], np.result_type(omega, y))
+        force, moment = inertial[:3], inertial[3:]
+        y.sum(axis=-2, out=force)
+        cross_c(s, y).sum(axis=-2, out=moment)
+        if self._rotor is not None:
+            self._rotor_wrench(omega, alpha, w, P_ddot_g, w_P_ddot_g, force, moment)
+            return Rates(omega_c=omega, alpha_c=alpha, p_dot_c=p_dot, p_ddot_c=p_ddot,
+                         q_dot_c=q_dot, q_ddot_c=q_ddot, inertial_c=inertial, batch=batch)
         # platform (J = I) and spindle (J_s^T F = [f; rho_w x f + n]), Eq. 7, 20-23
         Ip, Is = pose.platform_inertia_c, pose.spindle_inertia_c
         rho_w = float(cfg.spindle.offset) * w
         spin = cfg.spindle_speed
         acc_s = cross_c(alpha, rho_w)
         acc_s += cross_c(omega, cross_c(omega, rho_w))
-        acc_s += P_ddot - GRAVITY_C
+        acc_s += P_ddot_g
         f_s = -cfg.spindle.mass * acc_s
         omega_s = omega + spin * w
         alpha_s = alpha + spin * cross_c(omega, w)
-        inertial = np.empty((6,) + omega.shape[1:], np.result_type(omega, y, Ip, Is))
-        force, moment = inertial[:3], inertial[3:]
-        np.add(y.sum(axis=-2), f_s, out=force)
-        force -= cfg.platform.mass * (P_ddot - GRAVITY_C)
-        cross_c(s, y).sum(axis=-2, out=moment)
+        force += f_s
+        force -= cfg.platform.mass * P_ddot_g
         moment += cross_c(rho_w, f_s)
         moment -= matvec_c(Ip, alpha)
         moment -= cross_c(omega, matvec_c(Ip, omega))

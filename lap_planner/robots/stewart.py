@@ -7,7 +7,6 @@ from ..config import GRAVITY
 from ..geometry import cross, dot, norm, skew
 from .base import LegGeometry, Robot, cross_c, dot_c, leg_body
 
-GRAVITY_LEGS = GRAVITY.reshape(3, 1, 1, 1)      # component-first, for (3, K, N, 6) arrays
 
 
 class StewartPlatform(Robot):
@@ -18,6 +17,7 @@ class StewartPlatform(Robot):
     """
 
     kind = 'stewart'
+    unit_columns = True         # J_p^T = [l; s x l], |l| = 1
 
     def geometry(self, P, R):
         cfg = self.config
@@ -65,23 +65,56 @@ class StewartPlatform(Robot):
         ``a = alpha_k x l`` (both normal to ``l``), ``T_1 = rho1 Pi``, ``T_2 = E - rho2 Pi``,
         ``Pi = (E - l l^T) / q``, ``W = [l]x / q``, and the moments ``n = -I_t alpha_k``:
         the links' angular velocity is normal to their axis (no gyroscopic moment), their
-        axial moment sees no angular acceleration. Component-first (3, K, 6, N)."""
-        cfg = self.config
+        axial moment sees no angular acceleration.
+
+        Collected per leg into ``y = A p_ddot + B p_dot + C l + D g``: with
+        ``a = (p_ddot - (l.p_ddot) l - 2 q_dot l_dot) / q``, ``l_ddot = a - |l_dot|^2 l``,
+        ``y = f_2 + Pi u``, ``u = -(m_1 rho1^2 + m_2 rho2^2) l_ddot - I_t a + m_2 rho2 p_ddot
+        + (m_1 rho1 - m_2 rho2) g`` (:attr:`_leg_constants`), so the scalars ``A .. D``
+        (K, 6, N) carry the work and the (3, K, 6, N) vectors see four products.
+        Component-first."""
+        c_p, c_g, inertia, m2 = self._leg_constants
         lhat, q = pose.direction_c[:, None], pose.q_c                   # (3, 1, 6, N)
-        q_dot = dot_c(lhat, p_dot)
-        l_dot = (p_dot - q_dot * lhat) / q
+        iq = 1.0 / q
+        q_dot = dot_c(lhat, p_dot)                                      # (K, 6, N)
         lp = dot_c(lhat, p_ddot)
-        turn = (p_ddot - lp * lhat - 2.0 * q_dot * l_dot) / q              # a
-        ld2 = dot_c(l_dot, l_dot)
-        l_ddot = turn - ld2 * lhat
-        q_ddot = lp + q * ld2
-        rho1, rho2 = cfg.link1.offset[:, None], cfg.link2.offset[:, None]     # per leg
-        transverse = (cfg.link1.inertia[:, 0, 0] + cfg.link2.inertia[:, 0, 0])[:, None]
-        f_cyl = -cfg.link1.mass * (rho1 * l_ddot - GRAVITY_LEGS)
-        f_piston = -cfg.link2.mass * (p_ddot - rho2 * l_ddot - GRAVITY_LEGS)
-        u = rho1 * f_cyl - rho2 * f_piston - transverse * turn
-        y = f_piston + (u - dot_c(lhat, u) * lhat) / q
+        qd_q = q_dot * iq
+        ld2 = dot_c(p_dot, p_dot)
+        ld2 *= iq * iq
+        ld2 -= qd_q * qd_q                                              # |l_dot|^2
+        q_ddot = q * ld2
+        q_ddot += lp
+        a2 = c_p - inertia * iq                                         # (6, N)
+        lg = sum(g * lhat[k, 0] for k, g in enumerate(GRAVITY) if g)     # l.g
+        a3 = c_p * lp                                                   # (K, 6, N)
+        a3 += c_g * lg
+        a3 *= iq
+        a3 += c_p * ld2
+        coef_l = 2.0 * qd_q * qd_q
+        coef_l -= lp * iq
+        coef_l *= a2
+        coef_l -= a3                                                    # C
+        coef_v = (-2.0 * a2 * iq) * qd_q                                # B
+        y = ((c_p * iq - m2) + a2 * iq) * p_ddot                        # A p_ddot
+        y += coef_v * p_dot
+        y += coef_l * lhat
+        gravity = m2 + c_g * iq                                         # D
+        for k, g in enumerate(GRAVITY):
+            if g:
+                y[k] += g * gravity
         return q_dot, q_ddot, y
+
+    @cached_property
+    def _leg_constants(self):
+        """Per leg (6, 1): ``m_2 rho2``, ``m_1 rho1 - m_2 rho2``,
+        ``m_1 rho1^2 + m_2 rho2^2 + I_t`` (both links' transverse moments) and ``m_2``."""
+        cfg = self.config
+        m1, m2 = (np.broadcast_to(np.asarray(x, float), (6,))[:, None]
+                  for x in (cfg.link1.mass, cfg.link2.mass))
+        rho1, rho2 = cfg.link1.offset[:, None], cfg.link2.offset[:, None]
+        transverse = (cfg.link1.inertia[:, 0, 0] + cfg.link2.inertia[:, 0, 0])[:, None]
+        return (m2 * rho2, m1 * rho1 - m2 * rho2,
+                m1 * rho1**2 + m2 * rho2**2 + transverse, m2)
 
     def leg_motion(self, geo, p_dot, p_ddot):
         cfg = self.config
