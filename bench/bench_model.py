@@ -2,7 +2,7 @@
 paths and the CasADi peer, in one process.
 
     .venv/bin/python bench/bench_model.py [--repeats 7] [--robots stewart,hexaglide]
-        [--jit] [--no-peer] [--plan]
+        [--jit] [--no-peer] [--plan] [--old CHECKOUT]
 
 Rows (paper circle, a wobbling ``phi`` about its reference, ``f = 120 N``):
 
@@ -16,6 +16,13 @@ Rows (paper circle, a wobbling ``phi`` about its reference, ``f = 120 N``):
 - ``dense`` at 4000: ``robot.motion`` plus ``actuator_forces``, what the 1 kHz verification
   (``verification.evaluate_dense``) evaluates per chunk. Peer: CasADi's ``tau, q_dot``.
 
+With ``--old CHECKOUT`` (a checkout of older code, e.g. ``git worktree add /tmp/old main``),
+first a table of the evaluations the planner makes, that code's model against this one in
+the same process (its ``lap_planner`` is imported as ``lap_planner_old`` from a copy):
+``Robot.motion`` and ``actuator_forces`` (motion given, ``J_p^T`` factored afresh) at
+4001 instants (a dense-check chunk), ``linearise`` and ``force_split`` at 601 collocation
+points (Stewart P2, m = 200).
+
 With ``--plan``, also the best CPU time of a repeat Stewart P2 plan (m = 200) with whichever
 ``lap_planner`` is imported: ``PYTHONPATH=<a checkout of the old code>`` gives the other
 side of that comparison (the model's share of a plan; the LP/QPs and verification are
@@ -28,8 +35,11 @@ with the table. The peer runs in CasADi's virtual machine
 (``--jit``: compiled to C with gcc, which takes a while to build).
 """
 import argparse
+import importlib
 import os
+import shutil
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -56,8 +66,21 @@ def _state(contour, robot, n):
             pdd - a * r**2 * np.sin(r * t), np.full(n, 120.0))
 
 
+def _warm_allocator():
+    """Free one large array first, as a running planner has long done: glibc then raises
+    its mmap threshold (to that size), and the model's ~0.3-1 MB arrays come from the heap
+    instead of fresh, page-faulting mappings. Without this, whichever robot is timed first
+    pays those page faults (up to 2x on ``actuator_forces``, old code and new alike)."""
+    block = np.ones(1 << 20)        # 8 MB
+    del block
+
+
 def _best(fns, repeats):
-    """Best CPU time (s) of each callable, calls interleaved ``repeats`` times."""
+    """Best CPU time (s) of each callable, calls interleaved ``repeats`` times (after two
+    untimed rounds: the allocator and the caches warm up)."""
+    for _ in range(2):
+        for fn in fns:
+            fn()
     best = [np.inf] * len(fns)
     for _ in range(repeats):
         for k, fn in enumerate(fns):
@@ -88,9 +111,14 @@ def main(argv=None):
                     help='also time a repeat Stewart P2 plan, m = 200 (CPU time)')
     ap.add_argument('--plan-only', action='store_true',
                     help='only the repeat plan (runs against an old lap_planner too)')
+    ap.add_argument('--old', metavar='CHECKOUT',
+                    help='a checkout of older code: its model against this one')
     args = ap.parse_args(argv)
     contour = load_contour(config_dir() / 'contours' / 'paper_circle.yaml')
     print('load average at start:', ' '.join(f'{x:.2f}' for x in os.getloadavg()))
+    _warm_allocator()
+    if args.old:
+        _old_table(args, contour)
     if not args.plan_only:
         _model_table(args, contour)
     if args.plan or args.plan_only:
@@ -136,6 +164,54 @@ def _model_table(args, contour):
                           else '– | –')
             print(f'| {name} | {what} | {n} | {times[0] * 1e3:.1f} | {times[1] * 1e3:.1f} | '
                   f'{times[0] / times[1]:.1f} | {peer_cells} |', flush=True)
+
+
+def _import_old(checkout):
+    """The ``lap_planner`` package of ``checkout``, imported as ``lap_planner_old`` from a
+    temporary copy (its imports are relative, so both live in one process)."""
+    src = Path(checkout) / 'lap_planner'
+    if not (src / '__init__.py').is_file():
+        raise SystemExit(f'--old: no lap_planner package in {checkout}')
+    tmp = Path(tempfile.mkdtemp(prefix='bench_model_old_'))
+    shutil.copytree(src, tmp / 'lap_planner_old',
+                    ignore=shutil.ignore_patterns('__pycache__'))
+    sys.path.insert(0, str(tmp))
+    return importlib.import_module('lap_planner_old')
+
+
+def _old_table(args, contour):
+    """Old code's model against this one: the planner's evaluations, one process."""
+    _import_old(args.old)
+    old_dyn = importlib.import_module('lap_planner_old.dynamics')
+    old_load = importlib.import_module('lap_planner_old.robots').load_robot
+    from lap_planner.dynamics import actuator_forces, force_split, linearise
+    print(f'| robot | evaluation | points | old ms ({args.old}) | new ms | speed-up |')
+    print('|---|---|---|---|---|---|')
+    for name in args.robots.split(','):
+        path = config_dir() / f'{name}.yaml'
+        new_robot, old_robot = load_robot(path), old_load(path)
+        s, phi, pd, pdd, f = _state(contour, new_robot, 4001)
+        new_motion = new_robot.motion(s, phi, pd, pdd)
+        old_motion = old_robot.motion(s, phi, pd, pdd)
+
+        def new_forces():
+            new_motion.pose.__dict__.pop('_solver', None)      # factor J_p^T afresh
+            return actuator_forces(new_robot, s, phi, pd, pdd, f, motion=new_motion)
+
+        s6, phi6, pd6, pdd6, f6 = _state(contour, new_robot, 601)
+        rows = (('Robot.motion', 4001, lambda: old_robot.motion(s, phi, pd, pdd),
+                 lambda: new_robot.motion(s, phi, pd, pdd)),
+                ('actuator_forces (motion given)', 4001,
+                 lambda: old_dyn.actuator_forces(old_robot, s, phi, pd, pdd, f,
+                                                 motion=old_motion), new_forces),
+                ('linearise', 601, lambda: old_dyn.linearise(old_robot, s6, phi6, pd6, pdd6, f6),
+                 lambda: linearise(new_robot, s6, phi6, pd6, pdd6, f6)),
+                ('force_split', 601, lambda: old_dyn.force_split(old_robot, s6, phi6, pd6, pdd6),
+                 lambda: force_split(new_robot, s6, phi6, pd6, pdd6)))
+        for what, n, old, new in rows:
+            t_old, t_new = _best([old, new], args.repeats)
+            print(f'| {name} | {what} | {n} | {t_old * 1e3:.2f} | {t_new * 1e3:.2f} | '
+                  f'{t_old / t_new:.2f} |', flush=True)
 
 
 def _plan(contour, repeats):

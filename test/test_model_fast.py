@@ -231,3 +231,25 @@ def test_analytic_pose_derivatives_equal_the_complex_step(robot, circle):
     for new, old in ((step.platform_inertia_c, cs.platform_inertia_c),
                      (step.spindle_inertia_c, cs.spindle_inertia_c)):
         _close(new.imag / h, old.imag / h, np.abs(old.real).max(), 'inertia')
+
+
+def test_general_inertias_take_the_general_path(robot, circle):
+    """A platform and a spindle that are not axisymmetric about ``w`` (the rotor's closed
+    form does not apply): the generic ``R I R^T`` path and its ``d/dphi`` equal the
+    reference too."""
+    from dataclasses import replace
+    cfg = robot.config
+    tilt = np.array([[1.0, 0.2, -0.1], [0.2, 1.5, 0.3], [-0.1, 0.3, 2.0]])
+    general = type(robot)(replace(cfg, platform=replace(cfg.platform, inertia=0.01 * tilt),
+                                  spindle=replace(cfg.spindle, inertia=2e-3 * tilt)))
+    assert general._rotor is None and robot._rotor is not None
+    s, phi, pd, pdd, f = _states(general, circle, 33, n=50)
+    new = linearise(general, s, phi, pd, pdd, f)
+    old = ref.linearise(general, s, phi, pd, pdd, f)
+    scale = np.abs(old.tau).max()
+    for key in old.__dict__:
+        _close(getattr(new, key), getattr(old, key), scale if key in FORCES else None, key)
+    motion = general.motion(s, phi, pd, pdd)
+    _close(actuator_forces(general, s, phi, pd, pdd, f, motion=motion),
+           ref.actuator_forces(general, s, phi, pd, pdd, f), what='tau')
+    _close(motion.inertial, generalised_force(motion, np.zeros((len(s), 6))), what='inertial')

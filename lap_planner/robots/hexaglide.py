@@ -7,8 +7,6 @@ from ..config import GRAVITY
 from ..geometry import cross, dot, skew
 from .base import LegGeometry, Robot, cross_c, dot_c, leg_body
 
-GRAVITY_LEGS = GRAVITY.reshape(3, 1, 1, 1)      # component-first, for (3, K, N, 6) arrays
-
 
 class Hexaglide(Robot):
     """Slider ``i`` at ``S_i = B0_i + q_i e_i``; ``|p_i - S_i| = l_i`` (docs/method.md §3).
@@ -103,23 +101,56 @@ class Hexaglide(Robot):
         3x3 maps: the slider's ``S = e l^T / (l.e)``, the rod's ``T = E - rho2 M``,
         ``W = [l]x M``, ``M = (E - e l^T / (l.e)) / l_rod``, its moment ``n = -I_t alpha_k``
         (its angular velocity is normal to its axis: no gyroscopic moment).
+
+        Collected per leg into ``y = A p_ddot + B q_ddot e + C l + D g`` with constants
+        ``A, B, D`` (:attr:`_leg_constants`) and ``C = (k_1 q_ddot + k_2 e.p_ddot + k_3) / (l.e)``
+        (the rod's ``l.a`` terms cancel), so only the scalars see the batch.
         Component-first (3, K, 6, N)."""
-        cfg = self.config
+        A, B, D, k1, k2, k3, ee = self._leg_constants
         e = self._rails_c[:, None]                                   # (3, 1, 6, 1)
         rod = self._rods_c                                           # per leg
         lhat = pose.direction_c[:, None]
         le = dot_c(lhat, e)
-        q_dot = dot_c(lhat, p_dot) / le
-        v = p_dot - q_dot * e
-        q_ddot = (dot_c(lhat, p_ddot) + dot_c(v, v) / rod) / le
-        a = p_ddot - q_ddot * e
-        rho2 = cfg.link2.offset[:, None]
-        f_slider = -cfg.link1.mass * (q_ddot * e - GRAVITY_LEGS)
-        f_rod = -cfg.link2.mass * (p_ddot - rho2 * a / rod - GRAVITY_LEGS)
-        z = (-cfg.link2.inertia[:, 0, 0][:, None] * (a - dot_c(lhat, a) * lhat) / rod
-             - rho2 * f_rod)                                     # n x l - rho2 f_rod
-        y = f_rod + (dot_c(e, f_slider) / le) * lhat + (z - (dot_c(e, z) / le) * lhat) / rod
+        q_dot = dot_c(lhat, p_dot)
+        q_dot /= le
+        vv = q_dot * ee - 2.0 * dot_c(e, p_dot)
+        vv *= q_dot
+        vv += dot_c(p_dot, p_dot)                                    # |p_dot - q_dot e|^2
+        vv /= rod
+        q_ddot = dot_c(lhat, p_ddot)
+        q_ddot += vv
+        q_ddot /= le
+        coef_l = k1 * q_ddot
+        coef_l += k2 * dot_c(e, p_ddot)
+        coef_l += k3
+        coef_l /= le
+        y = A * p_ddot
+        y += (B * q_ddot) * e
+        y += coef_l * lhat
+        for k, g in enumerate(GRAVITY):
+            if g:
+                y[k] += g * D
         return q_dot, q_ddot, y
+
+    @cached_property
+    def _leg_constants(self):
+        """Per leg (6, 1), for :meth:`leg_rates`: with ``c = m_2 rho2 / l_rod``,
+        ``a_p = -I_t / l_rod - rho2 (c - m_2)``, ``a_e = I_t / l_rod + rho2 c``:
+        ``A = c - m_2 + a_p / l_rod``, ``B = a_e / l_rod - c``, ``D = m_2 (1 - rho2 / l_rod)``,
+        ``k_1 = -(e.e) (m_1 + a_e / l_rod)``, ``k_2 = -a_p / l_rod``,
+        ``k_3 = (e.g) (m_1 + m_2 rho2 / l_rod)``, and ``e.e``."""
+        cfg = self.config
+        m1, m2 = (np.broadcast_to(np.asarray(x, float), (6,))[:, None]
+                  for x in (cfg.link1.mass, cfg.link2.mass))
+        rod, rho2 = self._rods_c, cfg.link2.offset[:, None]
+        inertia = cfg.link2.inertia[:, 0, 0][:, None]
+        e = cfg.rail_directions
+        ee, eg = np.sum(e * e, axis=1)[:, None], (e @ GRAVITY)[:, None]
+        c = m2 * rho2 / rod
+        a_p = -inertia / rod - rho2 * (c - m2)
+        a_e = inertia / rod + rho2 * c
+        return (c - m2 + a_p / rod, a_e / rod - c, m2 * (1.0 - rho2 / rod),
+                -ee * (m1 + a_e / rod), -a_p / rod, eg * (m1 + m2 * rho2 / rod), ee)
 
     @cached_property
     def _rails_c(self):

@@ -8,7 +8,6 @@ from ..geometry import cross, dot, norm, skew
 from .base import LegGeometry, Robot, cross_c, dot_c, leg_body
 
 
-
 class StewartPlatform(Robot):
     """Leg ``i``: ``L_i = p_i - B_i``, ``q_i = |L_i|``, ``l_i = L_i / q_i`` (docs/method.md §3).
 
