@@ -253,3 +253,24 @@ def test_general_inertias_take_the_general_path(robot, circle):
     _close(actuator_forces(general, s, phi, pd, pdd, f, motion=motion),
            ref.actuator_forces(general, s, phi, pd, pdd, f), what='tau')
     _close(motion.inertial, generalised_force(motion, np.zeros((len(s), 6))), what='inertial')
+
+
+def test_derived_constants_follow_the_config_and_are_not_pickled(robot, circle):
+    """The robots' closed-form constants (``robots.base.derived``) are recomputed when the
+    config is replaced in place, and a robot pickles (the setup cache's digest) the same
+    before and after the model has used them."""
+    import copy
+    import pickle
+    from dataclasses import replace
+    robot = copy.deepcopy(robot)
+    before = pickle.dumps(robot)
+    s, phi, pd, pdd, f = _states(robot, circle, 34, n=20)
+    tau = actuator_forces(robot, s, phi, pd, pdd, f)
+    assert pickle.dumps(robot) == before
+    cfg = robot.config
+    robot.config = replace(cfg, link2=replace(cfg.link2, mass=3.0 * cfg.link2.mass),
+                           spindle=replace(cfg.spindle, offset=cfg.spindle.offset + 0.02))
+    heavier = actuator_forces(robot, s, phi, pd, pdd, f)
+    expected = ref.actuator_forces(robot, s, phi, pd, pdd, f)
+    _close(heavier, expected, what='tau after the config changed')
+    assert np.abs(heavier - tau).max() > 1.0

@@ -6,7 +6,7 @@ virtual rotation), ``R = R0 Rot(e_z, phi)`` (Eq. 17), ``omega = omega0 + phi_dot
 (6x6) maps ``dX`` to the displacement of its mass centre and its rotation.
 """
 from dataclasses import dataclass
-from functools import cached_property
+from functools import wraps
 from itertools import combinations
 
 import numpy as np
@@ -388,6 +388,23 @@ class RobotMotion:
         return self._joined['bodies']
 
 
+def derived(build):
+    """A property of the robot computed from its config once (constants of the model's
+    closed forms): recomputed when ``robot.config`` is replaced, never pickled or copied
+    (:meth:`Robot.__getstate__`), so the setup cache's digest of a robot sees only its
+    config."""
+    name = build.__name__
+
+    @wraps(build)
+    def get(self):
+        cache = self.__dict__.setdefault('_derived', {})
+        hit = cache.get(name)
+        if hit is None or hit[0] is not self.config:
+            hit = cache[name] = (self.config, build(self))
+        return hit[1]
+    return property(get)
+
+
 def _axisymmetric(inertia):
     """A body-frame inertia ``diag(a, a, c)``: axisymmetric about the body's z axis."""
     return np.array_equal(inertia, np.diag([inertia[0, 0], inertia[0, 0], inertia[2, 2]]))
@@ -426,6 +443,12 @@ class Robot:
 
     def __init__(self, config):
         self.config = config
+
+    def __getstate__(self):
+        """The robot without its :func:`derived` constants (pickles, copies)."""
+        state = dict(self.__dict__)
+        state.pop('_derived', None)
+        return state
 
     # -- position level ------------------------------------------------------------------
     def geometry(self, P, R):
@@ -509,7 +532,7 @@ class Robot:
         (:attr:`Pose.jacobian_c`). Subclasses implement."""
         raise NotImplementedError
 
-    @cached_property
+    @derived
     def pivot_legs(self):
         """The three legs whose directions make the best-conditioned pivot block of
         ``J_p^T`` (:class:`TransposedJacobian`): the largest smallest Hadamard ratio at the
@@ -566,7 +589,7 @@ class Robot:
                      given_c=pose.given_c, pivot=pose.pivot, unit_columns=pose.unit_columns)
         return cpose, jac_dphi
 
-    @cached_property
+    @derived
     def _rotor(self):
         """The platform and spindle as one rotor about ``w`` (both inertias axisymmetric
         about the body's z axis), or None: ``(m_s rho, m_s + m_p, A, c_s spin, C)`` for

@@ -1,11 +1,9 @@
 """Hexaglide (6-PUS): sliders on straight rails, fixed-length rods to the platform."""
-from functools import cached_property
-
 import numpy as np
 
 from ..config import GRAVITY
 from ..geometry import cross, dot, skew
-from .base import LegGeometry, Robot, cross_c, dot_c, leg_body
+from .base import LegGeometry, Robot, cross_c, derived, dot_c, leg_body
 
 
 class Hexaglide(Robot):
@@ -81,17 +79,17 @@ class Hexaglide(Robot):
         jac /= le
         return q_dphi, dir_dphi, jac
 
-    @cached_property
+    @derived
     def _base_c(self):
         """The rails' origins ``B0_i`` component-first, (3, 6, 1)."""
         return np.ascontiguousarray(self.config.base_joints.T)[:, :, None]
 
-    @cached_property
+    @derived
     def _rods_c(self):
         """The rod lengths per leg, (6, 1)."""
         return np.asarray(self.config.rod_lengths, float)[:, None]
 
-    @cached_property
+    @derived
     def _mode_c(self):
         """The assembly mode per leg, (6, 1)."""
         return np.broadcast_to(np.asarray(self.config.assembly_mode, float), (6,))[:, None]
@@ -132,7 +130,7 @@ class Hexaglide(Robot):
                 y[k] += g * D
         return q_dot, q_ddot, y
 
-    @cached_property
+    @derived
     def _leg_constants(self):
         """Per leg (6, 1), for :meth:`leg_rates`: with ``c = m_2 rho2 / l_rod``,
         ``a_p = -I_t / l_rod - rho2 (c - m_2)``, ``a_e = I_t / l_rod + rho2 c``:
@@ -152,7 +150,7 @@ class Hexaglide(Robot):
         return (c - m2 + a_p / rod, a_e / rod - c, m2 * (1.0 - rho2 / rod),
                 -ee * (m1 + a_e / rod), -a_p / rod, eg * (m1 + m2 * rho2 / rod), ee)
 
-    @cached_property
+    @derived
     def _rails_c(self):
         """The rail directions component-first, (3, 6, 1)."""
         return np.ascontiguousarray(self.config.rail_directions.T)[:, :, None]

@@ -1,11 +1,9 @@
 """Stewart platform (6-UPS): six extensible legs from base joints ``B_i`` to ``p_i``."""
-from functools import cached_property
-
 import numpy as np
 
 from ..config import GRAVITY
 from ..geometry import cross, dot, norm, skew
-from .base import LegGeometry, Robot, cross_c, dot_c, leg_body
+from .base import LegGeometry, Robot, cross_c, derived, dot_c, leg_body
 
 
 class StewartPlatform(Robot):
@@ -41,7 +39,7 @@ class StewartPlatform(Robot):
         cross_c(arms, lhat, out=jac[3:])
         return q, joints, np.broadcast_to(self._base_c, L.shape), lhat, jac
 
-    @cached_property
+    @derived
     def _base_c(self):
         """The base joints component-first, (3, 6, 1)."""
         return np.ascontiguousarray(self.config.base_joints.T)[:, :, None]
@@ -103,7 +101,7 @@ class StewartPlatform(Robot):
                 y[k] += g * gravity
         return q_dot, q_ddot, y
 
-    @cached_property
+    @derived
     def _leg_constants(self):
         """Per leg (6, 1): ``m_2 rho2``, ``m_1 rho1 - m_2 rho2``,
         ``m_1 rho1^2 + m_2 rho2^2 + I_t`` (both links' transverse moments) and ``m_2``."""
