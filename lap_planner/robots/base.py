@@ -200,11 +200,6 @@ def concatenate(parts):
     return type(first)(**out)
 
 
-def components(v):
-    """Component-first copy ``(3, 1, ...)`` of vectors ``v`` (..., 3)."""
-    return np.ascontiguousarray(np.moveaxis(v, -1, 0))[:, None]
-
-
 def cross_c(a, b, out=None):
     """Cross product of component-first vectors (3, ...), into ``out`` if given (no
     stacking copy)."""
@@ -258,8 +253,6 @@ def _inverse3_c(A, unit_columns=False):
             ratio /= np.sqrt(squares.sum(axis=0).prod(axis=0))
     return inverse, ratio
 
-
-GRAVITY_C = GRAVITY.reshape(3, 1, 1)        # component-first, for (3, K, N) arrays
 
 WELL_CONDITIONED = 0.05     # Hadamard ratio of the pivot block below which LAPACK solves
 
@@ -511,15 +504,23 @@ class Robot:
         q, joints, lower, direction, jac = self.geometry_c(samples.P.T, arms)
         return Pose(Rc=Rc, arms_c=arms, direction_c=direction, q_c=q, jacobian_c=jac,
                     joints_c=joints, lower_c=lower,
-                    platform_inertia_c=self.fixed_inertia(cfg.platform.inertia, Rc, given[0]),
-                    spindle_inertia_c=self.fixed_inertia(cfg.spindle.inertia, Rc, given[0]),
+                    platform_inertia_c=self.fixed_inertia(cfg.platform.inertia, Rc, given[0],
+                                                          self._axisymmetric_bodies[0]),
+                    spindle_inertia_c=self.fixed_inertia(cfg.spindle.inertia, Rc, given[0],
+                                                         self._axisymmetric_bodies[1]),
                     given_c=given, pivot=self.pivot_legs, unit_columns=self.unit_columns)
 
+    @derived
+    def _axisymmetric_bodies(self):
+        """Whether the platform's and the spindle's inertias are ``diag(a, a, c)``."""
+        return tuple(_axisymmetric(b.inertia) for b in (self.config.platform, self.config.spindle))
+
     @staticmethod
-    def fixed_inertia(inertia, Rc, w):
+    def fixed_inertia(inertia, Rc, w, axisymmetric):
         """``R I R^T`` (3, 3, N) of a body-frame inertia ``I``; for ``I = diag(a, a, c)``
-        (axisymmetric about the spindle axis ``w``) ``a E + (c - a) w w^T``, no product."""
-        if _axisymmetric(inertia):
+        (``axisymmetric`` about the spindle axis ``w``) ``a E + (c - a) w w^T``, no
+        product."""
+        if axisymmetric:
             a, c = inertia[0, 0], inertia[2, 2]
             out = (c - a) * (w[:, None] * w[None])
             out[[0, 1, 2], [0, 1, 2]] += a
@@ -563,7 +564,6 @@ class Robot:
         ``R' = [w]x R``, so ``s' = w x s`` and ``I' = [w]x I - I [w]x`` (Eq. 17). Complex
         step through the rate level only, with no complex geometry; returns
         ``(complex pose, d J_p^T / d phi)`` (6, 6, N)."""
-        cfg = self.config
         w = pose.given_c[0]
         arms_dphi = cross_c(w[:, None], pose.arms_c)
         q_dphi, dir_dphi, jac_dphi = self.geometry_dphi_c(pose, arms_dphi)
@@ -573,10 +573,10 @@ class Robot:
             out.real, out.imag = x, h * dx
             return out
 
-        def inertia_step(body, inertia):
+        def inertia_step(axisymmetric, inertia):
             # [w]x I - I [w]x = [w]x I + ([w]x I)^T for symmetric I; none for I axisymmetric
             # about w (Pose.fixed_inertia's closed form is independent of phi)
-            if _axisymmetric(body.inertia):
+            if axisymmetric:
                 return inertia
             wi = cross_c(w[:, None], inertia)
             return step(inertia, wi + wi.transpose(1, 0, 2))
@@ -584,8 +584,10 @@ class Robot:
         cpose = Pose(Rc=None, arms_c=step(pose.arms_c, arms_dphi),
                      direction_c=step(pose.direction_c, dir_dphi),
                      q_c=step(pose.q_c, q_dphi), jacobian_c=None, joints_c=None, lower_c=None,
-                     platform_inertia_c=inertia_step(cfg.platform, pose.platform_inertia_c),
-                     spindle_inertia_c=inertia_step(cfg.spindle, pose.spindle_inertia_c),
+                     platform_inertia_c=inertia_step(self._axisymmetric_bodies[0],
+                                                     pose.platform_inertia_c),
+                     spindle_inertia_c=inertia_step(self._axisymmetric_bodies[1],
+                                                    pose.spindle_inertia_c),
                      given_c=pose.given_c, pivot=pose.pivot, unit_columns=pose.unit_columns)
         return cpose, jac_dphi
 
@@ -595,7 +597,7 @@ class Robot:
         about the body's z axis), or None: ``(m_s rho, m_s + m_p, A, c_s spin, C)`` for
         :meth:`_rotor_wrench`."""
         cfg = self.config
-        if not (_axisymmetric(cfg.platform.inertia) and _axisymmetric(cfg.spindle.inertia)):
+        if not all(self._axisymmetric_bodies):
             return None
         (a_p, c_p), (a_s, c_s) = ((b.inertia[0, 0], b.inertia[2, 2])
                                   for b in (cfg.platform, cfg.spindle))
@@ -649,11 +651,20 @@ class Robot:
         alpha += pdd * w
         alpha += al0                                                     # Eq. 19
         s = pose.arms_c[:, None]                                         # (3, 1, 6, N)
-        om, al = omega[:, :, None], alpha[:, :, None]                   # (3, K, 1, N)
-        om_s = cross_c(om, s)                                            # (3, K, 6, N)
-        p_dot = om_s + P_dot[:, :, None]
-        p_ddot = cross_c(al, s)
-        p_ddot += cross_c(om, om_s)
+        # the joints move with the platform: p_dot = P_dot + [omega]x s,
+        # p_ddot = P_ddot + ([alpha]x + [omega]x^2) s, the 3x3 maps formed once per point
+        turn = np.zeros((3,) + omega.shape, omega.dtype)                # (3, 3, K, N)
+        for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+            turn[i, j], turn[j, i] = -omega[k], omega[k]
+        p_dot = np.einsum('abkn,bin->akin', turn, pose.arms_c)
+        p_dot += P_dot[:, :, None]
+        np.multiply(omega[:, None], omega[None], out=turn)               # omega omega^T
+        square = dot_c(omega, omega)
+        for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+            turn[i, i] -= square
+            turn[i, j] -= alpha[k]
+            turn[j, i] += alpha[k]
+        p_ddot = np.einsum('abkn,bin->akin', turn, pose.arms_c)
         p_ddot += P_ddot[:, :, None]
         q_dot, q_ddot, y = self.leg_rates(pose, p_dot, p_ddot)
         inertial = np.empty((6,) + omega.shape[1:], np.result_type(omega, y))
