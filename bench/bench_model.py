@@ -16,7 +16,8 @@ Rows (paper circle, a wobbling ``phi`` about its reference, ``f = 120 N``):
 - ``dense`` at 4000: ``robot.motion`` plus ``actuator_forces``, what the 1 kHz verification
   (``verification.evaluate_dense``) evaluates per chunk. Peer: CasADi's ``tau, q_dot``.
 
-With ``--old CHECKOUT`` (a checkout of older code, e.g. ``git worktree add /tmp/old main``),
+With ``--old CHECKOUT`` (a checkout of older code, e.g. ``mkdir /tmp/old && git archive main
+lap_planner config | tar -x -C /tmp/old``),
 first a table of the evaluations the planner makes, that code's model against this one in
 the same process (its ``lap_planner`` is imported as ``lap_planner_old`` from a copy):
 ``Robot.motion`` and ``actuator_forces`` (motion given, ``J_p^T`` factored afresh) at
