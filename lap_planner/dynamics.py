@@ -53,16 +53,18 @@ def generalised_force(motion, wrench):
 
 def cutting_wrench_c(config, samples, f):
     """:func:`cutting_wrench` component-first, (6, N), for ``f`` (N,) or a scalar."""
-    w, u_t = samples.w.T, samples.u_t.T
-    u_n = cross_c(w, u_t)
+    given = np.empty((2, 3, len(samples)))              # contiguous w, u_t
+    given[0] = samples.R0[:, :, 2].T
+    given[1] = samples.u_t.T
+    w, u_t = given
     k, lt, rt = config.k_r, config.tool_length, config.tool_radius
     out = np.empty((6, len(samples)))
+    u_n = cross_c(w, u_t, out=out[3:])
     np.multiply(u_n, k, out=out[:3])
-    out[:3] += u_t
-    np.multiply(u_t, -k, out=out[3:])
-    out[3:] += u_n
-    out[3:] *= lt
-    out[3:] += rt * w
+    out[:3] += u_t                                      # u_t + k u_n
+    u_n -= k * u_t
+    u_n *= lt
+    u_n += rt * w                                       # l_t (u_n - k u_t) + r_t w
     out *= f
     return out
 

@@ -274,3 +274,30 @@ def test_derived_constants_follow_the_config_and_are_not_pickled(robot, circle):
     expected = ref.actuator_forces(robot, s, phi, pd, pdd, f)
     _close(heavier, expected, what='tau after the config changed')
     assert np.abs(heavier - tau).max() > 1.0
+
+
+def test_block_factorisation_of_jp_transposed_equals_lapack(robot, circle):
+    """``TransposedJacobian`` (3x3 blocks, explicit inverses) = LAPACK's solves: with the
+    robot's pivot legs, with a pivot triple that is ill-conditioned at some poses (those
+    points go to LAPACK), for a batch of right-hand sides; a singular ``J_p`` raises as
+    LAPACK does."""
+    from lap_planner.robots.base import WELL_CONDITIONED, TransposedJacobian, _inverse3_c
+    s, phi, pd, pdd, f = _states(robot, circle, 35, n=400, spread=1.5)
+    pose = robot.pose(s, phi)
+    jac_t = np.ascontiguousarray(pose.jacobian_c.transpose(2, 0, 1))       # (N, 6, 6)
+    rhs = np.random.default_rng(35).normal(size=(6, 3, len(s)))
+    want = np.linalg.solve(jac_t, rhs.transpose(2, 0, 1)).transpose(1, 2, 0)
+    ratios = {tri: _inverse3_c(pose.jacobian_c[:3, list(tri)], robot.unit_columns)[1].min()
+              for tri in ((0, 1, 3), (0, 1, 4), (2, 4, 5), (1, 4, 5))}
+    weak = min(ratios, key=ratios.get)
+    assert ratios[weak] < WELL_CONDITIONED
+    for pivot in (robot.pivot_legs, weak):
+        solver = TransposedJacobian(pose.jacobian_c, pivot, robot.unit_columns)
+        assert (len(solver.fallback) > 0) == (pivot == weak)
+        got = solver.solve(rhs)
+        _close(got, want, what=str(pivot))
+        _close(solver.solve(rhs[:, 0]), want[:, 0], what=str(pivot))
+    singular = pose.jacobian_c.copy()
+    singular[:, 4, 7] = 0.0                             # a leg without a line at one point
+    with pytest.raises(np.linalg.LinAlgError):
+        TransposedJacobian(singular, robot.pivot_legs, robot.unit_columns).solve(rhs)

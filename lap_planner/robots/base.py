@@ -7,7 +7,6 @@ virtual rotation), ``R = R0 Rot(e_z, phi)`` (Eq. 17), ``omega = omega0 + phi_dot
 """
 from dataclasses import dataclass
 from functools import wraps
-from itertools import combinations
 
 import numpy as np
 
@@ -256,6 +255,10 @@ def _inverse3_c(A, unit_columns=False):
 
 WELL_CONDITIONED = 0.05     # Hadamard ratio of the pivot block below which LAPACK solves
 
+# leg triples that are slices of the legs' axis: the pivot candidates (Robot.pivot_legs)
+PIVOT_SLICES = {(0, 1, 2): slice(0, 3), (3, 4, 5): slice(3, 6), (0, 2, 4): slice(0, 6, 2),
+                (1, 3, 5): slice(1, 6, 2)}
+
 
 class TransposedJacobian:
     """``J_p^T`` (6, 6, N) factored for many right-hand sides: ``x = J_p^-T b`` (Eq. 16).
@@ -269,9 +272,10 @@ class TransposedJacobian:
     pivoting)."""
 
     def __init__(self, jacobian_c, pivot=(0, 1, 2), unit_columns=False):
-        pivot = list(pivot)
-        rest = [i for i in range(6) if i not in pivot]
-        self.order = pivot + rest
+        rest = tuple(i for i in range(6) if i not in pivot)
+        # the pivot legs and the rest as slices where they are (views, no gathers)
+        pivot, rest = (PIVOT_SLICES.get(tuple(x), list(x)) for x in (pivot, rest))
+        self.order = pivot, rest
         self.jacobian_c = jacobian_c
         self.P_inv, ratio_p = _inverse3_c(jacobian_c[:3, pivot], unit_columns)
         self.Q = jacobian_c[:3, rest]
@@ -291,8 +295,8 @@ class TransposedJacobian:
         x1 = t - _matvec_batch(xi, x2)
         x = np.empty(np.broadcast_shapes(b.shape, (6,) + b.shape[1:]),
                      np.result_type(b, self.P_inv))
-        x[self.order[:3]] = x1
-        x[self.order[3:]] = x2
+        x[self.order[0]] = x1
+        x[self.order[1]] = x2
         if len(self.fallback):
             bad = self.fallback
             A = np.moveaxis(self.jacobian_c[..., bad], -1, 0)        # (M, 6, 6) J_p^T
@@ -536,8 +540,9 @@ class Robot:
     @derived
     def pivot_legs(self):
         """The three legs whose directions make the best-conditioned pivot block of
-        ``J_p^T`` (:class:`TransposedJacobian`): the largest smallest Hadamard ratio at the
-        home pose turned about its axis through a full turn."""
+        ``J_p^T`` (:class:`TransposedJacobian`): of the triples that are slices
+        (:data:`PIVOT_SLICES`: no gathers), the largest smallest Hadamard ratio at the home
+        pose turned about its axis through a full turn."""
         cfg = self.config
         turns = np.linspace(-np.pi, np.pi, 37)
         R = self.home_rotation() @ rot_z(turns)
@@ -546,7 +551,7 @@ class Robot:
             return (0, 1, 2)
         cols = np.swapaxes(self.geometry(P, R).jacobian, -1, -2)[:, :3]      # (T, 3, 6)
         best, pick = -1.0, (0, 1, 2)
-        for tri in combinations(range(6), 3):
+        for tri in PIVOT_SLICES:
             block = cols[:, :, list(tri)]
             ratio = np.abs(np.linalg.det(block)) / np.prod(np.linalg.norm(block, axis=1), -1)
             if np.min(ratio) > best + 1e-9:
