@@ -93,12 +93,11 @@ class ForceSplit:
 def force_split(robot, samples, phi, phi_dot, phi_ddot):
     """``tau0`` and ``A1 = d tau / d f`` of Eq. 16 from one pose, one rate level and one
     ``J_p^T`` factorisation for both right-hand sides (:class:`ForceSplit`), in cache-sized
-    pieces."""
+    pieces. The arrays are views of the component-first results (no copies)."""
     n = len(samples)
     args = [np.broadcast_to(x, (n,)) for x in (phi, phi_dot, phi_ddot)]
     pieces = blocks(n)
-    rows = np.empty((4, 6, n))
-    R = np.empty((n, 3, 3))
+    parts = []
     for b in pieces:
         sub = samples.take(b) if len(pieces) > 1 else samples
         pose = robot.pose(sub, args[0][b])
@@ -107,13 +106,11 @@ def force_split(robot, samples, phi, phi_dot, phi_ddot):
         rhs[:, 0] = rates.inertial_c[:, 0]
         rhs[:, 1] = cutting_wrench_c(robot.config, sub, 1.0)
         x = pose.solver().solve(rhs)
-        np.negative(x[:, 0], out=rows[0][:, b])
-        np.negative(x[:, 1], out=rows[1][:, b])
-        rows[2][:, b] = pose.q_c
-        rows[3][:, b] = rates.q_dot_c[0]
-        R[b] = pose.R
-    tau0, a1, q, q_dot = rows.transpose(0, 2, 1).copy()
-    return ForceSplit(tau0=tau0, a1=a1, q=q, q_dot=q_dot, R=R)
+        np.negative(x, out=x)
+        parts.append((x[:, 0].T, x[:, 1].T, pose.q_c.T, rates.q_dot_c[0].T, pose.R))
+    if len(parts) == 1:
+        return ForceSplit(*parts[0])
+    return ForceSplit(*(np.concatenate(x) for x in zip(*parts)))
 
 
 @dataclass
@@ -250,7 +247,7 @@ def _linearise(robot, samples, phi, phi_dot, phi_ddot, f):
     np.divide(cs.q_dot_c[0].imag, h, out=qd_phi)
     np.subtract(qd[1], qd[2], out=qd_phi_dot)
     qd_phi_dot *= 0.5
-    tau, C, B, E, D, K, q, q_dot, qd_phi, qd_phi_dot = out.transpose(0, 2, 1).copy()
+    tau, C, B, E, D, K, q, q_dot, qd_phi, qd_phi_dot = out.transpose(0, 2, 1)     # views
     return Linearisation(tau=tau, B=B, C=C, D=D, E=E, K=K, q=q, q_dot=q_dot,
                          q_dot_dphi=qd_phi, q_dot_dphi_dot=qd_phi_dot)
 
