@@ -16,6 +16,7 @@ import numpy as np
 
 from .config import GRAVITY
 from .geometry import dot
+from .robots import base as robot_base
 from .robots.base import blocks, cross_c
 
 
@@ -196,13 +197,13 @@ def linearise(robot, samples, phi, phi_dot, phi_ddot, f):
     ``D = -J_p^-T (F' + J_p'^T tau)``: ``J_p'`` and the pose's ``d/dphi`` analytic
     (:meth:`Robot.pose_step`), ``F'`` by complex step through the rate level alone, so no
     complex geometry and no complex solve; ``K`` makes the model exact at the iterate.
-    Evaluated in pieces of ``robots.base.BLOCK`` points (the rate level's arrays then stay
-    in the cache).
+    Evaluated in pieces of ``robots.base.BLOCK / 4`` points (4 rate sets: the rate level's
+    arrays then stay in the cache).
     """
     n = len(samples)
     args = [np.broadcast_to(np.asarray(x, dtype=float), (n,))
             for x in (phi, phi_dot, phi_ddot, f)]
-    pieces = blocks(n)
+    pieces = blocks(n, max(1, robot_base.BLOCK // 4))
     parts = [_linearise(robot, samples.take(b) if len(pieces) > 1 else samples,
                         *(x[b] for x in args)) for b in pieces]
     return parts[0] if len(parts) == 1 else Linearisation(

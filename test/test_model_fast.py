@@ -192,11 +192,14 @@ def test_fast_path_is_as_accurate_as_the_reference(robot, circle):
     assert max(new_error, lin_error) < 1e-11 * scale
 
 
-def test_pieces_of_a_long_grid_equal_the_whole(robot, circle):
-    """Above ``BLOCK`` points the model is evaluated in pieces (for the cache); the pieces
-    put together are the reference's whole-grid evaluation."""
-    from lap_planner.robots.base import BLOCK, blocks
-    n = BLOCK + 77
+def test_pieces_of_a_long_grid_equal_the_whole(robot, circle, monkeypatch):
+    """Above ``BLOCK`` points the model is evaluated in pieces (for the cache; ``linearise``
+    above ``BLOCK / 4``); the pieces put together are the reference's whole-grid evaluation
+    (``BLOCK`` made small here to keep the test short)."""
+    from lap_planner.robots import base
+    from lap_planner.robots.base import blocks
+    monkeypatch.setattr(base, 'BLOCK', 1024)
+    n = base.BLOCK + 77
     assert [b.stop - b.start for b in blocks(n)] == [n // 2, n - n // 2]
     s, phi, pd, pdd, f = _states(robot, circle, 31, n=n)
     old = ref.linearise(robot, s, phi, pd, pdd, f)

@@ -171,7 +171,11 @@ class Rates:
 
 NOT_ALONG_THE_GRID = ('batch', 'pivot', 'unit_columns')
 
-BLOCK = 1024     # points per piece of the model's evaluations (bench/bench_model.py)
+# rate-level evaluations (points x rate sets) per piece of the model's evaluations: a
+# dense-check chunk (4001 instants) in one piece, linearise's 4 rate sets in pieces of 2048
+# points (measured best, bench/bench_model.py; smaller pieces pay per-call overheads and the
+# joins, larger ones the cache)
+BLOCK = 8192
 
 
 def blocks(n, size=None):
