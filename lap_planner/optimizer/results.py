@@ -57,14 +57,13 @@ class Exact:
         return replace(self, tau=tau, violation=viol)
 
 
-@dataclass
-class PlanResult:
-    """A plan and everything known about it. ``success`` only if converged and verified."""
+@dataclass(kw_only=True)
+class GridSeries:
+    """A plan's series on its grid, shared by :class:`PlanResult` and the windowed plans'
+    ``WindowResult``: time (s), phi and its derivatives (rad, rad/s, rad/s^2), the cutting
+    force (N) (all ``(n,)``), the actuator forces, positions and speeds with their
+    speed-dependent bounds (``(n, 6)``, Eq. 16 and 26) and the phi band (``(n,)``)."""
 
-    options: PlanOptions
-    robot: str
-    converged: bool = False
-    iterations: list = field(default_factory=list)
     t: np.ndarray = None
     phi: np.ndarray = None
     phi_dot: np.ndarray = None
@@ -77,6 +76,16 @@ class PlanResult:
     tau_upper: np.ndarray = None
     phi_lower: np.ndarray = None
     phi_upper: np.ndarray = None
+
+
+@dataclass
+class PlanResult(GridSeries):
+    """A plan and everything known about it. ``success`` only if converged and verified."""
+
+    options: PlanOptions
+    robot: str
+    converged: bool = False
+    iterations: list = field(default_factory=list)
     initial: dict = None
     f_const: float = None
     margin: float = None

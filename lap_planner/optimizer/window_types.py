@@ -8,6 +8,7 @@ import numpy as np
 from ..contours import Contour, MotionSamples
 from ..verification import Verification
 from .map import PlanResult
+from .results import GridSeries
 
 
 @dataclass
@@ -37,7 +38,7 @@ class WindowSpec:
 
 
 @dataclass
-class WindowResult:
+class WindowResult(GridSeries):
     """What a worker sends back: a plan's grid values (program time) and verdict, no
     callables (picklable)."""
 
@@ -48,18 +49,6 @@ class WindowResult:
     success: bool = False
     converged: bool = False
     error: str = ''
-    t: np.ndarray = None
-    phi: np.ndarray = None
-    phi_dot: np.ndarray = None
-    phi_ddot: np.ndarray = None
-    f: np.ndarray = None
-    tau: np.ndarray = None
-    q: np.ndarray = None
-    q_dot: np.ndarray = None
-    tau_lower: np.ndarray = None
-    tau_upper: np.ndarray = None
-    phi_lower: np.ndarray = None
-    phi_upper: np.ndarray = None
     initial_phi: np.ndarray = None
     initial_f_max: np.ndarray = None
     f_const: float = None
