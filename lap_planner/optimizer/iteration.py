@@ -104,7 +104,8 @@ def iterate(ctx, ev, stage, state, f_fixed=None, trust_start=None, phi0=None):
         ctx.check_cancel()
         lin = _load(ctx, ev, lp, state, f_fixed is not None, rho, value,
                     ctx.phi0 if phi0 is None else phi0)
-        res = solve(lp.problem, backend, cancel=ctx.cancel if ctx.cancel_given else None)
+        res = solve(lp.problem, backend, cancel=ctx.cancel if ctx.cancel_given else None,
+                    guess=_guess(lp, state))
         if not res.ok:
             ctx.record(stage=stage.name, objective=value, step=0.0, accepted=False,
                        max_violation_N=newtons(ex), trust_radius=rho)
@@ -172,6 +173,16 @@ def _load(ctx, ev, lp, state, fixed_force, rho, value, phi0):
         scale = max(1.0, abs(value)) if lp.stage.chooses_force else 1.0
         lp.params['step_weight'].value = ctx.options.step_penalty * scale
     return lin
+
+
+def _guess(lp, state):
+    """The iterate in the LP/QP's columns, made only if the solver asks (a direct problem's
+    first solve in a plan screens its rows at it: :func:`.solverwrapper.solve`)."""
+    point = getattr(lp, 'point', None)
+    if point is None:
+        return None
+    return functools.partial(point, state.phi, state.phi_dot, state.phi_ddot, state.f,
+                             ref=state.phi_ddot)
 
 
 def _try_step(ev, stage, state, direction, merit, gain, step, tolerance, fractions,

@@ -15,6 +15,7 @@ the fallbacks and the settings:
 - A solve stops at its next iteration once the plan is cancelled (Clarabel's termination
   callback, HiGHS's interrupt callback; :mod:`.cancellation`).
 """
+import functools
 import os
 import sys
 import threading
@@ -23,8 +24,10 @@ from dataclasses import dataclass
 
 import clarabel
 import numpy as np
+import scipy.sparse as sp
 
 from .cancellation import PlanCancelled, active, should_stop, stop_when
+from .stages import PER_POINT
 
 BACKENDS = ('clarabel', 'highs', 'osqp')
 OK = ('optimal', 'optimal_inaccurate')
@@ -106,17 +109,21 @@ class SolveResult:
         return self.status in OK
 
 
-def solve(problem, backend, cancel=None):
+def solve(problem, backend, cancel=None, guess=None):
     """Solve a built problem (a :class:`.sparse_problems.SparseProblem` with its data loaded,
     or a parametrised cvxpy problem); never raises on solver failure, raises
-    :class:`PlanCancelled` within about 0.1 s (m = 3000) of ``cancel()`` turning true."""
+    :class:`PlanCancelled` within about 0.1 s (m = 3000) of ``cancel()`` turning true.
+    ``guess``: a point near the answer in the problem's columns (an array, or a callable
+    made to give one only if needed), which a direct problem's first solve in a plan is
+    screened at (SCREEN_GUESS); it never changes the answer."""
     if backend not in BACKENDS:
         raise ValueError(f'unknown solver backend {backend!r}; choose from {sorted(BACKENDS)}')
     if not getattr(problem, 'direct', False):
         from . import cvxpy_solvers      # the paper's method only: cvxpy on first use
         return cvxpy_solvers.solve(problem, backend, cancel)
     problem.solver_stats = None
-    return with_fallback(problem, backend, cancel, _attempt)
+    attempt = _attempt if guess is None else functools.partial(_attempt, guess=guess)
+    return with_fallback(problem, backend, cancel, attempt)
 
 
 def with_fallback(problem, backend, cancel, attempt, start=None):
@@ -137,12 +144,12 @@ def with_fallback(problem, backend, cancel, attempt, start=None):
     return SolveResult(status=status, value=float(value), seconds=time.perf_counter() - start)
 
 
-def _attempt(problem, backend):
+def _attempt(problem, backend, guess=None):
     """The status of one backend's solve of a direct problem (Clarabel: without, then with
     iterative refinement)."""
     if backend == 'clarabel':
         for refined in (False, True):
-            status = _clarabel(problem, refined)
+            status = _clarabel(problem, refined, guess)
             if status == 'optimal' or should_stop():     # no careful repetition once cancelled
                 break
         return status
@@ -157,31 +164,39 @@ def _failed(problem, backend, why):
     return f'solver_error ({backend}): {why}'
 
 
-# Row screening (direct problems, Clarabel): once a problem has been solved in a plan, its
-# next solve keeps every row but the phi band's and the force bounds' (``force_rows``), and of
-# those only the SCREEN_KEEP share with the least slack at that previous solution; it then
-# checks every row at the answer and re-solves with the violated ones added. The reduced
+# Row screening (direct problems, Clarabel): a solve keeps every row but the phi band's and
+# the force bounds' (``force_rows``), and of those only the SCREEN_KEEP share with the least
+# slack at a point near the answer: the problem's previous solution in this plan, or, at its
+# first solve in a plan, the iterate the MAP loop linearised at (``guess``, SCREEN_GUESS). It
+# then checks every row at the answer and re-solves with the violated ones added. The reduced
 # problem is a relaxation, so an answer that meets every row is the full problem's optimum
-# (the same plans to 1e-7, test_screening). Measured idle, one process: Stewart P2 m = 200
-# 0.29 -> 0.24 s, Hexaglide P2 0.48 -> 0.39 s, Stewart P1 0.19 -> 0.15 s, Stewart P2 m = 800
-# 1.71 -> 1.42 s; every screened solve needed one round. SCREENING False solves whole.
+# (the same plans to 1e-6, test_screening; a bad guess only costs rounds). SCREENING False
+# solves whole, SCREEN_GUESS False screens only after a problem's first (whole) solve.
 SCREENING = True
+SCREEN_GUESS = True
 SCREEN_KEEP = 0.2
+# P1 chooses the force at every point, so its answer has a bound active at every point: those
+# rows ranked up to 26 % by slack at the previous solution or the guess (P2, margin: 12 %)
+SCREEN_KEEP_PER_POINT = 0.3
 SCREEN_MIN_ROWS = 2000      # smaller problems are solved whole
 SCREEN_ROUNDS = 3           # then the whole problem
 SCREEN_TOL = 1e-7           # a row is violated beyond this (normalised rows are O(1))
+SCREEN_LOG = None           # a list: one dict per screened solve (bench, tests)
 
 
-def _clarabel(problem, refined):
+def _clarabel(problem, refined, guess=None):
     P, q, A, b, n_eq = problem.data()
     solvers = problem.solvers()
-    previous = solvers.get('screen')
     force_rows = getattr(problem, 'force_rows', None)
-    if (SCREENING and previous is not None and not refined and force_rows is not None
-            and len(force_rows) >= SCREEN_MIN_ROWS):
-        status = _screened(problem, P, q, A, b, n_eq, previous)
-        if status is not None:
-            return status
+    if (SCREENING and not refined and force_rows is not None
+            and len(force_rows) >= SCREEN_MIN_ROWS and not solvers.get('unscreened')):
+        at, first = solvers.get('screen'), False
+        if at is None and SCREEN_GUESS and guess is not None:
+            at, first = _guess(guess, A.shape[1]), True
+        if at is not None:
+            status = _screened(problem, P, q, A, b, n_eq, at, first)
+            if status is not None:
+                return status
     settings = _clarabel_settings(refined)
     solver = solvers.get('clarabel')
     try:
@@ -190,7 +205,7 @@ def _clarabel(problem, refined):
         else:
             cones = [clarabel.ZeroConeT(n_eq), clarabel.NonnegativeConeT(len(b) - n_eq)]
             solver = solvers['clarabel'] = clarabel.DefaultSolver(P, q, A, b, cones, settings)
-        solver.set_termination_callback(lambda info: should_stop())
+        solver.set_termination_callback(_stop)
         try:
             out = solver.solve()
         finally:
@@ -208,47 +223,110 @@ def _clarabel(problem, refined):
     return status
 
 
-def _screened(problem, P, q, A, b, n_eq, previous):
-    """Solve with the inequality rows nearest activity at ``previous`` (see SCREEN_KEEP);
-    returns the status, or None where the whole problem must be solved."""
-    rows = A.tocsr()
-    inequalities, rhs = rows[n_eq:], b[n_eq:]
-    slack = (rhs - inequalities @ previous)[problem.force_rows]
-    keep = np.ones(len(rhs), dtype=bool)
-    keep[problem.force_rows] = False
-    nearest = np.argsort(slack, kind='stable')[:int(SCREEN_KEEP * len(slack))]
-    keep[problem.force_rows[nearest]] = True
-    tolerance = SCREEN_TOL * (1.0 + np.abs(rhs))
+def _stop(info):
+    """Clarabel's termination callback: stop once the plan is cancelled."""
+    return should_stop()
+
+
+def _guess(guess, columns):
+    """The guess as a column vector (``guess`` an array or a callable giving one), or None
+    where it does not fit the problem."""
+    x = np.asarray(guess() if callable(guess) else guess, dtype=float)
+    return x if x.shape == (columns,) and np.all(np.isfinite(x)) else None
+
+
+class _Rows:
+    """Row subsets of one problem's constraint matrix, straight from its fixed CSC pattern
+    (no CSR copy per solve): for a row mask, the entries it keeps and the sub-matrix's
+    indices and column pointers. Made once per problem (the pattern never changes)."""
+
+    def __init__(self, A):
+        self.shape, self.nnz = A.shape, A.nnz
+        self.indices = A.indices.copy()
+        self.column = np.repeat(np.arange(A.shape[1]), np.diff(A.indptr))
+
+    def fits(self, A):
+        return A.shape == self.shape and A.nnz == self.nnz
+
+    def select(self, keep):
+        """``(entries, indices, indptr)`` of the rows ``keep`` (bool, every row), in order."""
+        entries = np.flatnonzero(keep[self.indices])
+        renumber = np.cumsum(keep) - 1
+        counts = np.bincount(self.column[entries], minlength=self.shape[1])
+        indptr = np.zeros(self.shape[1] + 1, dtype=np.int64)
+        np.cumsum(counts, out=indptr[1:])
+        return entries, renumber[self.indices[entries]], indptr
+
+
+def _rows(problem, A):
+    rows = getattr(problem, '_screen_rows', None)
+    if rows is None or not rows.fits(A):
+        rows = problem._screen_rows = _Rows(A)
+    return rows
+
+
+def _screened(problem, P, q, A, b, n_eq, at, first=False):
+    """Solve with the inequality rows nearest activity at ``at`` (see SCREEN_KEEP; ``first``:
+    ``at`` is the guess of a first solve); returns the status, or None where the whole
+    problem must be solved."""
+    pattern = _rows(problem, A)
+    force_rows = problem.force_rows + n_eq
+    rows = len(b)
+    slack = b - A @ at
+    keep = np.ones(rows, dtype=bool)
+    keep[force_rows] = False
+    share = SCREEN_KEEP_PER_POINT if problem.stage.force == PER_POINT else SCREEN_KEEP
+    nearest = np.argsort(slack[force_rows], kind='stable')[:int(share * len(force_rows))]
+    keep[force_rows[nearest]] = True
+    tolerance = SCREEN_TOL * (1.0 + np.abs(b))
+    tolerance[:n_eq] = np.inf      # the equalities are always kept
     settings = _clarabel_settings(refined=False)
     spent = 0.0
-    for _ in range(SCREEN_ROUNDS):
-        index = np.concatenate([np.arange(n_eq), n_eq + np.flatnonzero(keep)])
-        cones = [clarabel.ZeroConeT(n_eq), clarabel.NonnegativeConeT(len(index) - n_eq)]
+    for round_ in range(1, SCREEN_ROUNDS + 1):
+        entries, indices, indptr = pattern.select(keep)
+        kept = int(keep.sum())
+        sub = sp.csc_matrix((A.data[entries], indices, indptr), shape=(kept, A.shape[1]))
+        cones = [clarabel.ZeroConeT(n_eq), clarabel.NonnegativeConeT(kept - n_eq)]
         try:
-            solver = clarabel.DefaultSolver(P, q, rows[index].tocsc(), b[index], cones,
-                                            settings)
-            solver.set_termination_callback(lambda info: should_stop())
+            solver = clarabel.DefaultSolver(P, q, sub, b[keep], cones, settings)
+            solver.set_termination_callback(_stop)
             out = solver.solve()
+            solved = CLARABEL_STATUS.get(str(out.status)) == 'optimal'
         except Exception:       # noqa: BLE001 - the whole problem decides
-            return None
+            solved = False
+        if not solved:
+            # a relaxation the solver cannot solve (phase 1's is unbounded without its rows
+            # excess >= 0): this problem is solved whole for the rest of the plan
+            problem.solvers()['unscreened'] = True
+            return _logged(None, first, kept, round_)
         spent += out.solve_time
-        if CLARABEL_STATUS.get(str(out.status)) != 'optimal':
-            return None
         x = np.array(out.x)
-        violated = (inequalities @ x - rhs) > tolerance
+        violated = (A @ x - b) > tolerance
         if not np.any(violated & ~keep):
             problem.load_solution(x, 'optimal', problem.sign * out.obj_val, spent)
             problem.solvers()['screen'] = x
-            return 'optimal'
+            return _logged('optimal', first, kept, round_)
         keep |= violated
-    return None
+    return _logged(None, first, kept, round_)
+
+
+def _logged(status, first, kept, rounds):
+    if SCREEN_LOG is not None:
+        SCREEN_LOG.append(dict(status=status, first=first, rows=kept, rounds=rounds))
+    return status
+
+
+CLARABEL_OPTIONS = {}       # Clarabel settings of every solve, by name (bench)
 
 
 def _clarabel_settings(refined):
-    """The project's Clarabel settings: quiet, iterative refinement only when asked."""
+    """The project's Clarabel settings: quiet, iterative refinement only when asked, and
+    CLARABEL_OPTIONS."""
     settings = clarabel.DefaultSettings()
     settings.verbose = False
     settings.iterative_refinement_enable = refined
+    for name, value in CLARABEL_OPTIONS.items():
+        setattr(settings, name, value)
     return settings
 
 

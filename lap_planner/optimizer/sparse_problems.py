@@ -493,6 +493,58 @@ class SparseProblem:
         """Built is compiled: the pattern and its maps are made once, in the constructor."""
         return True
 
+    # -- a guess for the solver --------------------------------------------------------------
+    def point(self, phi, phi_dot, phi_ddot, f=None, ref=None):
+        """The column vector of the trajectory ``phi, phi_dot, phi_ddot`` (grid values) with
+        the force ``f`` (n) in the loaded iteration (call after :meth:`set`): the guess the
+        solver screens a problem's first solve in a plan at (:mod:`.solverwrapper`).
+
+        ``move`` is ``|phi_ddot - ref|`` (0 without ``ref``), ``level`` the largest ``f``. The
+        columns the rows define are read off the loaded rows: ``g`` from its equalities
+        (Eq. 32 in Eq. 26), ``excess`` the least and ``s`` the largest that meet their
+        inequalities. Only the columns this problem has are filled."""
+        cols, sizes = self.cols, self.sizes
+        x = np.zeros(self.columns)
+
+        def put(name, value):
+            if name in cols:
+                x[cols[name]:cols[name] + sizes[name]] = value
+        put('phi', phi)
+        put('phi_dot', phi_dot)
+        put('phi_ddot', phi_ddot)
+        if ref is not None:
+            put('move', np.abs(np.asarray(phi_ddot, float) - ref))
+        if f is not None:
+            put('f', f)
+            put('level', np.max(f))
+        derived = [name for name in ('g', 'excess', 's') if name in cols]
+        if not derived:
+            return x
+        values, b = self._values
+        A, n_eq = self.affine.matrix(values), self.equalities
+        for name in derived:
+            lo, size = cols[name], sizes[name]
+            r = A @ x - b              # the residuals with this block still 0
+            span = slice(A.indptr[lo], A.indptr[lo + size])
+            rows, coef = A.indices[span], A.data[span]
+            if name == 'g':
+                # each g column's first entry is its equality g_k - (Eq. 32's terms) = K
+                first = A.indptr[lo:lo + size]
+                x[lo:lo + size] = -r[A.indices[first]] / A.data[first]
+            elif name == 'excess':
+                # the least e >= 0 with r_i - e <= 0 in each row of its column
+                col = np.repeat(np.arange(size), np.diff(A.indptr[lo:lo + size + 1]))
+                least = np.zeros(size)
+                np.maximum.at(least, col, np.where(coef < 0, r[rows] / -coef, 0.0))
+                x[lo:lo + size] = least
+            else:
+                # one margin (its columns are chained equal): the largest meeting every
+                # inequality it is in, r_i + c_i s <= 0 with c_i its row's coefficient sum
+                c = np.bincount(rows, weights=coef, minlength=len(b))[n_eq:]
+                pos = c > 0
+                x[lo:lo + size] = np.min(-r[n_eq:][pos] / c[pos]) if np.any(pos) else 0.0
+        return x
+
 
 class _Value:
     """A settable value, like a cvxpy Parameter's ``.value``."""
