@@ -40,10 +40,19 @@ CASES = ('stewart:p2:200,stewart:p1:200,stewart:margin:200,hexaglide:p2:200,'
 CONFIGS = {
     'whole': dict(SCREENING=False),
     'after_first': dict(SCREEN_GUESS=False),
-    'guess': dict(),
+    'guess': dict(SCREEN_REUSE=0),
     'guess_eq3': dict(CLARABEL_OPTIONS=dict(equilibrate_max_iter=3)),
     'guess_noeq': dict(CLARABEL_OPTIONS=dict(equilibrate_enable=False)),
     'guess_nopre': dict(CLARABEL_OPTIONS=dict(presolve_enable=False)),
+    'reuse': dict(SCREEN_REUSE=0.5),
+    'reuse25': dict(SCREEN_REUSE=0.25),
+    'reuse75': dict(SCREEN_REUSE=0.75),
+    'reuse100': dict(SCREEN_REUSE=1.0),
+    'tol7': dict(CLARABEL_OPTIONS=dict(tol_gap_abs=1e-7, tol_gap_rel=1e-7)),
+    'tol6': dict(CLARABEL_OPTIONS=dict(tol_gap_abs=1e-6, tol_gap_rel=1e-6)),
+    'step99': dict(CLARABEL_OPTIONS=dict(max_step_fraction=0.995)),
+    'guess_eq1': dict(CLARABEL_OPTIONS=dict(equilibrate_max_iter=1)),
+    'guess_faer': dict(CLARABEL_OPTIONS=dict(direct_solve_method='faer')),
 }
 for _share in (10, 15, 20, 25, 30, 35, 40):
     CONFIGS[f'keep{_share}'] = dict(SCREEN_KEEP=_share / 100)

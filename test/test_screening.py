@@ -37,8 +37,13 @@ def _plan(monkeypatch, robot_name, problem, screening, keep=None):
 def test_screened_plans_are_the_plans_of_the_whole_problems(monkeypatch, robot_name, problem):
     whole, none = _plan(monkeypatch, robot_name, problem, False)
     assert not none
+    log = []
+    monkeypatch.setattr(solverwrapper, 'SCREEN_LOG', log)
     screened, used = _plan(monkeypatch, robot_name, problem, True)
     assert used and all(status == 'optimal' for status in used), used
+    # first solves screened at the guess, later ones reusing their rows and solver
+    assert any(entry['first'] for entry in log)
+    assert any(entry['reused'] for entry in log)
     assert whole.success and screened.success
     assert len(screened.iterations) == len(whole.iterations)
     assert screened.verification.passed and whole.verification.passed

@@ -181,6 +181,10 @@ SCREEN_KEEP_PER_POINT = 0.3
 SCREEN_MIN_ROWS = 2000      # smaller problems are solved whole
 SCREEN_ROUNDS = 3           # then the whole problem
 SCREEN_TOL = 1e-7           # a row is violated beyond this (normalised rows are O(1))
+# A screened solve keeps its rows (and its Clarabel solver, updated in place: no new set-up,
+# the symbolic factorisation kept) for the problem's next solve if they still hold the
+# SCREEN_REUSE share of the newly nearest rows nearest activity (0: a new screen every time)
+SCREEN_REUSE = 0.5
 SCREEN_LOG = None           # a list: one dict per screened solve (bench, tests)
 
 
@@ -278,17 +282,30 @@ def _screened(problem, P, q, A, b, n_eq, at, first=False):
     share = SCREEN_KEEP_PER_POINT if problem.stage.force == PER_POINT else SCREEN_KEEP
     nearest = np.argsort(slack[force_rows], kind='stable')[:int(share * len(force_rows))]
     keep[force_rows[nearest]] = True
+    solvers = problem.solvers()
+    held = solvers.get('screened')
+    if (SCREEN_REUSE and held is not None
+            and held[0][force_rows[nearest[:int(SCREEN_REUSE * len(nearest))]]].all()):
+        keep, reused = held[0].copy(), True
+    else:
+        held, reused = None, False
     tolerance = SCREEN_TOL * (1.0 + np.abs(b))
     tolerance[:n_eq] = np.inf      # the equalities are always kept
     settings = _clarabel_settings(refined=False)
     spent = 0.0
     for round_ in range(1, SCREEN_ROUNDS + 1):
-        entries, indices, indptr = pattern.select(keep)
         kept = int(keep.sum())
-        sub = sp.csc_matrix((A.data[entries], indices, indptr), shape=(kept, A.shape[1]))
-        cones = [clarabel.ZeroConeT(n_eq), clarabel.NonnegativeConeT(kept - n_eq)]
         try:
-            solver = clarabel.DefaultSolver(P, q, sub, b[keep], cones, settings)
+            if held is not None and held[1].is_data_update_allowed():
+                solver, entries = held[1], held[2]
+                solver.update(q=q, A=A.data[entries], b=b[keep], settings=settings)
+            else:
+                entries, indices, indptr = pattern.select(keep)
+                sub = sp.csc_matrix((A.data[entries], indices, indptr),
+                                    shape=(kept, A.shape[1]))
+                cones = [clarabel.ZeroConeT(n_eq), clarabel.NonnegativeConeT(kept - n_eq)]
+                solver = clarabel.DefaultSolver(P, q, sub, b[keep], cones, settings)
+            held = None
             solver.set_termination_callback(_stop)
             out = solver.solve()
             solved = CLARABEL_STATUS.get(str(out.status)) == 'optimal'
@@ -297,22 +314,27 @@ def _screened(problem, P, q, A, b, n_eq, at, first=False):
         if not solved:
             # a relaxation the solver cannot solve (phase 1's is unbounded without its rows
             # excess >= 0): this problem is solved whole for the rest of the plan
-            problem.solvers()['unscreened'] = True
-            return _logged(None, first, kept, round_)
+            solvers['unscreened'] = True
+            return _logged(None, first, kept, round_, reused)
         spent += out.solve_time
         x = np.array(out.x)
         violated = (A @ x - b) > tolerance
         if not np.any(violated & ~keep):
             problem.load_solution(x, 'optimal', problem.sign * out.obj_val, spent)
-            problem.solvers()['screen'] = x
-            return _logged('optimal', first, kept, round_)
+            solvers['screen'] = x
+            if SCREEN_REUSE:
+                solvers['screened'] = (keep, solver, entries)
+            return _logged('optimal', first, kept, round_, reused)
         keep |= violated
-    return _logged(None, first, kept, round_)
+    return _logged(None, first, kept, round_, reused)
 
 
-def _logged(status, first, kept, rounds):
+def _logged(status, first, kept, rounds, reused):
+    """``status``, after an entry in SCREEN_LOG (if a list): ``first`` (screened at a
+    guess), the rows and rounds of the last round, ``reused`` (the held rows and solver)."""
     if SCREEN_LOG is not None:
-        SCREEN_LOG.append(dict(status=status, first=first, rows=kept, rounds=rounds))
+        SCREEN_LOG.append(dict(status=status, first=first, rows=kept, rounds=rounds,
+                               reused=reused))
     return status
 
 
