@@ -39,21 +39,27 @@ CASES = ('stewart:p2:200,stewart:p1:200,stewart:margin:200,hexaglide:p2:200,'
 # configurations: solverwrapper's module settings
 CONFIGS = {
     'whole': dict(SCREENING=False),
-    'after_first': dict(SCREEN_GUESS=False),
-    'guess': dict(SCREEN_REUSE=0),
-    'guess_eq3': dict(CLARABEL_OPTIONS=dict(equilibrate_max_iter=3)),
-    'guess_noeq': dict(CLARABEL_OPTIONS=dict(equilibrate_enable=False)),
-    'guess_nopre': dict(CLARABEL_OPTIONS=dict(presolve_enable=False)),
-    'reuse': dict(SCREEN_REUSE=0.5),
+    # before this branch: whole first solves, a new screen and solver each time, P1 like P2,
+    # problems under 2000 screenable rows whole
+    'today': dict(SCREEN_GUESS=False, SCREEN_REUSE=0, SCREEN_KEEP_PER_POINT=0.2,
+                  SCREEN_MIN_ROWS=2000),
+    'default': dict(),
+    'no_guess': dict(SCREEN_GUESS=False),
+    'no_reuse': dict(SCREEN_REUSE=0),
+    'eq3': dict(CLARABEL_OPTIONS=dict(equilibrate_max_iter=3)),
+    'no_equilibration': dict(CLARABEL_OPTIONS=dict(equilibrate_enable=False)),
+    'no_presolve': dict(CLARABEL_OPTIONS=dict(presolve_enable=False)),
     'reuse25': dict(SCREEN_REUSE=0.25),
     'reuse75': dict(SCREEN_REUSE=0.75),
     'reuse100': dict(SCREEN_REUSE=1.0),
     'tol7': dict(CLARABEL_OPTIONS=dict(tol_gap_abs=1e-7, tol_gap_rel=1e-7)),
     'tol6': dict(CLARABEL_OPTIONS=dict(tol_gap_abs=1e-6, tol_gap_rel=1e-6)),
     'step99': dict(CLARABEL_OPTIONS=dict(max_step_fraction=0.995)),
-    'guess_eq1': dict(CLARABEL_OPTIONS=dict(equilibrate_max_iter=1)),
-    'guess_faer': dict(CLARABEL_OPTIONS=dict(direct_solve_method='faer')),
+    'eq1': dict(CLARABEL_OPTIONS=dict(equilibrate_max_iter=1)),
+    'faer': dict(CLARABEL_OPTIONS=dict(direct_solve_method='faer')),
 }
+for _rows in (0, 500, 1000, 4000, 8000):
+    CONFIGS[f'min{_rows}'] = dict(SCREEN_MIN_ROWS=_rows)
 for _share in (10, 15, 20, 25, 30, 35, 40):
     CONFIGS[f'keep{_share}'] = dict(SCREEN_KEEP=_share / 100)
     CONFIGS[f'p1keep{_share}'] = dict(SCREEN_KEEP_PER_POINT=_share / 100)
@@ -201,13 +207,14 @@ def bench_dumps(path, repeats):
 
 
 DEFAULTS = {name: getattr(solverwrapper, name)
-            for name in ('SCREEN_KEEP', 'SCREEN_KEEP_PER_POINT', 'SCREEN_MIN_ROWS')}
+            for name in ('SCREEN_KEEP', 'SCREEN_KEEP_PER_POINT', 'SCREEN_MIN_ROWS',
+                         'SCREEN_REUSE')}
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--cases', default=CASES)
-    ap.add_argument('--configs', default='whole,after_first,guess')
+    ap.add_argument('--configs', default='whole,today,default')
     ap.add_argument('--repeats', type=int, default=5)
     ap.add_argument('--dumps', default=None)
     ap.add_argument('--dump-repeats', type=int, default=5)

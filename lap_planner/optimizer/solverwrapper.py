@@ -178,7 +178,7 @@ SCREEN_KEEP = 0.2
 # P1 chooses the force at every point, so its answer has a bound active at every point: those
 # rows ranked up to 26 % by slack at the previous solution or the guess (P2, margin: 12 %)
 SCREEN_KEEP_PER_POINT = 0.3
-SCREEN_MIN_ROWS = 2000      # smaller problems are solved whole
+SCREEN_MIN_ROWS = 500       # smaller problems are solved whole (Stewart P2 m = 20 has 534)
 SCREEN_ROUNDS = 3           # then the whole problem
 SCREEN_TOL = 1e-7           # a row is violated beyond this (normalised rows are O(1))
 # A screened solve keeps its rows (and its Clarabel solver, updated in place: no new set-up,
