@@ -10,6 +10,7 @@ import pytest
 
 from lap_planner.optimizer import Boundary, PlanOptions, plan
 from lap_planner.optimizer import pool as pool_module
+from lap_planner.optimizer import solverwrapper
 from lap_planner.optimizer.context import PlanContext
 from lap_planner.optimizer.discretisation import initial_trajectory
 from lap_planner.optimizer.evaluation import Evaluator
@@ -195,7 +196,9 @@ def test_whole_plans_give_the_forces_of_the_cvxpy_path(monkeypatch, robots, circ
                                                        robot_name, problem):
     options = PlanOptions(problem=problem, segments=40,
                           force=150.0 if problem == 'margin' else None)
-    direct, reference = _plans(monkeypatch, robots[robot_name], circle, options)
+    with pytest.MonkeyPatch.context() as whole:     # screened plans: test_screening
+        whole.setattr(solverwrapper, 'SCREENING', False)
+        direct, reference = _plans(monkeypatch, robots[robot_name], circle, options)
     assert direct.success and reference.success, (direct.error, reference.error)
     assert direct.verification.passed
     assert np.allclose(direct.f, reference.f, rtol=1e-6, atol=1e-6 * np.abs(reference.f).max())
