@@ -280,7 +280,7 @@ def _screened(problem, P, q, A, b, n_eq, at, first=False):
     keep = np.ones(rows, dtype=bool)
     keep[force_rows] = False
     share = SCREEN_KEEP_PER_POINT if problem.stage.force == PER_POINT else SCREEN_KEEP
-    nearest = np.argsort(slack[force_rows], kind='stable')[:int(share * len(force_rows))]
+    nearest = _least(slack[force_rows], int(share * len(force_rows)))
     keep[force_rows[nearest]] = True
     solvers = problem.solvers()
     held = solvers.get('screened')
@@ -327,6 +327,17 @@ def _screened(problem, P, q, A, b, n_eq, at, first=False):
             return _logged('optimal', first, kept, round_, reused)
         keep |= violated
     return _logged(None, first, kept, round_, reused)
+
+
+def _least(values, k):
+    """The indices of the ``k`` least ``values``, least first (a partition, then a sort of
+    those ``k`` only)."""
+    if k <= 0:
+        return np.zeros(0, dtype=np.intp)
+    if k < len(values):
+        part = np.argpartition(values, k - 1)[:k]
+        return part[np.argsort(values[part], kind='stable')]
+    return np.argsort(values, kind='stable')
 
 
 def _logged(status, first, kept, rounds, reused):
