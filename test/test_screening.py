@@ -187,3 +187,17 @@ def test_without_the_guess_first_solves_are_whole(monkeypatch):
     guessed, _ = _plan(monkeypatch, 'stewart', 'p2', True)
     assert sum(entry['first'] for entry in log) == 2        # the force LP and the QP
     assert guessed.f_const == pytest.approx(whole.f_const, rel=1e-6)
+
+
+def test_without_reuse_every_screen_is_new_and_the_plan_the_same(monkeypatch):
+    """SCREEN_REUSE 0: a new screen and solver per solve; the plan is the reused one's."""
+    log = []
+    monkeypatch.setattr(solverwrapper, 'SCREEN_LOG', log)
+    reused, _ = _plan(monkeypatch, 'stewart', 'p1', True)
+    assert any(entry['reused'] for entry in log)
+    monkeypatch.setattr(solverwrapper, 'SCREEN_REUSE', 0)
+    log.clear()
+    fresh, _ = _plan(monkeypatch, 'stewart', 'p1', True)
+    assert log and not any(entry['reused'] for entry in log)
+    assert fresh.f.mean() == pytest.approx(reused.f.mean(), rel=1e-6)
+    np.testing.assert_allclose(fresh.phi, reused.phi, atol=1e-3)
