@@ -6,6 +6,7 @@ virtual rotation), ``R = R0 Rot(e_z, phi)`` (Eq. 17), ``omega = omega0 + phi_dot
 (6x6) maps ``dX`` to the displacement of its mass centre and its rotation.
 """
 from dataclasses import dataclass
+from functools import wraps
 
 import numpy as np
 
@@ -82,40 +83,99 @@ class LegGeometry:
 class Pose:
     """The position level along a grid for one ``phi(t)``: what every rate level shares.
 
-    Computed once per point by :meth:`Robot.pose` (the orientation, the legs' geometry with
-    ``J_p``, the platform's and the spindle's inertias in the fixed frame); the rate level
-    (:meth:`Robot.rate_level`) may then be evaluated for a batch of ``(phi_dot, phi_ddot)``.
-    The ``*_c`` copies are component-first, legs before the grid (``(3, 1, 6, N)``,
-    ``(3, 3, 1, N)``), the layout the rate level computes in: numpy's inner loops then run
-    over ``N``, not over the 3 components or the 6 legs.
+    Computed once per point by :meth:`Robot.pose` and kept component-first with the grid
+    last (vectors ``(3, N)``, leg vectors ``(3, 6, N)``, matrices ``(3, 3, N)``): numpy's
+    inner loops then run over the grid, not over 3 components or 6 legs, and a component
+    or a leg is a contiguous row. The rate level (:meth:`Robot.rate_level`) may then be
+    evaluated for a batch of ``(phi_dot, phi_ddot)``. The usual layouts (``R`` (N, 3, 3),
+    :attr:`geometry`, the inertias) are views made on use.
     """
 
-    R: np.ndarray                 # (N, 3, 3), Eq. 17
-    geometry: LegGeometry
-    platform_inertia: np.ndarray  # (N, 3, 3) about the mass centre, fixed frame
-    spindle_inertia: np.ndarray   # (N, 3, 3)
-    arms_c: np.ndarray            # (3, 1, 6, N) R r_i
-    direction_c: np.ndarray       # (3, 1, 6, N) l_i
-    q_c: np.ndarray               # (6, N) actuator coordinates
-    platform_inertia_c: np.ndarray  # (3, 3, 1, N)
-    spindle_inertia_c: np.ndarray   # (3, 3, 1, N)
+    Rc: np.ndarray                  # (3, 3, N) R, Eq. 17
+    arms_c: np.ndarray              # (3, 6, N) R r_i
+    direction_c: np.ndarray         # (3, 6, N) l_i
+    q_c: np.ndarray                 # (6, N) actuator coordinates
+    jacobian_c: np.ndarray          # (6, 6, N) J_p^T: [k, i] = J_p[i, k] (Eq. 10)
+    joints_c: np.ndarray            # (3, 6, N) p_i
+    lower_c: np.ndarray             # (3, 6, N) B_i or the slider S_i
+    platform_inertia_c: np.ndarray  # (3, 3, N) about the mass centre, fixed frame
+    spindle_inertia_c: np.ndarray   # (3, 3, N)
+    given_c: np.ndarray             # (8, 3, N) the samples' w, omega0, alpha0, P_dot, P_ddot,
+    #                                 omega0 x w, P_ddot - g, w x (P_ddot - g)
+
+    @property
+    def R(self):
+        return self.Rc.transpose(2, 0, 1)
+
+    @property
+    def geometry(self):
+        """The legs' :class:`LegGeometry` in the usual layout (views)."""
+        legs = (lambda x: None if x is None else x.transpose(2, 1, 0))
+        jac = self.jacobian_c
+        return LegGeometry(q=self.q_c.T, joints=legs(self.joints_c), lower=legs(self.lower_c),
+                           direction=legs(self.direction_c), arms=legs(self.arms_c),
+                           jacobian=None if jac is None else jac.transpose(2, 1, 0))
+
+    @property
+    def platform_inertia(self):
+        return self.platform_inertia_c.transpose(2, 0, 1)
+
+    @property
+    def spindle_inertia(self):
+        return self.spindle_inertia_c.transpose(2, 0, 1)
+
+    pivot: tuple = (0, 1, 2)        # legs of the solver's pivot block (Robot.pivot_legs)
+    unit_columns: bool = False      # J_p^T's direction rows are unit vectors (no scaling)
+
+    def solver(self):
+        """:class:`TransposedJacobian` of this pose's ``J_p`` (factored once, on first use)."""
+        if getattr(self, '_solver', None) is None:
+            self._solver = TransposedJacobian(self.jacobian_c, self.pivot, self.unit_columns)
+        return self._solver
 
 
 @dataclass
 class Rates:
-    """The rate level for a batch of ``(phi_dot, phi_ddot)`` at one :class:`Pose`: leading
-    axes ``(..., N)`` (the batch's, then the grid's)."""
+    """The rate level for a batch of ``(phi_dot, phi_ddot)`` at one :class:`Pose`,
+    component-first with the batch flattened to ``K`` and the grid last: vectors
+    ``(3, K, N)``, leg vectors ``(3, K, 6, N)``, leg scalars ``(K, 6, N)``. The usual
+    layouts, leading axes ``(*batch, N)``, are views made on use."""
 
-    omega: np.ndarray        # (..., N, 3) platform, Eq. 18
-    alpha: np.ndarray        # (..., N, 3) Eq. 19
-    p_dot: np.ndarray        # (..., N, 6, 3) platform joints
-    p_ddot: np.ndarray       # (..., N, 6, 3)
-    q_dot: np.ndarray        # (..., N, 6)
-    q_ddot: np.ndarray       # (..., N, 6)
-    inertial: np.ndarray     # (..., N, 6) sum_b J_b^T F_b over the 14 bodies (Eq. 16)
+    omega_c: np.ndarray       # (3, K, N) platform, Eq. 18
+    alpha_c: np.ndarray       # (3, K, N) Eq. 19
+    p_dot_c: np.ndarray       # (3, K, 6, N) platform joints
+    p_ddot_c: np.ndarray      # (3, K, 6, N)
+    q_dot_c: np.ndarray       # (K, 6, N)
+    q_ddot_c: np.ndarray      # (K, 6, N)
+    inertial_c: np.ndarray    # (6, K, N) sum_b J_b^T F_b over the 14 bodies (Eq. 16)
+    batch: tuple = ()
+
+    def _out(self, x):
+        """(c, K, N) -> (*batch, N, c); (3, K, 6, N) -> (*batch, N, 6, 3)."""
+        x = x.transpose((1, 3, 2, 0) if x.ndim == 4 else (1, 2, 0))
+        return x.reshape(self.batch + x.shape[1:])
+
+    def _out_legs(self, x):
+        """(K, 6, N) -> (*batch, N, 6)."""
+        x = x.transpose(0, 2, 1)
+        return x.reshape(self.batch + x.shape[1:])
+
+    omega = property(lambda self: self._out(self.omega_c))
+    alpha = property(lambda self: self._out(self.alpha_c))
+    p_dot = property(lambda self: self._out(self.p_dot_c))
+    p_ddot = property(lambda self: self._out(self.p_ddot_c))
+    inertial = property(lambda self: self._out(self.inertial_c))
+    q_dot = property(lambda self: self._out_legs(self.q_dot_c))
+    q_ddot = property(lambda self: self._out_legs(self.q_ddot_c))
 
 
-BLOCK = 1024     # points per piece of the model's evaluations (bench/bench_model.py)
+NOT_ALONG_THE_GRID = ('batch', 'pivot', 'unit_columns')
+
+# rate-level evaluations (points x rate sets) per piece of the model's evaluations: a
+# dense-check chunk (4001 instants) in one piece, linearise's 4 rate sets in pieces of 2048
+# points (measured best, bench/bench_model.py; smaller pieces pay per-call overheads and the
+# joins, larger ones the cache)
+BLOCK = 8192
 
 
 def blocks(n, size=None):
@@ -126,91 +186,200 @@ def blocks(n, size=None):
     return [slice(a, b) for a, b in zip(edges[:-1], edges[1:])]
 
 
-_GRID_AXIS = {'arms_c': 3, 'direction_c': 3, 'q_c': 1, 'platform_inertia_c': 3,
-              'spindle_inertia_c': 3}
+def _join(values):
+    """One array from pieces along the grid (the last axis)."""
+    if values[0] is None or len(values) == 1:
+        return values[0]
+    return np.concatenate(values, axis=-1)
 
 
 def concatenate(parts):
-    """One :class:`Pose`, :class:`Rates` or :class:`LegGeometry` from pieces along the grid
-    (unbatched: the grid is the leading axis but for the component-first copies)."""
+    """One :class:`Pose` or :class:`Rates` from pieces along the grid (the last axis)."""
     first = parts[0]
     out = {}
     for key in first.__dataclass_fields__:
         values = [getattr(p, key) for p in parts]
-        if isinstance(values[0], LegGeometry):
-            out[key] = concatenate(values)
-        else:
-            out[key] = np.concatenate(values, axis=_GRID_AXIS.get(key, 0))
+        out[key] = values[0] if key in NOT_ALONG_THE_GRID else _join(values)
     return type(first)(**out)
 
 
-def leg_components(v):
-    """Component-first, legs-before-grid copy ``(3, 1, 6, N)`` of leg vectors (N, 6, 3)."""
-    return np.ascontiguousarray(np.transpose(v, (2, 1, 0)))[:, None]
-
-
-def components(v):
-    """Component-first copy ``(3, 1, ...)`` of vectors ``v`` (..., 3)."""
-    return np.ascontiguousarray(np.moveaxis(v, -1, 0))[:, None]
-
-
-def cross_c(a, b):
-    """Cross product of component-first vectors (3, ...)."""
-    return np.stack([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
+def cross_c(a, b, out=None):
+    """Cross product of component-first vectors (3, ...), into ``out`` if given (no
+    stacking copy)."""
+    if out is None:
+        out = np.empty(np.broadcast_shapes(a.shape, b.shape), np.result_type(a, b))
+    np.multiply(a[1], b[2], out=out[0])
+    out[0] -= a[2] * b[1]
+    np.multiply(a[2], b[0], out=out[1])
+    out[1] -= a[0] * b[2]
+    np.multiply(a[0], b[1], out=out[2])
+    out[2] -= a[1] * b[0]
+    return out
 
 
 def dot_c(a, b):
     """Dot product of component-first vectors (3, ...) -> (...)."""
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+    out = a[0] * b[0]
+    out += a[1] * b[1]
+    out += a[2] * b[2]
+    return out
 
 
-def matvec_c(M, v):
+def matvec_c(M, v, out=None):
     """``M v`` for component-first matrices (3, 3, ...) and vectors (3, ...)."""
-    return np.stack([M[i, 0] * v[0] + M[i, 1] * v[1] + M[i, 2] * v[2] for i in range(3)])
+    if out is None:
+        out = np.empty((3,) + np.broadcast_shapes(M.shape[2:], v.shape[1:]),
+                       np.result_type(M, v))
+    for i in range(3):
+        np.multiply(M[i, 0], v[0], out=out[i])
+        out[i] += M[i, 1] * v[1]
+        out[i] += M[i, 2] * v[2]
+    return out
 
 
-GRAVITY_C = GRAVITY.reshape(3, 1, 1)        # component-first, for (3, K, N) arrays
+def matmul_c(A, B):
+    """``A B`` for component-first 3x3 matrices (3, 3, N) (einsum: no (N, 3, 3) copies)."""
+    return np.einsum('ikn,kjn->ijn', A, B)
+
+
+def _inverse3_c(A, unit_columns=False):
+    """``A^-1`` (3, 3, N) of component-first 3x3 matrices by their adjugate (rows
+    ``a_j x a_k`` of the columns), with the Hadamard ratio ``|det A| / prod |a_j|`` (1 for
+    orthogonal columns, 0 for singular ones; ``|det A|`` for columns known to be unit)."""
+    adj = cross_c(A[:, [1, 2, 0]], A[:, [2, 0, 1]])     # adj[c, j] = (a_{j+1} x a_{j+2})[c]
+    det = dot_c(A[:, 0], adj[:, 0])
+    with np.errstate(divide='ignore', invalid='ignore'):
+        inverse = adj.transpose(1, 0, 2) / det
+        ratio = np.abs(det)
+        if not unit_columns:
+            squares = (A * A.conj()).real if np.iscomplexobj(A) else A * A
+            ratio /= np.sqrt(squares.sum(axis=0).prod(axis=0))
+    return inverse, ratio
+
+
+WELL_CONDITIONED = 0.05     # Hadamard ratio of the pivot block below which LAPACK solves
+
+# leg triples that are slices of the legs' axis: the pivot candidates (Robot.pivot_legs)
+PIVOT_SLICES = {(0, 1, 2): slice(0, 3), (3, 4, 5): slice(3, 6), (0, 2, 4): slice(0, 6, 2),
+                (1, 3, 5): slice(1, 6, 2)}
+
+
+class TransposedJacobian:
+    """``J_p^T`` (6, 6, N) factored for many right-hand sides: ``x = J_p^-T b`` (Eq. 16).
+
+    Two 3x3 blocks of columns (legs): ``J_p^T = [[P, Q], [S1, S2]]`` with ``P`` the
+    directions of three legs ``pivot`` (chosen per robot, :attr:`Robot.pivot_legs`), so
+    ``x_2 = (S2 - S1 P^-1 Q)^-1 (b_2 - S1 P^-1 b_1)``, ``x_1 = P^-1 (b_1 - Q x_2)``, with
+    explicit 3x3 inverses: vectorised over the grid, ~2x faster than LAPACK's batched 6x6
+    solves. Points where ``P`` or the Schur complement are ill-conditioned (Hadamard ratio
+    below :data:`WELL_CONDITIONED`) or a singular ``J_p`` are solved by LAPACK (partial
+    pivoting)."""
+
+    def __init__(self, jacobian_c, pivot=(0, 1, 2), unit_columns=False):
+        rest = tuple(i for i in range(6) if i not in pivot)
+        # the pivot legs and the rest as slices where they are (views, no gathers)
+        pivot, rest = (PIVOT_SLICES.get(tuple(x), list(x)) for x in (pivot, rest))
+        self.order = pivot, rest
+        self.jacobian_c = jacobian_c
+        self.P_inv, ratio_p = _inverse3_c(jacobian_c[:3, pivot], unit_columns)
+        self.Q = jacobian_c[:3, rest]
+        self.S1 = jacobian_c[3:, pivot]
+        self.X = matmul_c(self.P_inv, self.Q)                   # P^-1 Q
+        self.schur_inv, ratio_s = _inverse3_c(jacobian_c[3:, rest] - matmul_c(self.S1, self.X),
+                                              True)
+        # a singular J_p (a zero or non-finite Schur determinant): LAPACK says so
+        self.fallback = np.flatnonzero(~((ratio_p >= WELL_CONDITIONED) & (ratio_s > 0.0)
+                                         & np.isfinite(ratio_s)))
+
+    def solve(self, b):
+        """``J_p^-T b`` for ``b`` (6, ..., N) -> (6, ..., N)."""
+        pi, xi = self.P_inv, self.X
+        t = _matvec_batch(pi, b[:3])
+        x2 = _matvec_batch(self.schur_inv, b[3:] - _matvec_batch(self.S1, t))
+        x1 = t - _matvec_batch(xi, x2)
+        x = np.empty(np.broadcast_shapes(b.shape, (6,) + b.shape[1:]),
+                     np.result_type(b, self.P_inv))
+        x[self.order[0]] = x1
+        x[self.order[1]] = x2
+        if len(self.fallback):
+            bad = self.fallback
+            A = np.moveaxis(self.jacobian_c[..., bad], -1, 0)        # (M, 6, 6) J_p^T
+            rhs = np.moveaxis(b[..., bad], (0, -1), (-1, 0))          # (M, ..., 6)
+            rhs = rhs.reshape(len(bad), -1, 6).transpose(0, 2, 1)    # (M, 6, k)
+            sol = np.linalg.solve(A, rhs).transpose(0, 2, 1).reshape(
+                (len(bad),) + b.shape[1:-1] + (6,))
+            x[..., bad] = np.moveaxis(sol, (-1, 0), (0, -1))
+        return x
+
+
+def _matvec_batch(M, v):
+    """``M v`` for matrices (3, 3, N) and vectors (3, N) or (3, K, N)."""
+    if v.ndim == 2:
+        return np.einsum('ikn,kn->in', M, v)
+    return np.einsum('ikn,kmn->imn', M, v)
+
+
+class JoinedPose:
+    """The :class:`Pose` of a grid computed in pieces: each field joined from the pieces on
+    first use (the 1 kHz verification reads ``R``, the legs' geometry and ``J_p^T``; the
+    rate level's copies stay in the pieces)."""
+
+    def __init__(self, poses):
+        self._poses = poses
+
+    def __getattr__(self, key):         # only for attributes not yet set
+        if key not in Pose.__dataclass_fields__:
+            raise AttributeError(key)
+        values = [getattr(p, key) for p in self._poses]
+        value = values[0] if key in NOT_ALONG_THE_GRID else _join(values)
+        setattr(self, key, value)
+        return value
+
+    R = Pose.R
+    geometry = Pose.geometry
+    platform_inertia = Pose.platform_inertia
+    spindle_inertia = Pose.spindle_inertia
+    solver = Pose.solver
 
 
 class RobotMotion:
     """Everything the dynamics needs along a grid: a :class:`Pose` and its :class:`Rates`,
-    possibly as pieces of the grid (``parts``: ``(slice, Pose, Rates)``, see :data:`BLOCK`).
+    computed in pieces of the grid (``parts``: ``(slice, Pose, Rates)``, see :data:`BLOCK`).
 
     Each field is joined from the pieces on first use (the 1 kHz verification reads a few
-    of them); ``bodies`` (the 14 bodies' own motion, :class:`BodyMotion`: energy, kinematic
-    tests) is built on first use too. Eq. 16 needs only ``inertial`` and ``jacobian``.
+    of them; :class:`JoinedPose`); ``bodies`` (the 14 bodies' own motion,
+    :class:`BodyMotion`: energy, kinematic tests) is built on first use too. Eq. 16 needs
+    only ``inertial_c`` and the joined pose's ``J_p^T`` factorisation.
     """
 
     def __init__(self, robot, samples, parts):
         self._robot, self._samples, self.parts = robot, samples, parts
         self._joined = {}
+        self.pose = parts[0][1] if len(parts) == 1 else JoinedPose([p[1] for p in parts])
 
-    def _join(self, key, field):
+    def _rates_field(self, key):
+        """One component-first field of the rates, joined along the grid."""
         if key not in self._joined:
-            values = [field(pose, rates) for _, pose, rates in self.parts]
-            self._joined[key] = (values[0] if len(values) == 1 else
-                                 concatenate(values) if hasattr(values[0], '__dataclass_fields__')
-                                 else np.concatenate(values))
+            self._joined[key] = _join([getattr(rates, key) for _, _, rates in self.parts])
         return self._joined[key]
 
-    pose = property(lambda self: self._join('pose', lambda p, r: p))
-    rates = property(lambda self: self._join('rates', lambda p, r: r))
-    R = property(lambda self: self._join('R', lambda p, r: p.R))
-    geometry = property(lambda self: self._join('geometry', lambda p, r: p.geometry))
-    omega = property(lambda self: self._join('omega', lambda p, r: r.omega))
-    alpha = property(lambda self: self._join('alpha', lambda p, r: r.alpha))
-    q_dot = property(lambda self: self._join('q_dot', lambda p, r: r.q_dot))
-    q_ddot = property(lambda self: self._join('q_ddot', lambda p, r: r.q_ddot))
-    inertial = property(lambda self: self._join('inertial', lambda p, r: r.inertial))
-
     @property
-    def q(self):
-        return self.geometry.q
+    def rates(self):
+        if len(self.parts) == 1:
+            return self.parts[0][2]
+        rates = {k: self._rates_field(k) for k in Rates.__dataclass_fields__ if k != 'batch'}
+        return Rates(**rates, batch=self.parts[0][2].batch)
 
-    @property
-    def jacobian(self):
-        return self.geometry.jacobian
+    R = property(lambda self: self.pose.R)
+    geometry = property(lambda self: self.pose.geometry)
+    q = property(lambda self: self.pose.q_c.T)
+    jacobian = property(lambda self: self.pose.jacobian_c.transpose(2, 1, 0))
+    omega = property(lambda self: self._rates_field('omega_c')[:, 0].T)
+    alpha = property(lambda self: self._rates_field('alpha_c')[:, 0].T)
+    q_dot = property(lambda self: self._rates_field('q_dot_c')[0].T)
+    q_ddot = property(lambda self: self._rates_field('q_ddot_c')[0].T)
+    inertial_c = property(lambda self: self._rates_field('inertial_c')[:, 0])
+    inertial = property(lambda self: self.inertial_c.T)
 
     @property
     def bodies(self):
@@ -218,6 +387,28 @@ class RobotMotion:
         if 'bodies' not in self._joined:
             self._joined['bodies'] = self._robot.bodies(self._samples, self.pose, self.rates)
         return self._joined['bodies']
+
+
+def derived(build):
+    """A property of the robot computed from its config once (constants of the model's
+    closed forms): recomputed when ``robot.config`` is replaced, never pickled or copied
+    (:meth:`Robot.__getstate__`), so the setup cache's digest of a robot sees only its
+    config."""
+    name = build.__name__
+
+    @wraps(build)
+    def get(self):
+        cache = self.__dict__.setdefault('_derived', {})
+        hit = cache.get(name)
+        if hit is None or hit[0] is not self.config:
+            hit = cache[name] = (self.config, build(self))
+        return hit[1]
+    return property(get)
+
+
+def _axisymmetric(inertia):
+    """A body-frame inertia ``diag(a, a, c)``: axisymmetric about the body's z axis."""
+    return np.array_equal(inertia, np.diag([inertia[0, 0], inertia[0, 0], inertia[2, 2]]))
 
 
 def platform_orientation(R0, phi):
@@ -249,9 +440,16 @@ class Robot:
     """A linearly actuated platform manipulator (LAP) built from a :class:`RobotConfig`."""
 
     kind = ''
+    unit_columns = False        # J_p^T's direction rows are unit vectors (Pose.unit_columns)
 
     def __init__(self, config):
         self.config = config
+
+    def __getstate__(self):
+        """The robot without its :func:`derived` constants (pickles, copies)."""
+        state = dict(self.__dict__)
+        state.pop('_derived', None)
+        return state
 
     # -- position level ------------------------------------------------------------------
     def geometry(self, P, R):
@@ -290,49 +488,154 @@ class Robot:
 
     def pose(self, samples, phi):
         """The position level (:class:`Pose`) for ``phi`` (N,) along the grid; complex
-        ``phi`` for complex-step differentiation."""
+        ``phi`` for complex-step differentiation. ``R = R0 Rot(e_z, phi)`` (Eq. 17) as its
+        columns ``c u + s v``, ``c v - s u``, ``w``; the inertias by :meth:`fixed_inertia`."""
         cfg = self.config
-        R = platform_orientation(samples.R0, np.broadcast_to(phi, (len(samples),)))
-        Rt = np.swapaxes(R, -1, -2)
-        geo = self.geometry(samples.P, R)
-        Ip, Is = R @ cfg.platform.inertia @ Rt, R @ cfg.spindle.inertia @ Rt
-        return Pose(R=R, geometry=geo, platform_inertia=Ip, spindle_inertia=Is,
-                    arms_c=leg_components(geo.arms),
-                    direction_c=leg_components(geo.direction),
-                    q_c=np.ascontiguousarray(geo.q.T),
-                    platform_inertia_c=np.moveaxis(Ip, 0, -1)[:, :, None],
-                    spindle_inertia_c=np.moveaxis(Is, 0, -1)[:, :, None])
+        n = len(samples)
+        phi = np.broadcast_to(phi, (n,))
+        c, s = np.cos(phi), np.sin(phi)
+        R0 = samples.R0.transpose(1, 2, 0)                    # (3, 3, N) view
+        Rc = np.empty((3, 3, n), dtype=np.result_type(phi, float))
+        np.multiply(R0[:, 0], c, out=Rc[:, 0])
+        Rc[:, 0] += R0[:, 1] * s
+        np.multiply(R0[:, 1], c, out=Rc[:, 1])
+        Rc[:, 1] -= R0[:, 0] * s
+        Rc[:, 2] = R0[:, 2]
+        given = np.empty((8, 3, n))
+        for k, x in enumerate((samples.omega0, samples.alpha0, samples.P_dot, samples.P_ddot)):
+            given[k + 1] = x.T
+        given[0] = R0[:, 2]
+        cross_c(given[1], given[0], out=given[5])             # omega0 x w (Eq. 19)
+        np.subtract(given[4], GRAVITY[:, None], out=given[6])   # P_ddot - g
+        cross_c(given[0], given[6], out=given[7])             # w x (P_ddot - g)
+        arms = np.matmul(cfg.platform_joints, Rc)             # (3, 6, N) R r_i
+        q, joints, lower, direction, jac = self.geometry_c(samples.P.T, arms)
+        return Pose(Rc=Rc, arms_c=arms, direction_c=direction, q_c=q, jacobian_c=jac,
+                    joints_c=joints, lower_c=lower,
+                    platform_inertia_c=self.fixed_inertia(cfg.platform.inertia, Rc, given[0],
+                                                          self._axisymmetric_bodies[0]),
+                    spindle_inertia_c=self.fixed_inertia(cfg.spindle.inertia, Rc, given[0],
+                                                         self._axisymmetric_bodies[1]),
+                    given_c=given, pivot=self.pivot_legs, unit_columns=self.unit_columns)
 
-    def geometry_dphi(self, geo, arms_dphi):
-        """``d q / d phi``, ``d l / d phi``, ``d J_p / d phi`` of :meth:`geometry` given
-        ``d s / d phi = w x s``. Subclasses implement."""
+    @derived
+    def _axisymmetric_bodies(self):
+        """Whether the platform's and the spindle's inertias are ``diag(a, a, c)``."""
+        return tuple(_axisymmetric(b.inertia) for b in (self.config.platform, self.config.spindle))
+
+    @staticmethod
+    def fixed_inertia(inertia, Rc, w, axisymmetric):
+        """``R I R^T`` (3, 3, N) of a body-frame inertia ``I``; for ``I = diag(a, a, c)``
+        (``axisymmetric`` about the spindle axis ``w``) ``a E + (c - a) w w^T``, no
+        product."""
+        if axisymmetric:
+            a, c = inertia[0, 0], inertia[2, 2]
+            out = (c - a) * (w[:, None] * w[None])
+            out[[0, 1, 2], [0, 1, 2]] += a
+            return out
+        return np.einsum('aln,bln->abn', np.matmul(inertia.T, Rc), Rc)
+
+    def geometry_c(self, P, arms):
+        """Component-first leg geometry from ``P`` (3, N) and ``arms`` (3, 6, N):
+        ``q`` (6, N), ``joints``, ``lower``, ``direction`` (3, 6, N) and ``J_p^T`` (6, 6, N)
+        (:attr:`Pose.jacobian_c`). Subclasses implement."""
+        raise NotImplementedError
+
+    @derived
+    def pivot_legs(self):
+        """The three legs whose directions make the best-conditioned pivot block of
+        ``J_p^T`` (:class:`TransposedJacobian`): of the triples that are slices
+        (:data:`PIVOT_SLICES`: no gathers), the largest smallest Hadamard ratio at the home
+        pose turned about its axis through a full turn."""
+        cfg = self.config
+        turns = np.linspace(-np.pi, np.pi, 37)
+        R = self.home_rotation() @ rot_z(turns)
+        P = np.broadcast_to(cfg.home_position, (len(turns), 3))
+        if not np.all(self.reachable(P, R)):
+            return (0, 1, 2)
+        cols = np.swapaxes(self.geometry(P, R).jacobian, -1, -2)[:, :3]      # (T, 3, 6)
+        best, pick = -1.0, (0, 1, 2)
+        for tri in PIVOT_SLICES:
+            block = cols[:, :, list(tri)]
+            ratio = np.abs(np.linalg.det(block)) / np.prod(np.linalg.norm(block, axis=1), -1)
+            if np.min(ratio) > best + 1e-9:
+                best, pick = float(np.min(ratio)), tri
+        return pick
+
+    def geometry_dphi_c(self, pose, arms_dphi):
+        """``d q / d phi`` (6, N), ``d l / d phi`` (3, 6, N), ``d J_p^T / d phi`` (6, 6, N) of
+        :meth:`geometry_c` given ``d s / d phi = w x s``. Subclasses implement."""
         raise NotImplementedError
 
     def pose_step(self, samples, pose, h):
         """The pose at ``phi + i h`` to first order (what the rate level needs of it:
-        ``q``, ``l``, ``s``, ``J_p`` and the inertias), from the analytic ``d/dphi``:
+        ``q``, ``l``, ``s`` and the inertias), from the analytic ``d/dphi``:
         ``R' = [w]x R``, so ``s' = w x s`` and ``I' = [w]x I - I [w]x`` (Eq. 17). Complex
         step through the rate level only, with no complex geometry; returns
-        ``(complex pose, d J_p / d phi)``."""
-        geo = pose.geometry
-        w = samples.w
-        arms_dphi = np.cross(w[:, None, :], geo.arms)
-        q_dphi, dir_dphi, jac_dphi = self.geometry_dphi(geo, arms_dphi)
-        W = skew(w)
-        Ip, Is = pose.platform_inertia, pose.spindle_inertia
-        ih = 1j * h
-        cgeo = LegGeometry(q=geo.q + ih * q_dphi, joints=None, lower=None,
-                           direction=geo.direction + ih * dir_dphi,
-                           arms=geo.arms + ih * arms_dphi, jacobian=None)
-        Ip_c = Ip + ih * (W @ Ip - Ip @ W)
-        Is_c = Is + ih * (W @ Is - Is @ W)
-        cpose = Pose(R=None, geometry=cgeo, platform_inertia=None, spindle_inertia=None,
-                     arms_c=leg_components(cgeo.arms),
-                     direction_c=leg_components(cgeo.direction),
-                     q_c=np.ascontiguousarray(cgeo.q.T),
-                     platform_inertia_c=np.moveaxis(Ip_c, 0, -1)[:, :, None],
-                     spindle_inertia_c=np.moveaxis(Is_c, 0, -1)[:, :, None])
+        ``(complex pose, d J_p^T / d phi)`` (6, 6, N)."""
+        w = pose.given_c[0]
+        arms_dphi = cross_c(w[:, None], pose.arms_c)
+        q_dphi, dir_dphi, jac_dphi = self.geometry_dphi_c(pose, arms_dphi)
+
+        def step(x, dx):
+            out = np.empty(x.shape, complex)
+            out.real, out.imag = x, h * dx
+            return out
+
+        def inertia_step(axisymmetric, inertia):
+            # [w]x I - I [w]x = [w]x I + ([w]x I)^T for symmetric I; none for I axisymmetric
+            # about w (Pose.fixed_inertia's closed form is independent of phi)
+            if axisymmetric:
+                return inertia
+            wi = cross_c(w[:, None], inertia)
+            return step(inertia, wi + wi.transpose(1, 0, 2))
+
+        cpose = Pose(Rc=None, arms_c=step(pose.arms_c, arms_dphi),
+                     direction_c=step(pose.direction_c, dir_dphi),
+                     q_c=step(pose.q_c, q_dphi), jacobian_c=None, joints_c=None, lower_c=None,
+                     platform_inertia_c=inertia_step(self._axisymmetric_bodies[0],
+                                                     pose.platform_inertia_c),
+                     spindle_inertia_c=inertia_step(self._axisymmetric_bodies[1],
+                                                    pose.spindle_inertia_c),
+                     given_c=pose.given_c, pivot=pose.pivot, unit_columns=pose.unit_columns)
         return cpose, jac_dphi
+
+    @derived
+    def _rotor(self):
+        """The platform and spindle as one rotor about ``w`` (both inertias axisymmetric
+        about the body's z axis), or None: ``(m_s rho, m_s + m_p, A, c_s spin, C)`` for
+        :meth:`_rotor_wrench`."""
+        cfg = self.config
+        if not all(self._axisymmetric_bodies):
+            return None
+        (a_p, c_p), (a_s, c_s) = ((b.inertia[0, 0], b.inertia[2, 2])
+                                  for b in (cfg.platform, cfg.spindle))
+        m_s, rho = float(cfg.spindle.mass), float(cfg.spindle.offset)
+        return (m_s * rho, m_s + float(cfg.platform.mass), a_p + a_s + m_s * rho**2,
+                c_s * cfg.spindle_speed, c_p - a_p + c_s - a_s - m_s * rho**2)
+
+    def _rotor_wrench(self, omega, alpha, w, P_ddot_g, w_P_ddot_g, force, moment):
+        """Add the platform's and the spindle's ``F_p + J_s^T F_s`` (Eq. 7, 20-23) to
+        ``force``, ``moment`` (3, K, N) in closed form for inertias ``a E + (c - a) w w^T``:
+        with ``o = omega x w``, the spindle's mass centre accelerates by
+        ``P_ddot + rho (alpha x w + (w.omega) omega - |omega|^2 w)`` and the moments about
+        ``P`` sum to ``A alpha + (c_s spin + C (w.omega)) o + C (w.alpha) w
+        + m_s rho w x (P_ddot - g)`` (parallel axes: ``A = a_p + a_s + m_s rho^2``,
+        ``C = c_p - a_p + c_s - a_s - m_s rho^2``); no ``spin^2`` terms left to cancel."""
+        m_rho, mass, A, gyro, C = self._rotor
+        w_omega = dot_c(w, omega)
+        turn = cross_c(alpha, w)                                    # alpha x w
+        turn += w_omega * omega
+        turn -= dot_c(omega, omega) * w
+        turn *= m_rho
+        force -= turn
+        force -= mass * P_ddot_g
+        o = cross_c(omega, w)
+        o *= gyro + C * w_omega
+        moment -= o
+        moment -= A * alpha
+        moment -= (C * dot_c(w, alpha)) * w
+        moment -= m_rho * w_P_ddot_g
 
     def leg_rates(self, pose, p_dot, p_ddot):
         """``q_dot, q_ddot`` (K, 6, N) and ``y`` (3, K, 6, N): the two links' wrenches on
@@ -345,49 +648,61 @@ class Robot:
         ``(K, N)`` (a batch of rate sets shares the pose), with the generalised inertial force
         ``sum_b J_b^T F_b`` (Eq. 7, 16) of all 14 bodies, each summed in closed form.
 
-        Computed component-first (``(3, K, N)``, legs ``(3, K, 6, N)``); the results are
-        views in the usual layout."""
+        Computed component-first (``(3, K, N)``, legs ``(3, K, 6, N)``)."""
         cfg = self.config
-        n = len(samples)
+        n = pose.q_c.shape[-1]
         pd, pdd = np.broadcast_arrays(np.asarray(phi_dot), np.asarray(phi_ddot))
         batch = pd.shape[:-1]
         pd, pdd = pd.reshape(-1, n), pdd.reshape(-1, n)                 # (K, N)
-        w, om0, al0, P_dot, P_ddot = (components(x) for x in (
-            samples.w, samples.omega0, samples.alpha0, samples.P_dot, samples.P_ddot))
+        w, om0, al0, P_dot, P_ddot, om0_w, P_ddot_g, w_P_ddot_g = pose.given_c[:, :, None]
         omega = om0 + pd * w                                             # Eq. 18, (3, K, N)
-        alpha = al0 + pd * cross_c(om0, w) + pdd * w                      # Eq. 19
-        s = pose.arms_c
-        om, al = omega[:, :, None], alpha[:, :, None]                   # (3, K, 1, N)
-        om_s = cross_c(om, s)
-        p_dot = P_dot[:, :, None] + om_s                                 # (3, K, 6, N)
-        p_ddot = P_ddot[:, :, None] + cross_c(al, s) + cross_c(om, om_s)
+        alpha = pd * om0_w
+        alpha += pdd * w
+        alpha += al0                                                     # Eq. 19
+        s = pose.arms_c[:, None]                                         # (3, 1, 6, N)
+        # the joints move with the platform: p_dot = P_dot + [omega]x s,
+        # p_ddot = P_ddot + ([alpha]x + [omega]x^2) s, the 3x3 maps formed once per point
+        turn = np.zeros((3,) + omega.shape, omega.dtype)                # (3, 3, K, N)
+        for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+            turn[i, j], turn[j, i] = -omega[k], omega[k]
+        p_dot = np.einsum('abkn,bin->akin', turn, pose.arms_c)
+        p_dot += P_dot[:, :, None]
+        np.multiply(omega[:, None], omega[None], out=turn)               # omega omega^T
+        square = dot_c(omega, omega)
+        for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+            turn[i, i] -= square
+            turn[i, j] -= alpha[k]
+            turn[j, i] += alpha[k]
+        p_ddot = np.einsum('abkn,bin->akin', turn, pose.arms_c)
+        p_ddot += P_ddot[:, :, None]
         q_dot, q_ddot, y = self.leg_rates(pose, p_dot, p_ddot)
+        inertial = np.empty((6,) + omega.shape[1:], np.result_type(omega, y))
+        force, moment = inertial[:3], inertial[3:]
+        y.sum(axis=-2, out=force)
+        cross_c(s, y).sum(axis=-2, out=moment)
+        if self._rotor is not None:
+            self._rotor_wrench(omega, alpha, w, P_ddot_g, w_P_ddot_g, force, moment)
+            return Rates(omega_c=omega, alpha_c=alpha, p_dot_c=p_dot, p_ddot_c=p_ddot,
+                         q_dot_c=q_dot, q_ddot_c=q_ddot, inertial_c=inertial, batch=batch)
         # platform (J = I) and spindle (J_s^T F = [f; rho_w x f + n]), Eq. 7, 20-23
         Ip, Is = pose.platform_inertia_c, pose.spindle_inertia_c
         rho_w = float(cfg.spindle.offset) * w
         spin = cfg.spindle_speed
-        om_rho = cross_c(omega, rho_w)
-        acc_s = P_ddot + cross_c(alpha, rho_w) + cross_c(omega, om_rho)
-        f_s = -cfg.spindle.mass * (acc_s - GRAVITY_C)
+        acc_s = cross_c(alpha, rho_w)
+        acc_s += cross_c(omega, cross_c(omega, rho_w))
+        acc_s += P_ddot_g
+        f_s = -cfg.spindle.mass * acc_s
         omega_s = omega + spin * w
         alpha_s = alpha + spin * cross_c(omega, w)
-        moment = -(matvec_c(Ip, alpha) + cross_c(omega, matvec_c(Ip, omega))
-                   + matvec_c(Is, alpha_s) + cross_c(omega_s, matvec_c(Is, omega_s)))
-        force = -cfg.platform.mass * (P_ddot - GRAVITY_C) + f_s + y.sum(axis=-2)
-        moment = moment + cross_c(rho_w, f_s) + cross_c(s, y).sum(axis=-2)
-        inertial = np.concatenate([force, moment])
-
-        def out(x):             # (c, K, N) -> (*batch, N, c)
-            x = np.moveaxis(x, 0, -1)
-            return x.reshape(batch + x.shape[1:])
-
-        def out_legs(x):        # (3, K, 6, N) -> (*batch, N, 6, 3); (K, 6, N) -> (*batch, N, 6)
-            x = np.transpose(x, (1, 3, 2, 0)) if x.ndim == 4 else np.swapaxes(x, -1, -2)
-            return x.reshape(batch + x.shape[1:])
-
-        return Rates(omega=out(omega), alpha=out(alpha), p_dot=out_legs(p_dot),
-                     p_ddot=out_legs(p_ddot), q_dot=out_legs(q_dot), q_ddot=out_legs(q_ddot),
-                     inertial=out(inertial))
+        force += f_s
+        force -= cfg.platform.mass * P_ddot_g
+        moment += cross_c(rho_w, f_s)
+        moment -= matvec_c(Ip, alpha)
+        moment -= cross_c(omega, matvec_c(Ip, omega))
+        moment -= matvec_c(Is, alpha_s)
+        moment -= cross_c(omega_s, matvec_c(Is, omega_s))
+        return Rates(omega_c=omega, alpha_c=alpha, p_dot_c=p_dot, p_ddot_c=p_ddot,
+                     q_dot_c=q_dot, q_ddot_c=q_ddot, inertial_c=inertial, batch=batch)
 
     def motion(self, samples, phi, phi_dot=0.0, phi_ddot=0.0):
         """Full motion of all 14 bodies along the grid, for the redundant angle ``phi(t)``.
