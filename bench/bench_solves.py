@@ -5,6 +5,8 @@ and the solvers' own time, and the force of both.
 
     .venv/bin/python bench/bench_solves.py [--cases stewart:p2:50,stewart:p2:200,...]
         [--repeats 3] [--lp-solvers clarabel,highs] [--fresh]
+    .venv/bin/python bench/bench_solves.py --qp-forms [--cases stewart:p2:200,...]
+        [--repeats 5]
 
 ``--fresh`` also times, for Stewart P2 m = 200, a first plan in a new process (imports
 reported separately), as ``lap-planner plan`` and a node's first request see it. Run on an
@@ -14,6 +16,14 @@ process (cvxpy: with its compilation), the best repeat, the LP/QP count and, in 
 the wall time in ``solverwrapper.solve`` and the solvers' own time inside it (cvxpy's path
 reports only the last attempt of a solve that was retried with refinement, the direct path
 all attempts), and the ratios of the cvxpy path's times to this row's.
+
+``--qp-forms``: P2's force-distribution QP condensed (the default, ``g`` eliminated) against
+the uncondensed form (``SparseProblem(g_variables=True)``), both direct, in one process: the
+repeat plan (best of ``--repeats``, the forms interleaved), the wall time of the distribution
+QPs' ``solverwrapper.solve`` calls, the plans' force and largest ``tau`` difference, and each
+Clarabel solve of those QPs re-run on its captured data (best of 5: setup =
+``DefaultSolver(...)``, solve = ``.solve()``, IP iterations), with the ratios condensed /
+uncondensed. Only the P2 cases of ``--cases`` are run.
 """
 import argparse
 import contextlib
@@ -21,12 +31,16 @@ import os
 import subprocess
 import sys
 import time
+import types
 
 os.environ.setdefault('OMP_NUM_THREADS', '1')
 os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 
+import clarabel  # noqa: E402
+import numpy as np  # noqa: E402
+
 from lap_planner.contours import load_contour  # noqa: E402
-from lap_planner.optimizer import PlanOptions, iteration, plan  # noqa: E402
+from lap_planner.optimizer import PlanOptions, iteration, plan, solverwrapper  # noqa: E402
 from lap_planner.optimizer import pool as pool_module  # noqa: E402
 from lap_planner.paths import config_dir  # noqa: E402
 from lap_planner.robots import load_robot  # noqa: E402
@@ -117,6 +131,128 @@ def run(robot, contour, paths, repeats):
     return {name: (first[name], best.get(name, first[name])) for name in paths}
 
 
+@contextlib.contextmanager
+def qp_form(g_variables):
+    """Direct plans in this block build P2's distribution QP with (``g_variables``) or
+    without its ``g`` variables."""
+    acquire = pool_module.POOL.acquire
+    pool_module.POOL.acquire = (lambda *a, **k: acquire(
+        *a, **({**k, 'g_variables': g_variables} if k.get('direct') else k)))
+    try:
+        yield
+    finally:
+        pool_module.POOL.acquire = acquire
+
+
+class QPCapture:
+    """The distribution QPs of a plan: wall time of their ``solverwrapper.solve`` calls and
+    the data of every Clarabel solver made for them (whole and screened)."""
+
+    def __init__(self, keep=False):
+        self.seconds, self.count, self.problems, self.on = 0.0, 0, [], False
+        self.keep = keep        # copy the problems (not while timing plans)
+
+    @contextlib.contextmanager
+    def installed(self):
+        solve, real = iteration.solve, solverwrapper.clarabel
+        proxy = types.SimpleNamespace(**{k: getattr(real, k) for k in dir(real)
+                                         if not k.startswith('__')})
+
+        def made(P, q, A, b, cones, settings):
+            if self.on and self.keep:
+                self.problems.append((P.copy(), q.copy(), A.copy(), b.copy(), cones))
+            return real.DefaultSolver(P, q, A, b, cones, settings)
+        proxy.DefaultSolver = made
+
+        def timed(problem, *args, **kw):
+            self.on = problem.kind == 'p2_distribution'
+            start = time.perf_counter()
+            try:
+                return solve(problem, *args, **kw)
+            finally:
+                if self.on:
+                    self.seconds += time.perf_counter() - start
+                    self.count += 1
+                self.on = False
+        iteration.solve, solverwrapper.clarabel = timed, proxy
+        try:
+            yield self
+        finally:
+            iteration.solve, solverwrapper.clarabel = solve, real
+
+
+def clarabel_times(P, q, A, b, cones, repeats=5):
+    """``(setup s, solve s, iterations)`` of one captured problem, best of ``repeats``, with
+    the wrapper's settings (no iterative refinement)."""
+    best = None
+    for _ in range(repeats):
+        settings = solverwrapper._clarabel_settings(refined=False)
+        start = time.perf_counter()
+        solver = clarabel.DefaultSolver(P, q, A, b, cones, settings)
+        made = time.perf_counter()
+        out = solver.solve()
+        done = time.perf_counter()
+        if best is None or (made - start) + (done - made) < best[0] + best[1]:
+            best = (made - start, done - made, out.iterations)
+    return best
+
+
+def qp_forms(robot, contour, m, repeats):
+    """The condensed distribution QP against the uncondensed one, in whole plans and per
+    Clarabel solve (see the module docstring); returns the table's rows."""
+    options = PlanOptions(problem='p2', segments=m)
+    best = {}
+    for _ in range(repeats):
+        for g_variables in (True, False):
+            capture = QPCapture()
+            with qp_form(g_variables), capture.installed():
+                start = time.perf_counter()
+                res = plan(robot, contour, options)
+                total = time.perf_counter() - start
+            if g_variables not in best or total < best[g_variables][0]:
+                best[g_variables] = (total, capture, res)
+    rows = {}
+    for g_variables, (total, timer, res) in best.items():
+        capture = QPCapture(keep=True)      # one more plan: the problems, copied
+        with qp_form(g_variables), capture.installed():
+            plan(robot, contour, options)
+        solves = [clarabel_times(*p) for p in capture.problems]
+        shapes = ', '.join(f'{p[2].shape[0]}x{p[2].shape[1]}' for p in capture.problems)
+        rows[g_variables] = dict(
+            total=total, qp_wall=timer.seconds, qps=timer.count, shapes=shapes,
+            setup=sum(s[0] for s in solves), solve=sum(s[1] for s in solves),
+            its='/'.join(str(s[2]) for s in solves), force=res.f_const, tau=res.tau,
+            ok=res.success and res.verification.passed)
+    return rows
+
+
+def print_qp_forms(cases, robots, contour, repeats):
+    print(os.popen('uptime').read().strip())
+    head = ['robot', 'm', 'QP form', 'repeat plan (s)', 'distribution QPs', 'their solve() '
+            'wall (s)', 'Clarabel problems (rows x cols)', 'IP iterations', 'setup (ms)',
+            'solve (ms)', 'force (N)', 'max |tau - tau_uncondensed| (N)', 'verified']
+    print('| ' + ' | '.join(head) + ' |')
+    print('|' + '---|' * len(head))
+    for case in cases:
+        name, problem, m = case.split(':')
+        if problem != 'p2':
+            continue
+        rows = qp_forms(robots[name], contour, int(m), repeats)
+        old = rows[True]
+        for g_variables, label in ((True, 'uncondensed (g variables)'), (False, 'condensed')):
+            r = rows[g_variables]
+            print(f'| {name} | {m} | {label} | {r["total"]:.3f} | {r["qps"]} | '
+                  f'{r["qp_wall"]:.3f} | {r["shapes"]} | {r["its"]} | {1e3 * r["setup"]:.1f} | '
+                  f'{1e3 * r["solve"]:.1f} | {r["force"]:.6f} | '
+                  f'{np.abs(r["tau"] - old["tau"]).max():.2e} | {r["ok"]} |')
+        new = rows[False]
+        print(f'| {name} | {m} | condensed / uncondensed | {new["total"] / old["total"]:.2f} | '
+              f'| {new["qp_wall"] / old["qp_wall"]:.2f} | | | {new["setup"] / old["setup"]:.2f} | '
+              f'{new["solve"] / old["solve"]:.2f} | | | |')
+        sys.stdout.flush()
+    print(os.popen('uptime').read().strip())
+
+
 def fresh():
     """Stewart P2 m = 200 in a new process: imports, set-up, first plan, repeat."""
     done = subprocess.run([sys.executable, '-c', FRESH], capture_output=True, text=True,
@@ -133,9 +269,15 @@ def main():
     ap.add_argument('--lp-solvers', default='clarabel',
                     help='LP solvers of the direct path to time (clarabel, highs)')
     ap.add_argument('--fresh', action='store_true', help='also a first plan in a new process')
+    ap.add_argument('--qp-forms', action='store_true',
+                    help="P2's distribution QP condensed against uncondensed (see above)")
     args = ap.parse_args()
     contour = load_contour(config_dir() / 'contours' / 'paper_circle.yaml')
     robots = {k: load_robot(config_dir() / f'{k}.yaml') for k in ('stewart', 'hexaglide')}
+    if args.qp_forms:
+        cases = args.cases if args.cases != CASES else 'stewart:p2:200,hexaglide:p2:200'
+        print_qp_forms(cases.split(','), robots, contour, args.repeats)
+        return
     lp_solvers = [s for s in args.lp_solvers.split(',') if s]
     print(os.popen('uptime').read().strip())
     head = ['robot', 'problem', 'm', 'path', 'LP/QPs', 'first (s)', 'repeat (s)', 'solves (s)',

@@ -109,9 +109,13 @@ def test_the_same_linearisation_gives_the_cvxpy_optimum(robots, circle, case):
     assert objective2 == pytest.approx(objective, rel=1e-7, abs=1e-9)
     assert (sol[3] is None) == (sol2[3] is None)
     # the QP's optimum is unique (strictly convex in g and the jerk); the LPs' vertices are,
-    # with the step penalty
+    # with the step penalty. The QP is nearly flat in phi_ddot (SMOOTHING): at the solvers'
+    # tolerances its phi_ddot is known to ~1e-5 (cvxpy's is 7.5e-6 rad/s^2 from the exact
+    # optimum in the first QP case), and the direct QP is condensed (no g variables), so it
+    # stops elsewhere within that; test_condensed_qp checks the exact optima to 1e-7
     if stage.quadratic or options.get('step_penalty'):
-        assert np.abs(sol2[2] - sol[2]).max() <= 1e-6 * max(1.0, np.abs(sol[2]).max())
+        tol = 1e-5 if stage.quadratic else 1e-6
+        assert np.abs(sol2[2] - sol[2]).max() <= tol * max(1.0, np.abs(sol[2]).max())
     # the solution satisfies the difference equations and the boundary conditions
     assert sol2[0][0] == pytest.approx(ctx.phi0, abs=1e-9)
     if ctx.phi_end is not None:

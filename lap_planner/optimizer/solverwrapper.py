@@ -186,7 +186,9 @@ def _clarabel(problem, refined):
     solver = solvers.get('clarabel')
     try:
         if solver is not None and solver.is_data_update_allowed():
-            solver.update(q=q, A=A.data, b=b, settings=settings)
+            # P too: the condensed QP's values change with the data (same pattern)
+            solver.update(**({'P': P.data} if P.nnz else {}), q=q, A=A.data, b=b,
+                          settings=settings)
         else:
             cones = [clarabel.ZeroConeT(n_eq), clarabel.NonnegativeConeT(len(b) - n_eq)]
             solver = solvers['clarabel'] = clarabel.DefaultSolver(P, q, A, b, cones, settings)

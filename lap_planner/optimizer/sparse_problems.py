@@ -12,8 +12,11 @@ symbolic factorisation, HiGHS restarts from the last basis).
 
 Variables, in order: ``phi, phi_dot, phi_ddot`` (``n`` each), then as the stage needs them
 ``move`` (trust region), ``f`` (force-choosing stages), ``level`` (masked constant force),
-``s`` (margin), ``excess`` (phase 1), ``g`` (the QP's normalised forces, Eq. 26). Rows:
-equalities (Clarabel's zero cone) then ``<=`` inequalities (nonnegative cone).
+``s`` (margin), ``excess`` (phase 1). Rows: equalities (Clarabel's zero cone) then ``<=``
+inequalities (nonnegative cone). P2's force-distribution QP has no variables for its
+normalised forces ``g`` (Eq. 26): they are affine in the trajectory, so the QP is condensed
+onto it (:class:`_Distribution`); ``g_variables=True`` builds the uncondensed form (``g``
+last, with its ``6 R`` equality rows) that the condensed one is tested against.
 
 Also here, free of cvxpy: the collocation maps shared with the cvxpy formulation.
 """
@@ -31,6 +34,12 @@ KINDS = tuple(STAGES)
 # flat in phi_ddot (A4 is small); this tie-breaker picks the smooth trajectory among the
 # near-optimal ones (Stewart m = 200: 37 -> 22 iterations, same force, smaller violations)
 SMOOTHING = 1e-6
+# the condensed distribution QP goes to the solver as CONDENSED_SCALE times its objective (about
+# the optimum, see _Distribution): Clarabel's gap test (1e-8 absolute) then stops within 1e-9
+# of the objective's optimum; at 1e-8 the flat phi_ddot directions (A4 is small) ended up to
+# 3e-4 rad/s^2 from the exact optimum against 1e-4 in the uncondensed form (Stewart and
+# Hexaglide P2, m = 200: 0-1 more IP iterations, measured)
+CONDENSED_SCALE = 10.0
 
 
 def collocation_maps(n, h, midpoints, p1, extra=None, cutting=None):
@@ -263,7 +272,7 @@ class SparseProblem:
 
     def __init__(self, n, h, scheme, kind, condensed=False, trust_region=True, force_rate=None,
                  midpoints=False, closed=False, extra=None, step_penalty=False, boundary=None,
-                 masked=False, cutting=None):
+                 masked=False, cutting=None, g_variables=False):
         if kind not in KINDS:
             raise ValueError(f'unknown problem kind {kind!r}')
         if condensed:
@@ -286,6 +295,12 @@ class SparseProblem:
         self.params = {}
         if trust_region and step_penalty:
             self.params['step_weight'] = _Value(0.0)
+        # the QP's normalised forces as variables (the uncondensed form), else eliminated
+        self.g_variables = bool(g_variables) and stage.quadratic
+        self.distribution = None
+        self.offset = 0.0       # the loaded objective's constant (minimisation form)
+        self.origin = None      # the condensed QP's variables are x - origin (see set)
+        self.scale = 1.0        # the solver's objective is scale times the stage's
         self._build(stage, h, scheme, closed, masked, force_rate)
         self._data = None
 
@@ -305,7 +320,7 @@ class SparseProblem:
         if stage.objective == 'excess':
             names.append('excess')
             sizes['excess'] = ACTUATORS * R
-        if stage.quadratic:
+        if self.g_variables:
             names.append('g')
             sizes['g'] = ACTUATORS * R
         start = 0
@@ -368,7 +383,7 @@ class SparseProblem:
             return terms
         eye_g = sp.identity(6 * R, format='csr')
         first = le.count
-        if stage.quadratic:
+        if self.g_variables:
             eq.add([(cols['g'], eye_g, None, 1.0)] + g_terms(-1.0), data=[('K', eye_g)])
             le.add([(cols['g'], eye_g, None, 1.0)], 1.0)
             le.add([(cols['g'], eye_g, None, -1.0)], 1.0)
@@ -381,9 +396,15 @@ class SparseProblem:
             le.add(g_terms(1.0) + [(cols['excess'], eye_g, None, -1.0)], 1.0, [('K', -eye_g)])
             le.add(g_terms(-1.0) + [(cols['excess'], eye_g, None, -1.0)], 1.0, [('K', eye_g)])
             le.add([(cols['excess'], eye_g, None, -1.0)], np.zeros(6 * R))
-        else:
+        else:       # |g| <= 1: the LPs' rows, and the condensed QP's
             le.add(g_terms(1.0), 1.0, [('K', -eye_g)])
             le.add(g_terms(-1.0), 1.0, [('K', eye_g)])
+        if stage.quadratic and not self.g_variables:
+            forces = _Rows()
+            forces.add(g_terms(1.0))
+            self.distribution = _Distribution(_Affine([forces], 3 * n, data), self.columns,
+                                              cols['phi_ddot'], n, h, R)
+            self.scale = CONDENSED_SCALE
         # the phi band and the force-bound rows (Eq. 26), among the inequalities: the rows
         # the solver may screen (solverwrapper.SCREEN_KEEP)
         self.force_rows = np.concatenate([band_rows, np.arange(first, le.count)])
@@ -408,6 +429,8 @@ class SparseProblem:
             q[cols['s']] = -1.0
         elif stage.objective == 'excess':
             q[cols['excess']:cols['excess'] + 6 * R] = 1.0 / R
+        elif stage.objective == 'distribution' and self.distribution is not None:
+            P = self.distribution.P0       # its values come with the data (set)
         elif stage.objective == 'distribution':
             g0, a0 = cols['g'], cols['phi_ddot']
             jerk = (sp.eye(n - 1, n, 1) - sp.eye(n - 1, n)) / h
@@ -451,19 +474,39 @@ class SparseProblem:
         if self.trust_region:
             data.update(ref=np.asarray(phi_ddot_ref, float), rho=np.atleast_1d(float(rho)))
         self._values = self.affine.values(data)
+        if self.distribution is not None:
+            if self.origin is None:
+                self.origin = np.zeros(self.columns)
+                n = self.n
+                self.origin[:2 * n] = np.concatenate([phi_r[:n], phi_dot_r[:n]])
+                if phi_ddot_ref is not None:
+                    self.origin[2 * n:3 * n] = phi_ddot_ref
+            values, b = self._values
+            self._values = values, b - self.affine.matrix(values) @ self.origin
+            P, q, self.offset = self.distribution.objective(data, self.origin)
+            P.data *= self.scale
+            self._objective_data = P, q * self.scale
 
     def data(self):
-        """``(P, q, A, b, equalities)`` of the loaded iteration (minimisation form)."""
+        """``(P, q, A, b, equalities)`` of the loaded iteration (minimisation form; the
+        condensed QP's in its variables ``x - origin``, times ``scale``)."""
         values, b = self._values
-        q = self.q
+        P, q = self.P, self.q
+        if self.distribution is not None:
+            P, q = self._objective_data
         if 'step_weight' in self.params:
             q = q + float(self.params['step_weight'].value) * self.q_move
-        return self.P, q, self.affine.matrix(values), b, self.equalities
+        return P, q, self.affine.matrix(values), b, self.equalities
 
     def load_solution(self, x, status, value, solve_time):
         """A solver's answer (:mod:`.solverwrapper`); ``solver_stats.solve_time`` sums the
-        solver's own time over the attempts of one :func:`.solverwrapper.solve`."""
-        self.x, self.status, self.value = x, status, value
+        solver's own time over the attempts of one :func:`.solverwrapper.solve`. ``x`` and
+        ``value`` are the solver's (``sign`` applied): the condensed QP's ``origin``, ``scale``
+        and constant ``offset`` are undone here."""
+        if x is not None and self.origin is not None:
+            x = x + self.origin
+        self.x, self.status = x, status
+        self.value = value / self.scale + self.sign * self.offset
         spent = self.solver_stats.solve_time if self.solver_stats is not None else 0.0
         self.solver_stats = _Stats(spent + solve_time)
 
@@ -471,6 +514,8 @@ class SparseProblem:
         """The last solve's objective without the step penalty: the linear model's
         prediction of the stage objective."""
         x = self.x
+        if self.distribution is not None:
+            return self.sign * self.distribution.value(x)
         return self.sign * float(self.q @ x + 0.5 * x @ (self.P_full @ x))
 
     def solution(self):
@@ -482,8 +527,10 @@ class SparseProblem:
     # -- the pool's view ---------------------------------------------------------------------
     def forget_solver(self):
         """Drop the solvers' own state (factorisation, basis): a plan does not depend on the
-        plans before it."""
+        plans before it. The condensed QP takes a new ``origin`` at its next ``set``."""
         self._solvers.clear()
+        if self.distribution is not None:
+            self.origin = None
 
     def solvers(self):
         """The solver objects of this plan's solves, by back-end (kept between iterations)."""
@@ -492,6 +539,95 @@ class SparseProblem:
     def compiled(self):
         """Built is compiled: the pattern and its maps are made once, in the constructor."""
         return True
+
+
+class _Distribution:
+    r"""P2's force-distribution objective condensed onto the trajectory ``z = (phi, phi_dot,
+    phi_ddot)`` (Eq. 45-46 with Eq. 32 in Eq. 26).
+
+    The normalised forces at the ``R`` collocation rows are affine in ``z``,
+    ``g = G z + k`` (``G = diag(B) M_a + diag(C) M_v + diag(D) M_p`` tiled over the
+    actuators, ``k = K`` with the fixed force folded in), so
+
+    .. math::
+
+        \frac{1}{R} \lVert g \rVert^2 + \sigma h \lVert J \ddot\phi \rVert^2
+        = \tfrac12 z^T P z + q^T z + c, \quad
+        P = \tfrac{2}{R} G^T G + 2 \sigma h J^T J, \quad
+        q = \tfrac{2}{R} G^T k, \quad c = \tfrac{1}{R} k^T k
+
+    (``J`` the jerk differences over ``h``, ``sigma`` = SMOOTHING). ``G`` has a fixed pattern
+    (a grid row touches one grid point's ``phi, phi_dot, phi_ddot``, a sub-point row also
+    ``phi_ddot`` of its segment's right end: <= 4 entries), and with it ``P``: every pair of
+    entries of a row lands in one entry of ``P``'s upper triangle, found once here, so an
+    iteration's ``P.data`` is one ``bincount`` over the pairs.
+
+    The solver's variables are measured from an origin ``z0``, the plan's first iterate
+    (``SparseProblem.origin``): ``q = (2/R) G^T g(z0) + 2 sigma h J^T J z0`` and ``c`` the
+    objective at ``z0``. About the origin 0 the constant is five times the objective (phi is
+    ~10 rad), and Clarabel, whose gap test is relative to the objective it sees, stopped up to
+    4e-4 rad/s^2 (phi_ddot) from the exact optimum; about ``z0`` it sees the small change from
+    the iterate (Stewart P2 m = 200, measured: one IP iteration fewer, 5e-6..7e-5 rad/s^2).
+    """
+
+    def __init__(self, forces, columns, a0, n, h, R):
+        self.forces, self.R, self.a0, self.n = forces, R, a0, n
+        counts = np.diff(forces.indptr)
+        self.g_rows = forces.indices
+        self.g_cols = np.repeat(np.arange(len(counts)), counts)
+        order = np.lexsort((self.g_cols, self.g_rows))
+        per_row = np.bincount(self.g_rows, minlength=forces.shape[0])
+        start = np.cumsum(per_row) - per_row
+        first, second = [], []
+        for i in range(per_row.max(initial=0)):      # a row's entries i <= j: <= 10 pairs
+            for j in range(i, per_row.max(initial=0)):
+                has = start[per_row > j]
+                first.append(order[has + i])
+                second.append(order[has + j])
+        self.first, self.second = np.concatenate(first), np.concatenate(second)
+        ca, cb = self.g_cols[self.first], self.g_cols[self.second]
+        jerk = (sp.eye(n - 1, n, 1) - sp.eye(n - 1, n)) / h
+        self.smooth = (jerk.T @ jerk * (2.0 * SMOOTHING * h)).tocsr()
+        upper = sp.triu(self.smooth).tocoo()
+        rows = np.concatenate([np.minimum(ca, cb), upper.row + a0]).astype(np.int64)
+        cols = np.concatenate([np.maximum(ca, cb), upper.col + a0]).astype(np.int64)
+        keys, inverse = np.unique(cols * columns + rows, return_inverse=True)
+        self.slot, self.entries = inverse[:len(ca)], len(keys)
+        self.data0 = np.bincount(inverse[len(ca):], weights=upper.data, minlength=len(keys))
+        per_column = np.bincount(keys // columns, minlength=columns)
+        indptr = np.concatenate([[0], np.cumsum(per_column)])
+        self.P0 = sp.csc_matrix((self.data0.copy(), keys % columns, indptr),
+                                shape=(columns, columns))
+        self.columns = columns
+
+    def objective(self, data, origin):
+        """``(P, q, c)`` of the iteration's data in the variables ``x - origin`` (P: upper
+        triangle, CSC, the fixed pattern)."""
+        values, _ = self.forces.values(data)
+        self.G, self.k = values, data['K']
+        scale = 2.0 / self.R
+        P = self.P0.copy()
+        P.data = self.data0 + scale * np.bincount(
+            self.slot, weights=values[self.first] * values[self.second], minlength=self.entries)
+        g = self.forces_at(origin)
+        a = origin[self.a0:self.a0 + self.n]
+        jerk = self.smooth @ a
+        q = np.zeros(self.columns)
+        q[:3 * self.n] = scale * np.bincount(self.g_cols, weights=values * g[self.g_rows],
+                                             minlength=3 * self.n)
+        q[self.a0:self.a0 + self.n] += jerk
+        return P, q, float(g @ g) / self.R + 0.5 * float(a @ jerk)
+
+    def forces_at(self, x):
+        """``g = G z + k`` of the loaded data at the columns ``x``."""
+        return self.k + np.bincount(self.g_rows, weights=self.G * x[self.g_cols],
+                                    minlength=len(self.k))
+
+    def value(self, x):
+        """The objective at ``x`` from its forces ``g = G z + k`` (no cancellation)."""
+        g = self.forces_at(x)
+        a = x[self.a0:self.a0 + self.n]
+        return float(g @ g) / self.R + 0.5 * float(a @ (self.smooth @ a))
 
 
 class _Value:
