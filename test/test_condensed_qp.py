@@ -10,6 +10,7 @@ import scipy.sparse as sp
 
 from lap_planner.optimizer import PlanOptions, plan
 from lap_planner.optimizer import pool as pool_module
+from lap_planner.optimizer import solverwrapper
 from lap_planner.optimizer.discretisation import initial_trajectory
 from lap_planner.optimizer.evaluation import Evaluator
 from lap_planner.optimizer.iteration import _load
@@ -205,3 +206,28 @@ def test_whole_plans_with_the_condensed_qp_give_the_uncondensed_forces(
         assert a.stage == b.stage and a.accepted == b.accepted
         assert b.objective == pytest.approx(a.objective, rel=1e-7)
     assert np.allclose(condensed.tau, full.tau, rtol=0, atol=1e-5 * np.abs(full.tau).max())
+
+
+def test_a_plan_with_highs_for_the_condensed_qp(monkeypatch, robots, circle):
+    """HiGHS's QP solver on the condensed QPs of a whole plan (m = 20, with sub-points added
+    by the verification): with the whole first iterate as the origin it cycled on one of them
+    (11 million QP iterations, 90 s); each now takes at most a few hundred."""
+    counts, highs_solve = [], solverwrapper._highs
+
+    def counted(problem):
+        status = highs_solve(problem)
+        solver = problem.solvers().get('highs', (None, None))[0]
+        if problem.kind == KIND and solver is not None:
+            counts.append(solver.getInfo().qp_iteration_count)
+        return status
+    monkeypatch.setattr(solverwrapper, '_highs', counted)
+    options = dict(problem='p2', segments=20)
+    highs = plan(robots['stewart'], circle, PlanOptions(qp_solver='highs', **options))
+    monkeypatch.undo()
+    reference = plan(robots['stewart'], circle, PlanOptions(**options))
+    assert highs.success and highs.verification.passed, highs.error
+    assert len(counts) >= 5 and max(counts) < 2000, counts
+    assert highs.f_const == pytest.approx(reference.f_const, rel=1e-6)
+    assert len(highs.iterations) == len(reference.iterations)
+    assert highs.iterations[-1].objective == pytest.approx(reference.iterations[-1].objective,
+                                                           rel=1e-6)

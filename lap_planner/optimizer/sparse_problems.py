@@ -475,12 +475,9 @@ class SparseProblem:
             data.update(ref=np.asarray(phi_ddot_ref, float), rho=np.atleast_1d(float(rho)))
         self._values = self.affine.values(data)
         if self.distribution is not None:
-            if self.origin is None:
+            if self.origin is None:     # phi of the plan's first iterate (see _Distribution)
                 self.origin = np.zeros(self.columns)
-                n = self.n
-                self.origin[:2 * n] = np.concatenate([phi_r[:n], phi_dot_r[:n]])
-                if phi_ddot_ref is not None:
-                    self.origin[2 * n:3 * n] = phi_ddot_ref
+                self.origin[:self.n] = phi_r[:self.n]
             values, b = self._values
             self._values = values, b - self.affine.matrix(values) @ self.origin
             P, q, self.offset = self.distribution.objective(data, self.origin)
@@ -562,12 +559,15 @@ class _Distribution:
     entries of a row lands in one entry of ``P``'s upper triangle, found once here, so an
     iteration's ``P.data`` is one ``bincount`` over the pairs.
 
-    The solver's variables are measured from an origin ``z0``, the plan's first iterate
-    (``SparseProblem.origin``): ``q = (2/R) G^T g(z0) + 2 sigma h J^T J z0`` and ``c`` the
-    objective at ``z0``. About the origin 0 the constant is five times the objective (phi is
-    ~10 rad), and Clarabel, whose gap test is relative to the objective it sees, stopped up to
-    4e-4 rad/s^2 (phi_ddot) from the exact optimum; about ``z0`` it sees the small change from
-    the iterate (Stewart P2 m = 200, measured: one IP iteration fewer, 5e-6..7e-5 rad/s^2).
+    The solver's variables are measured from an origin ``z0``: phi of the plan's first
+    iterate, phi_dot and phi_ddot 0 (``SparseProblem.origin``); then
+    ``q = (2/R) G^T g(z0) + 2 sigma h J^T J z0`` and ``c`` is the objective at ``z0``. About
+    the origin 0 the constant is five times the objective (phi is ~10 rad), and Clarabel,
+    whose gap test is relative to the objective it sees, stopped up to 4e-4 rad/s^2 (phi_ddot)
+    from the exact optimum; about ``z0`` within 1e-7..6e-5 (Stewart and Hexaglide P2, m = 200,
+    the same or one fewer IP iterations; measured). Not the whole iterate: that is a
+    degenerate start (many force rows active) on which HiGHS's QP solver cycled (11 million
+    iterations in one QP of a Stewart P2 m = 20 plan).
     """
 
     def __init__(self, forces, columns, a0, n, h, R):
