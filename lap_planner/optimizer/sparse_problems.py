@@ -479,7 +479,12 @@ class SparseProblem:
                 self.origin = np.zeros(self.columns)
                 self.origin[:self.n] = phi_r[:self.n]
             values, b = self._values
-            self._values = values, b - self.affine.matrix(values) @ self.origin
+            # b - A origin: the origin is in the phi columns, CSC's first entries
+            end = self.affine.indptr[self.n]
+            at_origin = np.repeat(self.origin[:self.n], np.diff(self.affine.indptr[:self.n + 1]))
+            self._values = values, b - np.bincount(self.affine.indices[:end],
+                                                   weights=values[:end] * at_origin,
+                                                   minlength=len(b))
             P, q, self.offset = self.distribution.objective(data, self.origin)
             P.data *= self.scale
             self._objective_data = P, q * self.scale
@@ -606,9 +611,9 @@ class _Distribution:
         values, _ = self.forces.values(data)
         self.G, self.k = values, data['K']
         scale = 2.0 / self.R
-        P = self.P0.copy()
-        P.data = self.data0 + scale * np.bincount(
-            self.slot, weights=values[self.first] * values[self.second], minlength=self.entries)
+        P = sp.csc_matrix((self.data0 + scale * np.bincount(
+            self.slot, weights=values[self.first] * values[self.second], minlength=self.entries),
+            self.P0.indices, self.P0.indptr), shape=self.P0.shape)
         g = self.forces_at(origin)
         a = origin[self.a0:self.a0 + self.n]
         jerk = self.smooth @ a
