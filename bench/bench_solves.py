@@ -18,12 +18,12 @@ reports only the last attempt of a solve that was retried with refinement, the d
 all attempts), and the ratios of the cvxpy path's times to this row's.
 
 ``--qp-forms``: P2's force-distribution QP condensed (the default, ``g`` eliminated) against
-the uncondensed form (``SparseProblem(g_variables=True)``), both direct, in one process: the
-repeat plan (best of ``--repeats``, the forms interleaved), the wall time of the distribution
-QPs' ``solverwrapper.solve`` calls, the plans' force and largest ``tau`` difference, and each
-Clarabel solve of those QPs re-run on its captured data (best of 5: setup =
-``DefaultSolver(...)``, solve = ``.solve()``, IP iterations), with the ratios condensed /
-uncondensed. Only the P2 cases of ``--cases`` are run.
+the uncondensed form (``SparseProblem(g_variables=True)``), both direct, in one process, the
+forms' plans interleaved: the repeat plan and the wall time of the distribution QPs'
+``solverwrapper.solve`` calls (best and median of ``--repeats``), the plans' force and
+largest ``tau`` difference, and each Clarabel solve of those QPs re-run on its captured data
+(best of 5: setup = ``DefaultSolver(...)``, solve = ``.solve()``, IP iterations), with the
+ratios condensed / uncondensed. Only the P2 cases of ``--cases`` are run.
 """
 import argparse
 import contextlib
@@ -201,25 +201,30 @@ def qp_forms(robot, contour, m, repeats):
     """The condensed distribution QP against the uncondensed one, in whole plans and per
     Clarabel solve (see the module docstring); returns the table's rows."""
     options = PlanOptions(problem='p2', segments=m)
-    best = {}
+    runs = {True: [], False: []}
+    for g_variables in runs:        # the first plan of this grid in the process: not timed
+        with qp_form(g_variables):
+            plan(robot, contour, options)
     for _ in range(repeats):
-        for g_variables in (True, False):
-            capture = QPCapture()
-            with qp_form(g_variables), capture.installed():
+        for g_variables in runs:
+            timer = QPCapture()
+            with qp_form(g_variables), timer.installed():
                 start = time.perf_counter()
                 res = plan(robot, contour, options)
                 total = time.perf_counter() - start
-            if g_variables not in best or total < best[g_variables][0]:
-                best[g_variables] = (total, capture, res)
+            runs[g_variables].append((total, timer.seconds, timer.count, res))
     rows = {}
-    for g_variables, (total, timer, res) in best.items():
+    for g_variables, done in runs.items():
         capture = QPCapture(keep=True)      # one more plan: the problems, copied
         with qp_form(g_variables), capture.installed():
             plan(robot, contour, options)
         solves = [clarabel_times(*p) for p in capture.problems]
         shapes = ', '.join(f'{p[2].shape[0]}x{p[2].shape[1]}' for p in capture.problems)
+        total, qp_wall = (np.array([d[i] for d in done]) for i in (0, 1))
+        res = done[-1][3]
         rows[g_variables] = dict(
-            total=total, qp_wall=timer.seconds, qps=timer.count, shapes=shapes,
+            total=(total.min(), np.median(total)), qp_wall=(qp_wall.min(), np.median(qp_wall)),
+            qps=done[-1][2], shapes=shapes,
             setup=sum(s[0] for s in solves), solve=sum(s[1] for s in solves),
             its='/'.join(str(s[2]) for s in solves), force=res.f_const, tau=res.tau,
             ok=res.success and res.verification.passed)
@@ -228,9 +233,10 @@ def qp_forms(robot, contour, m, repeats):
 
 def print_qp_forms(cases, robots, contour, repeats):
     print(os.popen('uptime').read().strip())
-    head = ['robot', 'm', 'QP form', 'repeat plan (s)', 'distribution QPs', 'their solve() '
-            'wall (s)', 'Clarabel problems (rows x cols)', 'IP iterations', 'setup (ms)',
-            'solve (ms)', 'force (N)', 'max |tau - tau_uncondensed| (N)', 'verified']
+    head = ['robot', 'm', 'QP form', 'repeat plan (s): best, median', 'distribution QPs',
+            'their solve() wall (s): best, median', 'Clarabel problems (rows x cols)',
+            'IP iterations', 'setup (ms)', 'solve (ms)', 'force (N)',
+            'max |tau - tau_uncondensed| (N)', 'verified']
     print('| ' + ' | '.join(head) + ' |')
     print('|' + '---|' * len(head))
     for case in cases:
@@ -241,14 +247,16 @@ def print_qp_forms(cases, robots, contour, repeats):
         old = rows[True]
         for g_variables, label in ((True, 'uncondensed (g variables)'), (False, 'condensed')):
             r = rows[g_variables]
-            print(f'| {name} | {m} | {label} | {r["total"]:.3f} | {r["qps"]} | '
-                  f'{r["qp_wall"]:.3f} | {r["shapes"]} | {r["its"]} | {1e3 * r["setup"]:.1f} | '
-                  f'{1e3 * r["solve"]:.1f} | {r["force"]:.6f} | '
-                  f'{np.abs(r["tau"] - old["tau"]).max():.2e} | {r["ok"]} |')
+            print(f'| {name} | {m} | {label} | {r["total"][0]:.3f}, {r["total"][1]:.3f} | '
+                  f'{r["qps"]} | {r["qp_wall"][0]:.3f}, {r["qp_wall"][1]:.3f} | {r["shapes"]} | '
+                  f'{r["its"]} | {1e3 * r["setup"]:.1f} | {1e3 * r["solve"]:.1f} | '
+                  f'{r["force"]:.6f} | {np.abs(r["tau"] - old["tau"]).max():.2e} | {r["ok"]} |')
         new = rows[False]
-        print(f'| {name} | {m} | condensed / uncondensed | {new["total"] / old["total"]:.2f} | '
-              f'| {new["qp_wall"] / old["qp_wall"]:.2f} | | | {new["setup"] / old["setup"]:.2f} | '
-              f'{new["solve"] / old["solve"]:.2f} | | | |')
+        ratio = (lambda key, i: new[key][i] / old[key][i])
+        print(f'| {name} | {m} | condensed / uncondensed | {ratio("total", 0):.2f}, '
+              f'{ratio("total", 1):.2f} | | {ratio("qp_wall", 0):.2f}, {ratio("qp_wall", 1):.2f} '
+              f'| | | {new["setup"] / old["setup"]:.2f} | {new["solve"] / old["solve"]:.2f} '
+              f'| | | |')
         sys.stdout.flush()
     print(os.popen('uptime').read().strip())
 
