@@ -158,6 +158,9 @@ def test_re_solves_update_p_in_place_and_match_a_new_problem(robots, circle):
         assert not np.allclose(P.data, pattern.data, rtol=1e-3, atol=0)    # new values
         a, b = solve(kept, 'clarabel'), solve(fresh, 'clarabel')
         assert kept.solvers()['clarabel'] is first      # updated, not rebuilt
+        # the wrapper keeps the answer in the solver's variables (its screening guess)
+        assert np.allclose(kept.solver_variables(kept.x), kept.solvers()['screen'], rtol=0,
+                           atol=1e-12)
         assert a.ok and b.ok
         assert a.value == pytest.approx(b.value, rel=1e-8)
         assert np.abs(kept.solution()[2] - fresh.solution()[2]).max() <= 1e-4

@@ -512,6 +512,12 @@ class SparseProblem:
         spent = self.solver_stats.solve_time if self.solver_stats is not None else 0.0
         self.solver_stats = _Stats(spent + solve_time)
 
+    def solver_variables(self, x):
+        """The columns ``x`` (this problem's variables, as ``solution`` and ``x``) in the
+        solver's: ``x - origin`` for the condensed QP, else ``x``. A point handed to the
+        solver (a screening guess) must be in its variables, as the answers it keeps are."""
+        return x if self.origin is None else x - self.origin
+
     def objective_value(self):
         """The last solve's objective without the step penalty: the linear model's
         prediction of the stage objective."""
