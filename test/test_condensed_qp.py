@@ -20,6 +20,7 @@ from lap_planner.optimizer.sparse_problems import SparseProblem
 from test_sparse_problems import _context
 
 KIND = 'p2_distribution'
+RADIUS = 0.3        # the trust region (rad/s^2): the QPs' steps reach it
 # (robot, force_rate, sub-points, plan set-up)
 SETUPS = [
     ('stewart', None, False, {}),
@@ -58,8 +59,8 @@ def _loaded(robots, circle, setup, wobble=0.0, problems=None):
         problems = [SparseProblem(ctx.n, ctx.h, 'cubic', KIND, g_variables=g_variables,
                                   **options) for g_variables in (True, False)]
     for lp in problems:
-        _load(ctx, ev, lp, state, True, 0.3, 2.0, ctx.phi0)
-    return ctx, problems
+        _load(ctx, ev, lp, state, True, RADIUS, 2.0, ctx.phi0)
+    return ctx, problems, state
 
 
 def _exact(lp):
@@ -82,13 +83,14 @@ def test_the_condensed_objective_and_force_rows_are_the_uncondensed_ones(robots,
     """At any trajectory: the condensed objective (P, q and the constant, scaled, about the
     origin) equals the uncondensed (1/R) sum g^2 + jerk term with g from its equality rows,
     and the condensed |g| <= 1 rows have the uncondensed bound rows' values."""
-    ctx, (full, condensed) = _loaded(robots, circle, setup)
-    assert condensed.cols.keys() == full.cols.keys() - {'g'}
+    ctx, (full, condensed), _ = _loaded(robots, circle, setup)
+    # no g, and no move: the condensed QP bounds phi_ddot - ref directly
+    assert condensed.cols.keys() == full.cols.keys() - {'g', 'move'}
     n, g0 = ctx.n, full.cols['g']
     P, q, A, b, n_eq = full.data()
     Pc, qc, Ac, bc, n_eq_c = condensed.data()
     assert Pc.format == 'csc' and sp.tril(Pc, -1).nnz == 0
-    assert n_eq_c == n_eq - 6 * full.rows and Ac.shape[1] == full.columns - 6 * full.rows
+    assert n_eq_c == n_eq - 6 * full.rows and Ac.shape[1] == full.columns - 6 * full.rows - n
     rows = A.tocsr()
     g_rows = np.unique(rows[:n_eq, g0:].tocoo().row)
     assert len(g_rows) == 6 * full.rows
@@ -102,7 +104,10 @@ def test_the_condensed_objective_and_force_rows_are_the_uncondensed_ones(robots,
         x[g0:] = b[g_rows] - rows[g_rows, :g0] @ x[:g0]
         assert np.allclose(rows[g_rows] @ x, b[g_rows], rtol=0, atol=1e-12)
         uncondensed = 0.5 * x @ (full.P_full @ x)
-        xc = x[:g0]
+        xc = np.zeros(condensed.columns)
+        for name, start in condensed.cols.items():
+            size = condensed.sizes[name]
+            xc[start:start + size] = x[full.cols[name]:full.cols[name] + size]
         y = xc - condensed.origin
         solver = (0.5 * y @ (P_sym @ y) + qc @ y) / condensed.scale + condensed.offset
         assert solver == pytest.approx(uncondensed, rel=1e-11)
@@ -120,13 +125,15 @@ def test_the_condensed_qp_has_the_uncondensed_optimum(robots, circle, setup):
     """The exact optima (both solved at 1e-12) agree to 1e-7, and so do the predicted
     objectives; at the wrapper's tolerances the value and the prediction agree to 1e-7 and
     the condensed phi_ddot is within 1e-5 of the exact optimum (the QP is flat in it)."""
-    _, (full, condensed) = _loaded(robots, circle, setup)
+    _, (full, condensed), state = _loaded(robots, circle, setup)
     exact = []
     for lp in (full, condensed):
         _exact(lp)
         exact.append((lp.solution(), lp.objective_value(), lp.value))
     (sol, predicted, value), (sol_c, predicted_c, value_c) = exact
     assert sol[3] is None and sol_c[3] is None
+    # the step reaches the trust region (bounded by move in one, directly in the other)
+    assert np.abs(sol_c[2] - state.phi_ddot).max() == pytest.approx(RADIUS, abs=1e-8)
     for a, b in zip(sol[:3], sol_c[:3]):
         assert np.abs(a - b).max() <= 1e-7 * max(1.0, np.abs(a).max())
     assert predicted_c == pytest.approx(predicted, rel=1e-10)
@@ -145,12 +152,12 @@ def test_the_condensed_qp_has_the_uncondensed_optimum(robots, circle, setup):
 def test_re_solves_update_p_in_place_and_match_a_new_problem(robots, circle):
     """P's values change with the data: the kept Clarabel solver, updated in place, gives the
     optimum a newly built problem gives."""
-    _, (_, kept) = _loaded(robots, circle, SETUPS[0])
+    _, (_, kept), _ = _loaded(robots, circle, SETUPS[0])
     assert solve(kept, 'clarabel').ok
     first, pattern = kept.solvers()['clarabel'], kept.data()[0]
     values = []
     for wobble in (0.02, 0.04):
-        _, (_, fresh) = _loaded(robots, circle, SETUPS[0], wobble)
+        _, (_, fresh), _ = _loaded(robots, circle, SETUPS[0], wobble)
         _loaded(robots, circle, SETUPS[0], wobble, problems=[kept])
         P = kept.data()[0]
         assert np.array_equal(P.indices, pattern.indices)
@@ -170,7 +177,7 @@ def test_re_solves_update_p_in_place_and_match_a_new_problem(robots, circle):
 
 @pytest.mark.parametrize('backend', ['highs', 'osqp'])
 def test_highs_and_osqp_solve_the_condensed_qp(robots, circle, backend):
-    _, (_, condensed) = _loaded(robots, circle, SETUPS[2])
+    _, (_, condensed), _ = _loaded(robots, circle, SETUPS[2])
     values = []
     for name in ('clarabel', backend):
         res = solve(condensed, name)

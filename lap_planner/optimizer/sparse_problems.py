@@ -308,7 +308,11 @@ class SparseProblem:
     def _build(self, stage, h, scheme, closed, masked, force_rate):
         n, R, points = self.n, self.rows, self.points
         cols, names = {}, ['phi', 'phi_dot', 'phi_ddot']
-        if self.trust_region:
+        # the step |phi_ddot - ref| as variables (move) where an LP prices it; the condensed
+        # QP, unpriced, bounds phi_ddot - ref itself (2 rows per grid point, not 4)
+        self.moves = self.trust_region and ('step_weight' in self.params or not (
+            stage.quadratic and not self.g_variables))
+        if self.moves:
             names.append('move')
         if stage.chooses_force:
             names.append('f')
@@ -349,13 +353,17 @@ class SparseProblem:
             eq.add([(cols['phi'], unit(-1), None, 1.0)], data=[('phi_end', one)])
         self.given = [name for name in RATES if self.modes[name] == GIVEN]
         self.closed = closed
-        if self.trust_region:
+        every = sp.csr_matrix(np.ones((n, 1)))
+        if self.moves:
             for sign in (1.0, -1.0):     # |phi_ddot - ref| <= move
                 le.add([(cols['phi_ddot'], eye_n, None, sign), (cols['move'], eye_n, None, -1.0)],
                        data=[('ref', sign * eye_n)])
-            le.add([(cols['move'], eye_n, None, 1.0)], data=[('rho', sp.csr_matrix(
-                np.ones((n, 1))))])
+            le.add([(cols['move'], eye_n, None, 1.0)], data=[('rho', every)])
             le.add([(cols['move'], eye_n, None, -1.0)], np.zeros(n))
+        elif self.trust_region:
+            for sign in (1.0, -1.0):     # |phi_ddot - ref| <= rho
+                le.add([(cols['phi_ddot'], eye_n, None, sign)],
+                       data=[('ref', sign * eye_n), ('rho', every)])
         Mp, Mv, Ma, Mf = self.maps
         band = Mp[:points]
         band_first = le.count
