@@ -149,6 +149,10 @@ def test_a_bad_guess_still_ends_at_the_whole_problems_optimum(monkeypatch, robot
         for name in ('f', 'g'):
             if name in lp.cols:
                 bad[lp.cols[name]:lp.cols[name] + lp.sizes[name]] = 0.0
+        if lp.stage.quadratic and 'g' not in lp.cols:
+            # the condensed QP has no g; its g follow phi (phi_ddot hardly moves them: 0.5 rad
+            # still kept the rows the answer needs)
+            bad[:lp.n] += 2.0 * np.cos(np.arange(lp.n))
         monkeypatch.setattr(solverwrapper, 'SCREENING', False)
         whole = solverwrapper.solve(lp, 'clarabel')
         whole_x = lp.x.copy()

@@ -300,7 +300,8 @@ def _screened(problem, P, q, A, b, n_eq, at, first=False):
         try:
             if held is not None and held[1].is_data_update_allowed():
                 solver, entries = held[1], held[2]
-                solver.update(q=q, A=A.data[entries], b=b[keep], settings=settings)
+                solver.update(**({'P': P.data} if P.nnz else {}), q=q, A=A.data[entries],
+                              b=b[keep], settings=settings)
             else:
                 entries, indices, indptr = pattern.select(keep)
                 sub = sp.csc_matrix((A.data[entries], indices, indptr),

@@ -300,6 +300,7 @@ class SparseProblem:
         self.distribution = None
         self.offset = 0.0       # the loaded objective's constant (minimisation form)
         self.origin = None      # the condensed QP's variables are x - origin (see set)
+        self._new_origin = True     # take a new origin at the next set (a new plan)
         self.scale = 1.0        # the solver's objective is scale times the stage's
         self._build(stage, h, scheme, closed, masked, force_rate)
         self._data = None
@@ -483,9 +484,10 @@ class SparseProblem:
             data.update(ref=np.asarray(phi_ddot_ref, float), rho=np.atleast_1d(float(rho)))
         self._values = self.affine.values(data)
         if self.distribution is not None:
-            if self.origin is None:     # phi of the plan's first iterate (see _Distribution)
+            if self._new_origin:        # phi of the plan's first iterate (see _Distribution)
                 self.origin = np.zeros(self.columns)
                 self.origin[:self.n] = phi_r[:self.n]
+                self._new_origin = False
             values, b = self._values
             # b - A origin: the origin is in the phi columns, CSC's first entries
             end = self.affine.indptr[self.n]
@@ -543,10 +545,10 @@ class SparseProblem:
     # -- the pool's view ---------------------------------------------------------------------
     def forget_solver(self):
         """Drop the solvers' own state (factorisation, basis): a plan does not depend on the
-        plans before it. The condensed QP takes a new ``origin`` at its next ``set``."""
+        plans before it. The condensed QP takes a new ``origin`` at its next ``set`` (the data
+        loaded keeps its own)."""
         self._solvers.clear()
-        if self.distribution is not None:
-            self.origin = None
+        self._new_origin = True
 
     def solvers(self):
         """The solver objects of this plan's solves, by back-end (kept between iterations)."""
@@ -559,8 +561,9 @@ class SparseProblem:
     # -- a guess for the solver --------------------------------------------------------------
     def point(self, phi, phi_dot, phi_ddot, f=None, ref=None):
         """The column vector of the trajectory ``phi, phi_dot, phi_ddot`` (grid values) with
-        the force ``f`` (n) in the loaded iteration (call after :meth:`set`): the guess the
-        solver screens a problem's first solve in a plan at (:mod:`.solverwrapper`).
+        the force ``f`` (n) in the loaded iteration (call after :meth:`set`), in the solver's
+        variables (:meth:`solver_variables`): the guess the solver screens a problem's first
+        solve in a plan at (:mod:`.solverwrapper`).
 
         ``move`` is ``|phi_ddot - ref|`` (0 without ``ref``), ``level`` the largest ``f``. The
         columns the rows define are read off the loaded rows: ``g`` from its equalities
@@ -580,6 +583,7 @@ class SparseProblem:
         if f is not None:
             put('f', f)
             put('level', np.max(f))
+        x = self.solver_variables(x)        # the loaded rows are in them
         derived = [name for name in ('g', 'excess', 's') if name in cols]
         if not derived:
             return x
