@@ -120,7 +120,10 @@ def test_a_batch_of_rate_levels_equals_separate_evaluations(robot, circle):
 
 
 def test_parametric_coefficients_equal_the_reference(robot, circle):
-    """Eq. 25's ``A0..A4`` from one pose = five tiled reference evaluations."""
+    """Eq. 25's ``A0..A4`` from one pose = five tiled reference evaluations, to 1e-12 of the
+    force or to twice the reference's own float64 error (against extended precision) where
+    that is larger: at zero speed the spindle's gyroscopic terms (``spin^2 I_s``, ~1e4)
+    cancel to ~1e-11 N m in both paths."""
     s, phi, pd, pdd, f = _states(robot, circle, 29, n=40)
     par = parametric_coefficients(robot, s, phi)
     n = len(s)
@@ -129,6 +132,10 @@ def test_parametric_coefficients_equal_the_reference(robot, circle):
                           ((zero, zero, zero), (one, zero, zero), (-one, zero, zero),
                            (zero, one, zero), (zero, zero, one)))
     scale = max(np.abs(x).max() for x in (t0, tp, tm, ta, tf))
+    floor = max(_reference_error(robot, s, phi, a, b, c) for a, b, c in
+                ((zero, zero, zero), (one, zero, zero), (-one, zero, zero), (zero, one, zero)))
+    assert floor < 1e-11 * scale
+    scale = max(scale, 2.0 * floor / RTOL)
     _close(par.A0, t0, scale, 'A0')
     _close(par.A1, tf - t0, scale, 'A1')
     _close(par.A2, (tp - tm) / 2.0, scale, 'A2')
@@ -154,17 +161,28 @@ def _solve_extended(A, b):
     return x
 
 
+def _extended_truth(robot, s, phi, pd, pdd, f):
+    """Eq. 16 by the reference evaluated in extended precision (64-bit mantissa)."""
+    mot = ref.motion(robot, s, *(np.asarray(x, dtype=np.longdouble) for x in (phi, pd, pdd)))
+    assert mot['jacobian'].dtype == np.longdouble
+    total = ref.cutting_wrench(robot.config, s, np.asarray(f, dtype=np.longdouble))
+    for body in mot['bodies']:
+        c = ref._generalised(body, ref._effective_wrench(body))
+        total = total + (c.sum(axis=1) if c.ndim == 3 else c)
+    return -_solve_extended(np.swapaxes(mot['jacobian'], -1, -2), total)
+
+
+def _reference_error(robot, s, phi, pd, pdd, f):
+    """The float64 reference's own largest error in ``tau``, N."""
+    truth = _extended_truth(robot, s, phi, pd, pdd, f)
+    return float(np.abs(ref.actuator_forces(robot, s, phi, pd, pdd, f) - truth).max())
+
+
 def test_fast_path_is_as_accurate_as_the_reference(robot, circle):
     """Against the reference evaluated in extended precision (64-bit mantissa), the fast
     ``tau`` is within twice the reference's own float64 error and 1e-11 of the force."""
     s, phi, pd, pdd, f = _states(robot, circle, 30, n=40)
-    mot = ref.motion(robot, s, *(np.asarray(x, dtype=np.longdouble) for x in (phi, pd, pdd)))
-    assert mot['jacobian'].dtype == np.longdouble
-    total = ref.cutting_wrench(robot.config, s, f.astype(np.longdouble))
-    for body in mot['bodies']:
-        c = ref._generalised(body, ref._effective_wrench(body))
-        total = total + (c.sum(axis=1) if c.ndim == 3 else c)
-    truth = -_solve_extended(np.swapaxes(mot['jacobian'], -1, -2), total)
+    truth = _extended_truth(robot, s, phi, pd, pdd, f)
     scale = float(np.abs(truth).max())
     old_error = float(np.abs(ref.actuator_forces(robot, s, phi, pd, pdd, f) - truth).max())
     new_error = float(np.abs(actuator_forces(robot, s, phi, pd, pdd, f) - truth).max())
@@ -174,11 +192,14 @@ def test_fast_path_is_as_accurate_as_the_reference(robot, circle):
     assert max(new_error, lin_error) < 1e-11 * scale
 
 
-def test_pieces_of_a_long_grid_equal_the_whole(robot, circle):
-    """Above ``BLOCK`` points the model is evaluated in pieces (for the cache); the pieces
-    put together are the reference's whole-grid evaluation."""
-    from lap_planner.robots.base import BLOCK, blocks
-    n = BLOCK + 77
+def test_pieces_of_a_long_grid_equal_the_whole(robot, circle, monkeypatch):
+    """Above ``BLOCK`` points the model is evaluated in pieces (for the cache; ``linearise``
+    above ``BLOCK / 4``); the pieces put together are the reference's whole-grid evaluation
+    (``BLOCK`` made small here to keep the test short)."""
+    from lap_planner.robots import base
+    from lap_planner.robots.base import blocks
+    monkeypatch.setattr(base, 'BLOCK', 1024)
+    n = base.BLOCK + 77
     assert [b.stop - b.start for b in blocks(n)] == [n // 2, n - n // 2]
     s, phi, pd, pdd, f = _states(robot, circle, 31, n=n)
     old = ref.linearise(robot, s, phi, pd, pdd, f)
@@ -202,7 +223,7 @@ def test_analytic_pose_derivatives_equal_the_complex_step(robot, circle):
     h = 1e-30
     step, jac_dphi = robot.pose_step(s, robot.pose(s, phi), h)
     cs = robot.pose(s, phi + 1j * h)
-    pairs = ((jac_dphi, cs.geometry.jacobian.imag / h),
+    pairs = ((jac_dphi.transpose(2, 1, 0), cs.geometry.jacobian.imag / h),
              (step.geometry.q.imag / h, cs.geometry.q.imag / h),
              (step.direction_c.imag / h, cs.direction_c.imag / h),
              (step.arms_c.imag / h, cs.arms_c.imag / h))
@@ -213,3 +234,73 @@ def test_analytic_pose_derivatives_equal_the_complex_step(robot, circle):
     for new, old in ((step.platform_inertia_c, cs.platform_inertia_c),
                      (step.spindle_inertia_c, cs.spindle_inertia_c)):
         _close(new.imag / h, old.imag / h, np.abs(old.real).max(), 'inertia')
+
+
+def test_general_inertias_take_the_general_path(robot, circle):
+    """A platform and a spindle that are not axisymmetric about ``w`` (the rotor's closed
+    form does not apply): the generic ``R I R^T`` path and its ``d/dphi`` equal the
+    reference too."""
+    from dataclasses import replace
+    cfg = robot.config
+    tilt = np.array([[1.0, 0.2, -0.1], [0.2, 1.5, 0.3], [-0.1, 0.3, 2.0]])
+    general = type(robot)(replace(cfg, platform=replace(cfg.platform, inertia=0.01 * tilt),
+                                  spindle=replace(cfg.spindle, inertia=2e-3 * tilt)))
+    assert general._rotor is None and robot._rotor is not None
+    s, phi, pd, pdd, f = _states(general, circle, 33, n=50)
+    new = linearise(general, s, phi, pd, pdd, f)
+    old = ref.linearise(general, s, phi, pd, pdd, f)
+    scale = np.abs(old.tau).max()
+    for key in old.__dict__:
+        _close(getattr(new, key), getattr(old, key), scale if key in FORCES else None, key)
+    motion = general.motion(s, phi, pd, pdd)
+    _close(actuator_forces(general, s, phi, pd, pdd, f, motion=motion),
+           ref.actuator_forces(general, s, phi, pd, pdd, f), what='tau')
+    _close(motion.inertial, generalised_force(motion, np.zeros((len(s), 6))), what='inertial')
+
+
+def test_derived_constants_follow_the_config_and_are_not_pickled(robot, circle):
+    """The robots' closed-form constants (``robots.base.derived``) are recomputed when the
+    config is replaced in place, and a robot pickles (the setup cache's digest) the same
+    before and after the model has used them."""
+    import copy
+    import pickle
+    from dataclasses import replace
+    robot = copy.deepcopy(robot)
+    before = pickle.dumps(robot)
+    s, phi, pd, pdd, f = _states(robot, circle, 34, n=20)
+    tau = actuator_forces(robot, s, phi, pd, pdd, f)
+    assert pickle.dumps(robot) == before
+    cfg = robot.config
+    robot.config = replace(cfg, link2=replace(cfg.link2, mass=3.0 * cfg.link2.mass),
+                           spindle=replace(cfg.spindle, offset=cfg.spindle.offset + 0.02))
+    heavier = actuator_forces(robot, s, phi, pd, pdd, f)
+    expected = ref.actuator_forces(robot, s, phi, pd, pdd, f)
+    _close(heavier, expected, what='tau after the config changed')
+    assert np.abs(heavier - tau).max() > 1.0
+
+
+def test_block_factorisation_of_jp_transposed_equals_lapack(robot, circle):
+    """``TransposedJacobian`` (3x3 blocks, explicit inverses) = LAPACK's solves: with the
+    robot's pivot legs, with a pivot triple that is ill-conditioned at some poses (those
+    points go to LAPACK), for a batch of right-hand sides; a singular ``J_p`` raises as
+    LAPACK does."""
+    from lap_planner.robots.base import WELL_CONDITIONED, TransposedJacobian, _inverse3_c
+    s, phi, pd, pdd, f = _states(robot, circle, 35, n=400, spread=1.5)
+    pose = robot.pose(s, phi)
+    jac_t = np.ascontiguousarray(pose.jacobian_c.transpose(2, 0, 1))       # (N, 6, 6)
+    rhs = np.random.default_rng(35).normal(size=(6, 3, len(s)))
+    want = np.linalg.solve(jac_t, rhs.transpose(2, 0, 1)).transpose(1, 2, 0)
+    ratios = {tri: _inverse3_c(pose.jacobian_c[:3, list(tri)], robot.unit_columns)[1].min()
+              for tri in ((0, 1, 3), (0, 1, 4), (2, 4, 5), (1, 4, 5))}
+    weak = min(ratios, key=ratios.get)
+    assert ratios[weak] < WELL_CONDITIONED
+    for pivot in (robot.pivot_legs, weak):
+        solver = TransposedJacobian(pose.jacobian_c, pivot, robot.unit_columns)
+        assert (len(solver.fallback) > 0) == (pivot == weak)
+        got = solver.solve(rhs)
+        _close(got, want, what=str(pivot))
+        _close(solver.solve(rhs[:, 0]), want[:, 0], what=str(pivot))
+    singular = pose.jacobian_c.copy()
+    singular[:, 4, 7] = 0.0                             # a leg without a line at one point
+    with pytest.raises(np.linalg.LinAlgError):
+        TransposedJacobian(singular, robot.pivot_legs, robot.unit_columns).solve(rhs)
