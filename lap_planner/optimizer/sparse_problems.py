@@ -11,12 +11,13 @@ rows, and the pattern the solver analysed stays the same (Clarabel's ``update`` 
 symbolic factorisation, HiGHS restarts from the last basis).
 
 Variables, in order: ``phi, phi_dot, phi_ddot`` (``n`` each), then as the stage needs them
-``move`` (trust region), ``f`` (force-choosing stages), ``level`` (masked constant force),
-``s`` (margin), ``excess`` (phase 1). Rows: equalities (Clarabel's zero cone) then ``<=``
-inequalities (nonnegative cone). P2's force-distribution QP has no variables for its
-normalised forces ``g`` (Eq. 26): they are affine in the trajectory, so the QP is condensed
-onto it (:class:`_Distribution`); ``g_variables=True`` builds the uncondensed form (``g``
-last, with its ``6 R`` equality rows) that the condensed one is tested against.
+``move`` (the step, where the LP prices it), ``f`` (force-choosing stages), ``level`` (masked
+constant force), ``s`` (margin), ``excess`` (phase 1). Rows: equalities (Clarabel's zero
+cone) then ``<=`` inequalities (nonnegative cone). P2's force-distribution QP has no
+variables for its normalised forces ``g`` (Eq. 26): they are affine in the trajectory, so the
+QP is condensed onto it (:class:`_Distribution`), and its trust region bounds
+``phi_ddot - ref`` directly (no ``move``); ``g_variables=True`` builds the uncondensed form
+(``move``, and ``g`` last with its ``6 R`` equality rows) that it is tested against.
 
 Also here, free of cvxpy: the collocation maps shared with the cvxpy formulation.
 """
