@@ -205,7 +205,9 @@ def _clarabel(problem, refined, guess=None):
     solver = solvers.get('clarabel')
     try:
         if solver is not None and solver.is_data_update_allowed():
-            solver.update(q=q, A=A.data, b=b, settings=settings)
+            # P too: the condensed QP's values change with the data (same pattern)
+            solver.update(**({'P': P.data} if P.nnz else {}), q=q, A=A.data, b=b,
+                          settings=settings)
         else:
             cones = [clarabel.ZeroConeT(n_eq), clarabel.NonnegativeConeT(len(b) - n_eq)]
             solver = solvers['clarabel'] = clarabel.DefaultSolver(P, q, A, b, cones, settings)
@@ -298,7 +300,8 @@ def _screened(problem, P, q, A, b, n_eq, at, first=False):
         try:
             if held is not None and held[1].is_data_update_allowed():
                 solver, entries = held[1], held[2]
-                solver.update(q=q, A=A.data[entries], b=b[keep], settings=settings)
+                solver.update(**({'P': P.data} if P.nnz else {}), q=q, A=A.data[entries],
+                              b=b[keep], settings=settings)
             else:
                 entries, indices, indptr = pattern.select(keep)
                 sub = sp.csc_matrix((A.data[entries], indices, indptr),
