@@ -175,9 +175,12 @@ def compare_baseline(ref, segments, contour, robots, repeats):
 def base_package(ref):
     """The package ``lap_planner`` of git revision ``ref``, imported as ``lap_planner_base``
     (it imports itself relatively only)."""
+    import atexit
+    import shutil
     import sys
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     where = tempfile.mkdtemp(prefix='lap_planner_base_')
+    atexit.register(shutil.rmtree, where, True)
     tar = subprocess.run(['git', 'archive', ref, 'lap_planner'], cwd=root, capture_output=True,
                          check=True).stdout
     subprocess.run(['tar', '-x', '-C', where], input=tar, check=True)
