@@ -11,13 +11,12 @@ import scipy.sparse as sp
 from lap_planner.optimizer import PlanOptions, plan
 from lap_planner.optimizer import pool as pool_module
 from lap_planner.optimizer import solverwrapper
-from lap_planner.optimizer.discretisation import initial_trajectory
 from lap_planner.optimizer.evaluation import Evaluator
 from lap_planner.optimizer.iteration import _load
 from lap_planner.optimizer.results import State
 from lap_planner.optimizer.solverwrapper import solve
 from lap_planner.optimizer.sparse_problems import SparseProblem
-from test_sparse_problems import _context
+from test_sparse_problems import _context, initial
 
 KIND = 'p2_distribution'
 RADIUS = 0.3        # the trust region (rad/s^2): the QPs' steps reach it
@@ -44,10 +43,7 @@ def _loaded(robots, circle, setup, wobble=0.0, problems=None):
     if extra:
         ctx.add_subpoints([(3, 0.25), (8, 0.8), (11, 0.1)])
     bc = ctx.boundary
-    phi, phid, phidd = initial_trajectory(
-        ctx.reference, ctx.bounds.lower, ctx.bounds.upper, ctx.h, 'cubic', ctx.phi0,
-        phi_end=ctx.phi_end, phi_dot0=bc.phi_dot0, phi_ddot0=bc.phi_ddot0,
-        phi_dot_end=bc.phi_dot_end, phi_ddot_end=bc.phi_ddot_end)
+    phi, phid, phidd = initial(ctx)
     phi = phi + wobble * np.sin(ctx.samples.t)
     state = State(phi, phid, phidd, ctx.on_cutting(np.full(ctx.n, 100.0)))
     ev = Evaluator(ctx)

@@ -70,6 +70,16 @@ def _context(robot, circle, setup, force_rate):
                        boundary=boundary)
 
 
+def initial(ctx):
+    """The initial trajectory of the plan ``ctx`` (as ``map.plan`` makes it: the context's
+    reference, band and boundary conditions)."""
+    bc = ctx.boundary
+    return initial_trajectory(
+        ctx.reference, ctx.bounds.lower, ctx.bounds.upper, ctx.h, 'cubic', ctx.phi0,
+        phi_end=ctx.phi_end, phi_dot0=bc.phi_dot0, phi_ddot0=bc.phi_ddot0,
+        phi_dot_end=bc.phi_dot_end, phi_ddot_end=bc.phi_ddot_end)
+
+
 @pytest.mark.parametrize('case', CASES, ids=[_ids(c) for c in CASES])
 def test_the_same_linearisation_gives_the_cvxpy_optimum(robots, circle, case):
     name, force, over, setup = case
@@ -78,17 +88,14 @@ def test_the_same_linearisation_gives_the_cvxpy_optimum(robots, circle, case):
     ctx = _context(robots['stewart'], circle, setup, over.pop('force_rate', None))
     if over.pop('extra', False):
         ctx.add_subpoints([(3, 0.25), (8, 0.8), (11, 0.1)])
-    bc = ctx.boundary
-    phi, phid, phidd = initial_trajectory(
-        ctx.reference, ctx.bounds.lower, ctx.bounds.upper, ctx.h, 'cubic', ctx.phi0,
-        phi_end=ctx.phi_end, phi_dot0=bc.phi_dot0, phi_ddot0=bc.phi_ddot0,
-        phi_dot_end=bc.phi_dot_end, phi_ddot_end=bc.phi_ddot_end)
+    phi, phid, phidd = initial(ctx)
     f = np.zeros(ctx.n) if force is None else ctx.on_cutting(np.full(ctx.n, force))
     state = State(phi, phid, phidd, f)
     ev = Evaluator(ctx)
     options = dict(trust_region=True, step_penalty=stage.step_penalty,
                    force_rate=ctx.options.force_rate if stage.force_rate else None,
                    midpoints=True, closed=ctx.phi_end is not None, extra=ctx.extra)
+    bc = ctx.boundary
     modes = bc.modes()
     if setup.get('boundary'):
         options['boundary'] = tuple(sorted(modes.items()))
@@ -132,8 +139,7 @@ def test_re_solves_update_the_solver_in_place_and_match_a_new_problem(robots, ci
     the optimum a freshly built problem gives (and keeps its first analysis)."""
     ctx = _context(robots['hexaglide'], circle, {}, None)
     ev = Evaluator(ctx)
-    phi, phid, phidd = initial_trajectory(ctx.reference, ctx.bounds.lower, ctx.bounds.upper,
-                                          ctx.h, 'cubic', ctx.phi0, phi_end=ctx.phi_end)
+    phi, phid, phidd = initial(ctx)
     kept = SparseProblem(ctx.n, ctx.h, 'cubic', 'p2_force', midpoints=True, closed=True,
                          step_penalty=True)
     first = None
@@ -152,8 +158,7 @@ def test_re_solves_update_the_solver_in_place_and_match_a_new_problem(robots, ci
 def test_the_other_backends_find_the_same_optimum(robots, circle, backend):
     ctx = _context(robots['stewart'], circle, {}, None)
     ev = Evaluator(ctx)
-    phi, phid, phidd = initial_trajectory(ctx.reference, ctx.bounds.lower, ctx.bounds.upper,
-                                          ctx.h, 'cubic', ctx.phi0, phi_end=ctx.phi_end)
+    phi, phid, phidd = initial(ctx)
     state = State(phi, phid, phidd, np.full(ctx.n, 100.0))
     kind = 'p2_force' if backend == 'highs' else 'p2_distribution'
     values = []
@@ -171,8 +176,7 @@ def test_the_other_backends_find_the_same_optimum(robots, circle, backend):
 def test_an_infeasible_problem_is_a_status(robots, circle):
     ctx = _context(robots['stewart'], circle, {}, None)
     ev = Evaluator(ctx)
-    phi, phid, phidd = initial_trajectory(ctx.reference, ctx.bounds.lower, ctx.bounds.upper,
-                                          ctx.h, 'cubic', ctx.phi0, phi_end=ctx.phi_end)
+    phi, phid, phidd = initial(ctx)
     lp = SparseProblem(ctx.n, ctx.h, 'cubic', 'p2_distribution', midpoints=True, closed=True)
     _load(ctx, ev, lp, State(phi, phid, phidd, np.full(ctx.n, 5e4)), True, 0.01, 0.0,
           ctx.phi0)
