@@ -20,6 +20,7 @@ import numpy as np
 
 from ..constraints.actuator_forces import linearised_rows, normalised_force
 from ..errors import ConfigError
+from . import curvature
 from .discretisation import difference_matrices
 from .evaluation import VIOLATION_TOL, newtons
 from .results import State
@@ -104,6 +105,10 @@ def iterate(ctx, ev, stage, state, f_fixed=None, trust_start=None, phi0=None):
         ctx.check_cancel()
         lin = _load(ctx, ev, lp, state, f_fixed is not None, rho, value,
                     ctx.phi0 if phi0 is None else phi0)
+        second = not paper and curvature.applies(stage, f_fixed)
+        hessian = curvature.load(ctx, ev, lp, state, lin) if second else None
+        if not second and getattr(lp, 'curvature', None) is not None:
+            lp.curvature = None
         res = solve(lp.problem, backend, cancel=ctx.cancel if ctx.cancel_given else None,
                     guess=_guess(lp, state))
         if not res.ok:
@@ -114,6 +119,8 @@ def iterate(ctx, ev, stage, state, f_fixed=None, trust_start=None, phi0=None):
         step = float(np.max(np.abs(phidd - state.phi_ddot)))
         predicted = lp.objective_value()
         gain = (predicted if stage.maximise else -predicted) - merit
+        if hessian is not None:     # the model's own curvature term (min form)
+            gain -= curvature.quadratic(hessian, lp, state)
         direction = State(phi, phid, phidd, f if f is not None else state.f)
         repair = None
         if not paper and rule.correction and f_fixed is not None and stage.penalised:

@@ -224,6 +224,7 @@ def _clarabel(problem, refined, guess=None):
         return _failed(problem, 'clarabel', str(out.status))
     x = np.array(out.x) if status in OK else None
     problem.load_solution(x, status, problem.sign * out.obj_val, out.solve_time)
+    problem.duals = np.array(out.z) if x is not None else None
     if x is not None:
         solvers['screen'] = x
     return status
@@ -324,6 +325,8 @@ def _screened(problem, P, q, A, b, n_eq, at, first=False):
         violated = (A @ x - b) > tolerance
         if not np.any(violated & ~keep):
             problem.load_solution(x, 'optimal', problem.sign * out.obj_val, spent)
+            problem.duals = np.zeros(rows)
+            problem.duals[keep] = out.z
             solvers['screen'] = x
             if SCREEN_REUSE:
                 solvers['screened'] = (keep, solver, entries)

@@ -303,6 +303,8 @@ class SparseProblem:
         self.origin = None      # the condensed QP's variables are x - origin (see set)
         self._new_origin = True     # take a new origin at the next set (a new plan)
         self.scale = 1.0        # the solver's objective is scale times the stage's
+        self.curvature = None   # (P, q shift) of optimizer.curvature (an experiment)
+        self.duals = None       # the last solve's duals, every row (0 where screened out)
         self._build(stage, h, scheme, closed, masked, force_rate)
         self._data = None
 
@@ -509,6 +511,8 @@ class SparseProblem:
             P, q = self._objective_data
         if 'step_weight' in self.params:
             q = q + float(self.params['step_weight'].value) * self.q_move
+        if self.curvature is not None:      # the experiment's second-order term (curvature)
+            P, q = self.curvature[0], q + self.curvature[1]
         return P, q, self.affine.matrix(values), b, self.equalities
 
     def load_solution(self, x, status, value, solve_time):
@@ -550,6 +554,7 @@ class SparseProblem:
         loaded keeps its own)."""
         self._solvers.clear()
         self._new_origin = True
+        self.duals = None
 
     def solvers(self):
         """The solver objects of this plan's solves, by back-end (kept between iterations)."""
