@@ -10,7 +10,7 @@ the Lagrangian's curvature, ``1/2 dz' H dz`` with ``dz = z - z_k`` (``z`` the gr
 
 ``lambda_k`` the duals of the force-bound rows of the previous solve (upper minus lower
 row), ``Hess g_k`` w.r.t. ``(phi, phi_dot, phi_ddot)`` at each collocation row from forward
-differences of Eq. 32's coefficients (two extra linearisations per iteration), each row's
+differences of Eq. 32's coefficients (one extra linearisation per iteration), each row's
 3x3 block clipped onto the PSD cone (the QP stays convex) and mapped to the grid through the
 collocation maps ``(Mp, Mv, Ma)``. The cross terms with ``f`` are left out.
 """
@@ -22,9 +22,11 @@ import scipy.sparse as sp
 
 from ..constraints.actuator_forces import linearised_rows
 from ..errors import ConfigError
+from .sparse_problems import _product
 
 EPS_PHI = 1e-5      # rad, the forward difference in phi
 EPS_RATE = 1.0      # rad/s: Eq. 32's coefficients are affine in phi_dot (exact at any step)
+RATES = False       # the phi_dot column of Hess g too (row_hessians)
 
 _switch = threading.local()
 
@@ -35,16 +37,18 @@ def enabled():
 
 
 @contextlib.contextmanager
-def using(on):
-    """Plan with second-order force LPs (``on`` True) inside the ``with`` block."""
-    if not isinstance(on, bool):
-        raise ConfigError('curvature', f'must be a bool, got {type(on).__name__}')
-    old = enabled()
-    _switch.value = on
+def using(on, distribution=False):
+    """Plan with second-order force LPs (``on`` True) inside the ``with`` block, and with
+    ``distribution`` the distribution QP's exact Hessian too (:func:`load_distribution`)."""
+    for name, value in (('curvature', on), ('curvature.distribution', distribution)):
+        if not isinstance(value, bool):
+            raise ConfigError(name, f'must be a bool, got {type(value).__name__}')
+    old = enabled(), distribution_enabled()
+    _switch.value, _switch.distribution = on, distribution
     try:
         yield on
     finally:
-        _switch.value = old
+        _switch.value, _switch.distribution = old
 
 
 def applies(stage, f_fixed):
@@ -52,9 +56,23 @@ def applies(stage, f_fixed):
     return enabled() and stage.chooses_force and not stage.quadratic and f_fixed is None
 
 
-def row_hessians(ctx, ev, lp, coll, lin, frozen_speed=False):
+def applies_distribution(stage):
+    """The distribution QP takes its exact Hessian (:func:`load_distribution`)."""
+    return enabled() and distribution_enabled() and stage.objective == 'distribution'
+
+
+def distribution_enabled():
+    """True when :func:`using` asked for the distribution QP's exact Hessian too."""
+    return getattr(_switch, 'distribution', False)
+
+
+def row_hessians(ctx, ev, lp, coll, lin, frozen_speed=False, rates=RATES):
     """``Hess g`` of every force row w.r.t. ``(phi, phi_dot, phi_ddot)``: (R, 6, 3, 3), at the
-    LP's rows ``lp.row_points`` (``lin``: the linearisation there, ``coll`` at the points)."""
+    LP's rows ``lp.row_points`` (``lin``: the linearisation there, ``coll`` at the points).
+
+    The ``phi`` column from one extra linearisation at ``phi + EPS_PHI``; with ``rates`` the
+    ``phi_dot`` column too (``2 A3 / F``, a second one): measured, it changed no LP/QP count
+    and no force by more than 1e-6 (Stewart, Hexaglide P1/P2 m = 200), so it is off."""
     rows = lp.row_points
     cfg = ctx.robot.config
     F, c = cfg.force_limit, cfg.speed_coefficient
@@ -67,16 +85,18 @@ def row_hessians(ctx, ev, lp, coll, lin, frozen_speed=False):
     base = coefficients(lin, phi, phid)
     at_phi = coefficients(ev.linearise((phi + EPS_PHI, phid, phidd, f)).take(rows),
                           phi + EPS_PHI, phid)
-    at_rate = coefficients(ev.linearise((phi, phid + EPS_RATE, phidd, f)).take(rows),
-                           phi, phid + EPS_RATE)
     d_phi = [(a - b) / EPS_PHI for a, b in zip(at_phi, base)]      # d(D, C, B) / d phi
-    d_rate = [(a - b) / EPS_RATE for a, b in zip(at_rate, base)]   # d(D, C, B) / d phi_dot
     H = np.zeros(base[0].shape + (3, 3))
     H[..., 0, 0] = d_phi[0]
-    H[..., 0, 1] = H[..., 1, 0] = 0.5 * (d_phi[1] + d_rate[0])
+    H[..., 0, 1] = H[..., 1, 0] = d_phi[1]
     H[..., 0, 2] = H[..., 2, 0] = d_phi[2]
-    H[..., 1, 1] = d_rate[1]
-    H[..., 1, 2] = H[..., 2, 1] = d_rate[2]
+    if rates:
+        at_rate = coefficients(ev.linearise((phi, phid + EPS_RATE, phidd, f)).take(rows),
+                               phi, phid + EPS_RATE)
+        d_rate = [(a - b) / EPS_RATE for a, b in zip(at_rate, base)]   # d(...) / d phi_dot
+        H[..., 0, 1] = H[..., 1, 0] = 0.5 * (d_phi[1] + d_rate[0])
+        H[..., 1, 1] = d_rate[1]
+        H[..., 1, 2] = H[..., 2, 1] = d_rate[2]
     return H
 
 
@@ -88,47 +108,45 @@ def psd(W):
 
 class GridCurvature:
     """The fixed pattern of ``sum_r S_r' W_r S_r`` (``S_r`` the rows ``Mp, Mv, Ma`` of row
-    ``r``) in the LP's columns, upper triangle, CSC: one per problem structure."""
+    ``r``) in the LP's columns, upper triangle, CSC, and the sparse map from the blocks
+    ``W`` (R, 3, 3) to its values (one product per iteration): one per problem structure."""
 
     def __init__(self, maps, columns):
-        self.maps = [sp.csr_matrix(M) for M in maps[:3]]
+        maps = [sp.csr_matrix(M) for M in maps[:3]]
+        R = maps[0].shape[0]
+        rows, cols, weights, sources = [], [], [], []
+        for i in range(3):
+            for j in range(3):
+                a, b, w, r = _product(maps[i].T, maps[j])     # M_i' diag(W_ij) M_j
+                rows.append(a)
+                cols.append(b)
+                weights.append(w)
+                sources.append(9 * r + 3 * i + j)
+        a, b, w, k = (np.concatenate(x) for x in (rows, cols, weights, sources))
+        upper = a <= b
+        a, b, w, k = a[upper].astype(np.int64), b[upper].astype(np.int64), w[upper], k[upper]
+        keys, slot = np.unique(b * columns + a, return_inverse=True)
         self.columns = columns
-        ones = np.ones((self.maps[0].shape[0], 3, 3))
-        rows, cols, _ = self._triplets(ones)
-        keys = np.unique(cols * columns + rows)
-        self.keys = keys
         self.indices = (keys % columns).astype(np.int64)
         self.indptr = np.concatenate(
             [[0], np.cumsum(np.bincount(keys // columns, minlength=columns))]).astype(np.int64)
-
-    def _triplets(self, W):
-        out_r, out_c, out_v = [], [], []
-        for i in range(3):
-            for j in range(3):
-                M = (self.maps[i].T @ sp.diags(W[:, i, j]) @ self.maps[j]).tocoo()
-                out_r.append(M.row)
-                out_c.append(M.col)
-                out_v.append(M.data)
-        r, c, v = (np.concatenate(x) for x in (out_r, out_c, out_v))
-        upper = r <= c
-        return r[upper].astype(np.int64), c[upper].astype(np.int64), v[upper]
+        self.values = sp.csr_matrix((w, (slot, k)), shape=(len(keys), 9 * R))
 
     def matrix(self, W):
-        """``(P_upper, P_full)``: ``sum_r S_r' W_r S_r`` in the fixed pattern (CSC) and
-        symmetric (CSR, for ``dz' P dz``)."""
-        r, c, v = self._triplets(W)
-        slot = np.searchsorted(self.keys, c * self.columns + r)
-        data = np.bincount(slot, weights=v, minlength=len(self.keys))
-        upper = sp.csc_matrix((data, self.indices, self.indptr),
-                              shape=(self.columns, self.columns))
-        full = (upper + sp.triu(upper, 1).T).tocsr()
-        return upper, full
+        """``sum_r S_r' W_r S_r`` in the fixed pattern: upper triangle, CSC."""
+        return sp.csc_matrix((self.values @ W.ravel(), self.indices, self.indptr),
+                             shape=(self.columns, self.columns))
+
+
+def times(upper, x):
+    """``P x`` of the symmetric ``P`` whose upper triangle is ``upper``."""
+    return upper @ x + upper.T @ x - upper.diagonal() * x
 
 
 def load(ctx, ev, lp, state, lin):
     """Give ``lp`` (loaded for this iteration) the curvature term of its last solve's duals
-    (zero at a plan's first solve: same pattern). Returns the symmetric ``H`` (for the ratio
-    test's prediction)."""
+    (zero at a plan's first solve: same pattern). Returns ``H`` (its upper triangle, for
+    the ratio test's prediction)."""
     grid = getattr(lp, '_curvature_grid', None)
     if grid is None:
         grid = lp._curvature_grid = GridCurvature(lp.maps, lp.columns)
@@ -145,17 +163,55 @@ def load(ctx, ev, lp, state, lin):
             H = row_hessians(ctx, ev, lp, coll, lin,
                              frozen_speed=ctx.options.method == 'paper')
             W = psd(np.einsum('ra,raij->rij', weight, H))
-    upper, full = grid.matrix(W)
+    upper = grid.matrix(W)
     z = np.zeros(lp.columns)
     n = lp.n
     z[:3 * n] = np.concatenate([state.phi, state.phi_dot, state.phi_ddot])
-    lp.curvature = (upper, -(full @ z))
-    return full
+    lp.curvature = (upper, -times(upper, z))
+    return upper
 
 
-def quadratic(full, lp, state):
+def quadratic(upper, lp, state):
     """``1/2 dz' H dz`` of the last solve's step (the model's curvature term)."""
     n = lp.n
     dz = np.zeros(lp.columns)
     dz[:3 * n] = lp.x[:3 * n] - np.concatenate([state.phi, state.phi_dot, state.phi_ddot])
-    return 0.5 * float(dz @ (full @ dz))
+    return 0.5 * float(dz @ times(upper, dz))
+
+
+def load_distribution(ctx, ev, lp, state, lin):
+    """Give P2's condensed distribution QP (loaded for this iteration) the rest of its exact
+    Hessian: its ``P`` is Gauss-Newton, ``(2/R) G'G``; the exact one adds
+    ``(2/R) sum_k g_k Hess g_k`` (``g`` at the iterate), here PSD-clipped per row like
+    :func:`load`. Returns ``H`` (its upper triangle, unscaled) for the ratio test."""
+    grid = getattr(lp, '_curvature_grid', None)
+    if grid is None:
+        grid = lp._curvature_grid = GridCurvature(lp.maps, lp.columns)
+    P, q = lp._objective_data
+    slots = getattr(lp, '_curvature_slots', None)
+    if slots is None:
+        columns = lp.columns
+        keys_p = (np.repeat(np.arange(columns), np.diff(P.indptr)) * columns + P.indices)
+        keys_h = np.repeat(np.arange(columns), np.diff(grid.indptr)) * columns + grid.indices
+        slots = np.searchsorted(keys_p, keys_h)
+        if np.any(slots >= len(keys_p)) or np.any(keys_p[np.minimum(
+                slots, len(keys_p) - 1)] != keys_h):
+            raise ValueError('the curvature is not inside the distribution QP\'s pattern')
+        lp._curvature_slots = slots
+    rows = lp.row_points
+    coll = ev.collocation(state)
+    cfg = ctx.robot.config
+    phi, phid, phidd = (x[rows] for x in coll[:3])
+    got, _ = linearised_rows(lin, cfg.force_limit, cfg.speed_coefficient, phi, phid,
+                             f_fixed=coll[3][rows])
+    g = (got['B'] * phidd[:, None] + got['C'] * phid[:, None] + got['D'] * phi[:, None]
+         + got['K'])
+    R = len(rows)
+    H = row_hessians(ctx, ev, lp, coll, lin)
+    upper = grid.matrix(psd(np.einsum('ra,raij->rij', (2.0 / R) * g, H)))
+    n = lp.n
+    y = np.concatenate([state.phi, state.phi_dot, state.phi_ddot]) - lp.origin[:3 * n]
+    P = P.copy()
+    P.data[slots] += lp.scale * upper.data
+    lp._objective_data = P, q - lp.scale * times(upper, y)
+    return upper

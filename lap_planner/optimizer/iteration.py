@@ -107,6 +107,8 @@ def iterate(ctx, ev, stage, state, f_fixed=None, trust_start=None, phi0=None):
                     ctx.phi0 if phi0 is None else phi0)
         second = not paper and curvature.applies(stage, f_fixed)
         hessian = curvature.load(ctx, ev, lp, state, lin) if second else None
+        if not paper and curvature.applies_distribution(stage):
+            hessian = curvature.load_distribution(ctx, ev, lp, state, lin)
         if not second and getattr(lp, 'curvature', None) is not None:
             lp.curvature = None
         res = solve(lp.problem, backend, cancel=ctx.cancel if ctx.cancel_given else None,
