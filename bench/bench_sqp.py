@@ -1,9 +1,10 @@
 """Benchmark (issue 11, experiment h5): the default method's first-order force LPs (main)
-against second-order ones (sqp; sqp+qp: the distribution QP's exact Hessian too) (:mod:`lap_planner.optimizer.curvature`, SLP -> SQP), in one
-process: LP/QPs by stage, the result (P2: the constant force; P1: the mean force), P2's
-distribution objective, the 1 kHz verification, the repeat-plan time (best of
-``--repeats``, alternating) and the time of the curvature term itself (its two extra
-linearisations, the PSD clip and the grid map) and of the solves, per plan.
+against second-order ones (:mod:`lap_planner.optimizer.curvature`, SLP -> SQP; sqp+qp: the
+distribution QP's exact Hessian too; sqp-gated: only once a stage crawls), in one process:
+LP/QPs by stage, the result (P2: the constant force; P1: the mean force), P2's distribution
+objective, the 1 kHz verification, the repeat-plan time (best of ``--repeats``, alternating)
+and the time of the curvature term itself (its extra linearisation, the PSD clip and the
+grid map) and of the solves, per plan.
 
     taskset -c 1 .venv/bin/python bench/bench_sqp.py [--robots stewart,hexaglide]
         [--problems p2,p1] [--segments 200] [--repeats 5]
@@ -24,7 +25,8 @@ from lap_planner.optimizer import PlanOptions, curvature, iteration, plan  # noq
 from lap_planner.paths import config_dir  # noqa: E402
 from lap_planner.robots import load_robot  # noqa: E402
 
-MODES = {'main': (False, False), 'sqp': (True, False), 'sqp+qp': (True, True)}
+MODES = {'main': (False, False, False), 'sqp': (True, False, False),
+         'sqp-gated': (True, False, True), 'sqp+qp': (True, True, False)}
 
 
 class Clock:

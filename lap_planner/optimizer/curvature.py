@@ -24,7 +24,7 @@ from ..constraints.actuator_forces import linearised_rows
 from ..errors import ConfigError
 from .sparse_problems import _product
 
-EPS_PHI = 1e-5      # rad, the forward difference in phi
+EPS_PHI = 1e-7      # rad, the forward difference in phi (truncation 1e-5 relative, measured)
 EPS_RATE = 1.0      # rad/s: Eq. 32's coefficients are affine in phi_dot (exact at any step)
 RATES = False       # the phi_dot column of Hess g too (row_hessians)
 
@@ -36,19 +36,29 @@ def enabled():
     return getattr(_switch, 'value', False)
 
 
+def gated():
+    """True when the force LPs take the curvature only once a step of the stage was
+    rejected, cut back or hit the trust radius (a crawl); else from their second solve on
+    (the first has no duals). Measured (bench/bench_sqp.py, m = 200): gated, Stewart's plans
+    are main's, but Hexaglide P2 keeps 13 LP/QPs (5 F + 8 Q) instead of 9 (3 F + 6 Q)."""
+    return getattr(_switch, 'gated', False)
+
+
 @contextlib.contextmanager
-def using(on, distribution=False):
-    """Plan with second-order force LPs (``on`` True) inside the ``with`` block, and with
+def using(on, distribution=False, gated=False):
+    """Plan with second-order force LPs (``on`` True) inside the ``with`` block, from the
+    second solve on or, ``gated``, once the stage crawls (:func:`gated`); with
     ``distribution`` the distribution QP's exact Hessian too (:func:`load_distribution`)."""
-    for name, value in (('curvature', on), ('curvature.distribution', distribution)):
+    for name, value in (('curvature', on), ('curvature.distribution', distribution),
+                        ('curvature.gated', gated)):
         if not isinstance(value, bool):
             raise ConfigError(name, f'must be a bool, got {type(value).__name__}')
-    old = enabled(), distribution_enabled()
-    _switch.value, _switch.distribution = on, distribution
+    old = enabled(), distribution_enabled(), globals()['gated']()
+    _switch.value, _switch.distribution, _switch.gated = on, distribution, gated
     try:
         yield on
     finally:
-        _switch.value, _switch.distribution = old
+        _switch.value, _switch.distribution, _switch.gated = old
 
 
 def applies(stage, f_fixed):
@@ -94,8 +104,7 @@ def row_hessians(ctx, ev, lp, coll, lin, frozen_speed=False, rates=RATES):
         at_rate = coefficients(ev.linearise((phi, phid + EPS_RATE, phidd, f)).take(rows),
                                phi, phid + EPS_RATE)
         d_rate = [(a - b) / EPS_RATE for a, b in zip(at_rate, base)]   # d(...) / d phi_dot
-        H[..., 0, 1] = H[..., 1, 0] = 0.5 * (d_phi[1] + d_rate[0])
-        H[..., 1, 1] = d_rate[1]
+        H[..., 1, 1] = d_rate[1]            # (D is quadratic in phi_dot: d_rate[0] is not)
         H[..., 1, 2] = H[..., 2, 1] = d_rate[2]
     return H
 

@@ -101,16 +101,24 @@ def iterate(ctx, ev, stage, state, f_fixed=None, trust_start=None, phi0=None):
     # whose result is the force, a step cut back by the line search is no sign of
     # convergence (nan)
     gains, steps = [], []
+    crawled = False     # a step was cut back or hit the radius (curvature: second order)
     for _ in range(opts.max_iterations):
         ctx.check_cancel()
         lin = _load(ctx, ev, lp, state, f_fixed is not None, rho, value,
                     ctx.phi0 if phi0 is None else phi0)
-        second = not paper and curvature.applies(stage, f_fixed)
+        second = not paper and curvature.applies(stage, f_fixed) and (
+            crawled or not curvature.gated())
+        if second and lp.curvature is None:
+            lp.solvers().pop('clarabel', None)      # a new P pattern: a new solver setup
+            lp.solvers().pop('screened', None)
         hessian = curvature.load(ctx, ev, lp, state, lin) if second else None
         if not paper and curvature.applies_distribution(stage):
             hessian = curvature.load_distribution(ctx, ev, lp, state, lin)
         if not second and getattr(lp, 'curvature', None) is not None:
+            lp.solvers().pop('clarabel', None)
+            lp.solvers().pop('screened', None)
             lp.curvature = None
+        radius = rho
         res = solve(lp.problem, backend, cancel=ctx.cancel if ctx.cancel_given else None,
                     guess=_guess(lp, state))
         if not res.ok:
@@ -131,6 +139,7 @@ def iterate(ctx, ev, stage, state, f_fixed=None, trust_start=None, phi0=None):
             ev, stage, state, direction, merit, gain, step, opts.tolerance,
             (1.0,) if paper else (1.0,) + tuple(rule.fractions), not paper, repair)
         taken = alpha * step
+        crawled = crawled or not accepted or alpha < 1.0 or step >= 0.99 * radius
         if accepted:
             full = alpha == 1.0 or (stage.quadratic and rule.qp_partial)
             gains.append(cand[1] - merit if full else np.nan)
