@@ -129,3 +129,13 @@ def test_second_order_plans_verify_with_the_same_force(hexaglide, circle, proble
     assert abs(_forces(second, problem) / _forces(first, problem) - 1) <= 5e-4
     assert [it.objective for it in again.iterations] == [it.objective
                                                          for it in first.iterations]
+
+
+def test_exact_distribution_hessian_plans_verify(hexaglide, circle):
+    opts = PlanOptions(problem='p2', segments=50)
+    first = plan(hexaglide, circle, opts)
+    with curvature.using(True, distribution=True):
+        second = plan(hexaglide, circle, opts)
+    assert second.success and second.verification.passed
+    assert abs(second.f_const / first.f_const - 1) <= 5e-4
+    assert any(it.stage == 'p2_distribution' for it in second.iterations)
