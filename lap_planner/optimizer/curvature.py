@@ -12,7 +12,7 @@ the Lagrangian's curvature, ``1/2 dz' H dz`` with ``dz = z - z_k`` (``z`` the gr
 row), ``Hess g_k`` w.r.t. ``(phi, phi_dot, phi_ddot)`` at each collocation row from forward
 differences of Eq. 32's coefficients (one extra linearisation per iteration), each row's
 3x3 block clipped onto the PSD cone (the QP stays convex) and mapped to the grid through the
-collocation maps ``(Mp, Mv, Ma)``. The cross terms with ``f`` are left out.
+collocation maps ``(Mp, Mv, Ma)``. With the cross terms ``d2 g / d phi d f`` (``WITH_FORCE``).
 """
 import contextlib
 import threading
@@ -27,6 +27,7 @@ from .sparse_problems import _product
 EPS_PHI = 1e-7      # rad, the forward difference in phi (truncation 1e-5 relative, measured)
 EPS_RATE = 1.0      # rad/s: Eq. 32's coefficients are affine in phi_dot (exact at any step)
 RATES = False       # the phi_dot column of Hess g too (row_hessians)
+WITH_FORCE = False  # the cross terms with the force in the force LPs (row_hessians)
 
 _switch = threading.local()
 
@@ -76,13 +77,15 @@ def distribution_enabled():
     return getattr(_switch, 'distribution', False)
 
 
-def row_hessians(ctx, ev, lp, coll, lin, frozen_speed=False, rates=RATES):
+def row_hessians(ctx, ev, lp, coll, lin, frozen_speed=False, rates=RATES, force=False):
     """``Hess g`` of every force row w.r.t. ``(phi, phi_dot, phi_ddot)``: (R, 6, 3, 3), at the
     LP's rows ``lp.row_points`` (``lin``: the linearisation there, ``coll`` at the points).
 
     The ``phi`` column from one extra linearisation at ``phi + EPS_PHI``; with ``rates`` the
     ``phi_dot`` column too (``2 A3 / F``, a second one): measured, it changed no LP/QP count
-    and no force by more than 1e-6 (Stewart, Hexaglide P1/P2 m = 200), so it is off."""
+    and no force by more than 1e-6 (Stewart, Hexaglide P1/P2 m = 200), so it is off.
+    With ``force`` a 4th variable, the row's force ``f`` (``d E / d phi`` from the same
+    linearisation; ``g`` is affine in ``f``): (R, 6, 4, 4)."""
     rows = lp.row_points
     cfg = ctx.robot.config
     F, c = cfg.force_limit, cfg.speed_coefficient
@@ -90,13 +93,15 @@ def row_hessians(ctx, ev, lp, coll, lin, frozen_speed=False, rates=RATES):
     def coefficients(linearisation, phi, phid):
         got, _ = linearised_rows(linearisation, F, c, phi[rows], phid[rows],
                                  frozen_speed=frozen_speed)
-        return got['D'], got['C'], got['B']
+        return got['D'], got['C'], got['B'], got['E']
     phi, phid, phidd, f = coll
     base = coefficients(lin, phi, phid)
     at_phi = coefficients(ev.linearise((phi + EPS_PHI, phid, phidd, f)).take(rows),
                           phi + EPS_PHI, phid)
     d_phi = [(a - b) / EPS_PHI for a, b in zip(at_phi, base)]      # d(D, C, B) / d phi
-    H = np.zeros(base[0].shape + (3, 3))
+    H = np.zeros(base[0].shape + ((4, 4) if force else (3, 3)))
+    if force:
+        H[..., 0, 3] = H[..., 3, 0] = d_phi[3]
     H[..., 0, 0] = d_phi[0]
     H[..., 0, 1] = H[..., 1, 0] = d_phi[1]
     H[..., 0, 2] = H[..., 2, 0] = d_phi[2]
@@ -117,29 +122,31 @@ def psd(W):
 
 class GridCurvature:
     """The fixed pattern of ``sum_r S_r' W_r S_r`` (``S_r`` the rows ``Mp, Mv, Ma`` of row
-    ``r``) in the LP's columns, upper triangle, CSC, and the sparse map from the blocks
-    ``W`` (R, 3, 3) to its values (one product per iteration): one per problem structure."""
+    ``r``, and ``Mf`` with the force) in the LP's columns, upper triangle, CSC, and the
+    sparse map from the blocks ``W`` (R, k, k) to its values (one product per iteration):
+    one per problem structure. ``offsets``: each map's first column."""
 
-    def __init__(self, maps, columns):
-        maps = [sp.csr_matrix(M) for M in maps[:3]]
-        R = maps[0].shape[0]
+    def __init__(self, maps, columns, offsets=(0, 0, 0)):
+        maps = [sp.csr_matrix(M) for M in maps[:len(offsets)]]
+        R, k = maps[0].shape[0], len(maps)
         rows, cols, weights, sources = [], [], [], []
-        for i in range(3):
-            for j in range(3):
+        for i in range(k):
+            for j in range(k):
                 a, b, w, r = _product(maps[i].T, maps[j])     # M_i' diag(W_ij) M_j
-                rows.append(a)
-                cols.append(b)
+                rows.append(a + offsets[i])
+                cols.append(b + offsets[j])
                 weights.append(w)
-                sources.append(9 * r + 3 * i + j)
-        a, b, w, k = (np.concatenate(x) for x in (rows, cols, weights, sources))
+                sources.append(k * k * r + k * i + j)
+        a, b, w, src = (np.concatenate(x) for x in (rows, cols, weights, sources))
         upper = a <= b
-        a, b, w, k = a[upper].astype(np.int64), b[upper].astype(np.int64), w[upper], k[upper]
+        a, b, w, src = (a[upper].astype(np.int64), b[upper].astype(np.int64), w[upper],
+                        src[upper])
         keys, slot = np.unique(b * columns + a, return_inverse=True)
         self.columns = columns
         self.indices = (keys % columns).astype(np.int64)
         self.indptr = np.concatenate(
             [[0], np.cumsum(np.bincount(keys // columns, minlength=columns))]).astype(np.int64)
-        self.values = sp.csr_matrix((w, (slot, k)), shape=(len(keys), 9 * R))
+        self.values = sp.csr_matrix((w, (slot, src)), shape=(len(keys), k * k * R))
 
     def matrix(self, W):
         """``sum_r S_r' W_r S_r`` in the fixed pattern: upper triangle, CSC."""
@@ -152,16 +159,41 @@ def times(upper, x):
     return upper @ x + upper.T @ x - upper.diagonal() * x
 
 
+def _grid(lp, force):
+    grids = lp.__dict__.setdefault('_curvature_grids', {})
+    if force not in grids:
+        offsets = (0, 0, 0, lp.cols['f']) if force else (0, 0, 0)
+        grids[force] = GridCurvature(lp.maps, lp.columns, offsets)
+    return grids[force]
+
+
+def _point(lp, state, force, x=None):
+    """The iterate in the curvature's columns (0 elsewhere), or ``x`` less it there."""
+    n = lp.n
+    z = np.zeros(lp.columns)
+    z[:3 * n] = np.concatenate([state.phi, state.phi_dot, state.phi_ddot])
+    if force:
+        c = lp.cols['f']
+        z[c:c + n] = state.f
+    if x is None:
+        return z
+    dz = np.zeros(lp.columns)
+    dz[:3 * n] = x[:3 * n] - z[:3 * n]
+    if force:
+        dz[c:c + n] = x[c:c + n] - z[c:c + n]
+    return dz
+
+
 def load(ctx, ev, lp, state, lin):
     """Give ``lp`` (loaded for this iteration) the curvature term of its last solve's duals
     (zero at a plan's first solve: same pattern). Returns ``H`` (its upper triangle, for
     the ratio test's prediction)."""
-    grid = getattr(lp, '_curvature_grid', None)
-    if grid is None:
-        grid = lp._curvature_grid = GridCurvature(lp.maps, lp.columns)
+    force = WITH_FORCE and 'f' in lp.cols
+    grid = _grid(lp, force)
     R = lp.maps[0].shape[0]
     duals = getattr(lp, 'duals', None)
-    W = np.zeros((R, 3, 3))
+    size = 4 if force else 3
+    W = np.zeros((R, size, size))
     if duals is not None and len(duals) == lp.affine.shape[0]:
         first = lp.equalities + lp.force_rows[-12 * R]      # |g| <= 1: upper, then lower
         up = duals[first:first + 6 * R].reshape(6, R).T
@@ -170,21 +202,17 @@ def load(ctx, ev, lp, state, lin):
         if np.any(weight):
             coll = ev.collocation(state)
             H = row_hessians(ctx, ev, lp, coll, lin,
-                             frozen_speed=ctx.options.method == 'paper')
+                             frozen_speed=ctx.options.method == 'paper', force=force)
             W = psd(np.einsum('ra,raij->rij', weight, H))
     upper = grid.matrix(W)
-    z = np.zeros(lp.columns)
-    n = lp.n
-    z[:3 * n] = np.concatenate([state.phi, state.phi_dot, state.phi_ddot])
-    lp.curvature = (upper, -times(upper, z))
+    lp.curvature = (upper, -times(upper, _point(lp, state, force)))
+    lp.curvature_force = force
     return upper
 
 
 def quadratic(upper, lp, state):
     """``1/2 dz' H dz`` of the last solve's step (the model's curvature term)."""
-    n = lp.n
-    dz = np.zeros(lp.columns)
-    dz[:3 * n] = lp.x[:3 * n] - np.concatenate([state.phi, state.phi_dot, state.phi_ddot])
+    dz = _point(lp, state, getattr(lp, 'curvature_force', False), lp.x)
     return 0.5 * float(dz @ times(upper, dz))
 
 
@@ -193,9 +221,7 @@ def load_distribution(ctx, ev, lp, state, lin):
     Hessian: its ``P`` is Gauss-Newton, ``(2/R) G'G``; the exact one adds
     ``(2/R) sum_k g_k Hess g_k`` (``g`` at the iterate), here PSD-clipped per row like
     :func:`load`. Returns ``H`` (its upper triangle, unscaled) for the ratio test."""
-    grid = getattr(lp, '_curvature_grid', None)
-    if grid is None:
-        grid = lp._curvature_grid = GridCurvature(lp.maps, lp.columns)
+    grid = _grid(lp, False)
     P, q = lp._objective_data
     slots = getattr(lp, '_curvature_slots', None)
     if slots is None:
