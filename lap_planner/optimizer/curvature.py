@@ -12,7 +12,18 @@ the Lagrangian's curvature, ``1/2 dz' H dz`` with ``dz = z - z_k`` (``z`` the gr
 row), ``Hess g_k`` w.r.t. ``(phi, phi_dot, phi_ddot)`` at each collocation row from forward
 differences of Eq. 32's coefficients (one extra linearisation per iteration), each row's
 3x3 block clipped onto the PSD cone (the QP stays convex) and mapped to the grid through the
-collocation maps ``(Mp, Mv, Ma)``. With the cross terms ``d2 g / d phi d f`` (``WITH_FORCE``).
+collocation maps ``(Mp, Mv, Ma)``. The cross terms ``d2 g / d phi d f`` are optional (``WITH_FORCE``, off). Clarabel only
+(its duals are kept, ``SparseProblem.duals``).
+
+Measured (bench/bench_sqp.py, best of 5, ``taskset -c 1``, load 0.9): the force LPs stop
+crawling where the first-order ones did, Hexaglide P2 7 -> 3 (m = 200), 9 -> 3 (m = 800),
+P1 6 -> 4, 7 -> 4, 9 -> 5 (m = 200, 800, 50); repeat plans 1.30x, 1.78x, 1.12x, 1.50x,
+1.13x faster; forces within -0.012 .. +0.005 % (P1's stop at FLAT = 1e-4 of the mean force,
+main's crawl overshoots it). Stewart's force LPs already take 3: nothing to gain, and its
+plans are 0.82-0.94x (one linearisation per LP, ~3.5 ms at m = 200, and P2's distribution
+QPs, which react to a 1e-7 change of their start, take 0-2 more). The distribution QP's
+exact Hessian (:func:`load_distribution`) changed its QP count by -1..0 at 3x the cost: its
+steps are bound by the growing trust radius, not by a wrong model.
 """
 import contextlib
 import threading
