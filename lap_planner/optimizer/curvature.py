@@ -12,8 +12,8 @@ the Lagrangian's curvature, ``1/2 dz' H dz`` with ``dz = z - z_k`` (``z`` the gr
 row), ``Hess g_k`` w.r.t. ``(phi, phi_dot, phi_ddot)`` at each collocation row from forward
 differences of Eq. 32's coefficients (one extra linearisation per iteration), each row's
 3x3 block clipped onto the PSD cone (the QP stays convex) and mapped to the grid through the
-collocation maps ``(Mp, Mv, Ma)``. The cross terms ``d2 g / d phi d f`` are optional (``WITH_FORCE``, off). Clarabel only
-(its duals are kept, ``SparseProblem.duals``).
+collocation maps ``(Mp, Mv, Ma)``. The cross terms ``d2 g / d phi d f`` are optional
+(``WITH_FORCE``, off). Clarabel only (its duals are kept, ``SparseProblem.duals``).
 
 Measured (bench/bench_sqp.py, best of 5, ``taskset -c 1``, load 0.9): the force LPs stop
 crawling where the first-order ones did, Hexaglide P2 7 -> 3 (m = 200), 9 -> 3 (m = 800),
