@@ -27,6 +27,7 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
 
 import rclpy  # noqa: E402
+from rclpy.executors import ExternalShutdownException, ShutdownException  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
@@ -122,8 +123,24 @@ class Supervisor:
         self.get_client = n.create_client(GetParameters, f'{prefix}/get_parameters')
         self.describe_client = n.create_client(DescribeParameters,
                                                f'{prefix}/describe_parameters')
-        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.spin_errors = []
+        self._closing = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
+
+    def _spin(self):
+        """Spin until closed. One spin's error is kept, not fatal: a test that creates or
+        destroys a subscription from its own thread can race with the wait set (rclpy then
+        raises in the executor), and ``executor.spin`` would end there, the supervisor deaf to
+        the node from then on (every later test timed out, seen in a fresh-clone CI run)."""
+        while not self._closing.is_set():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except (ExternalShutdownException, ShutdownException) as exc:
+                self.spin_errors.append(f'spin ended: {exc!r}')
+                return
+            except Exception as exc:  # noqa: BLE001 - kept for the test that wants it
+                self.spin_errors.append(repr(exc))
 
     def _on_status(self, msg):
         self.received['status'].append(msg)
@@ -138,11 +155,18 @@ class Supervisor:
                 and self.wait_for(lambda: self.contour_pub.get_subscription_count() > 0,
                                   timeout))
 
+    def hearing(self):
+        """Fail at once, saying why, if the supervisor no longer spins (its answers could
+        never arrive)."""
+        assert self._closing.is_set() or self._thread.is_alive(), \
+            f'the supervisor stopped spinning: {self.spin_errors}'
+
     def wait(self, future, timeout=120.0):
         end = time.monotonic() + timeout
         while not future.done():
+            self.hearing()
             if time.monotonic() > end:
-                raise TimeoutError('no answer from the node')
+                raise TimeoutError(f'no answer from the node (spin errors: {self.spin_errors})')
             time.sleep(0.005)
         return future.result()
 
@@ -182,10 +206,12 @@ class Supervisor:
         while time.monotonic() < end:
             if predicate():
                 return True
+            self.hearing()
             time.sleep(0.005)
         return False
 
     def close(self):
+        self._closing.set()
         self.executor.shutdown()
         # the spin thread must have left its wait set before the context goes (else rcl
         # raises 'the given context is not valid' in that thread)
@@ -373,6 +399,26 @@ def test_status_summary_on_diagnostics_with_a_stable_name(supervisor):
         supervisor.node.destroy_subscription(sub)
     names = {(s.name, s.hardware_id) for msg in got for s in msg.status}
     assert names == {(NODE, NODE)}
+
+
+def test_the_supervisor_keeps_hearing_the_node_after_a_callback_error(supervisor):
+    """The test harness itself: an error in one of the supervisor's callbacks ends one spin,
+    not the spinning (``executor.spin`` would have stopped for good)."""
+    bad, good = [], []
+
+    def failing(msg):
+        bad.append(msg)
+        raise RuntimeError('a callback error of the test')
+    subs = [supervisor.node.create_subscription(DiagnosticArray, '/diagnostics', cb, 10)
+            for cb in (failing, good.append)]
+    try:
+        assert supervisor.wait_for(lambda: len(bad) >= 1, timeout=10)
+        seen = len(good)
+        assert supervisor.wait_for(lambda: len(good) >= seen + 2, timeout=10)
+    finally:
+        for sub in subs:
+            supervisor.node.destroy_subscription(sub)
+    assert any('a callback error of the test' in e for e in supervisor.spin_errors)
 
 
 def _swap_two_times(t, p, a):
