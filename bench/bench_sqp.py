@@ -25,6 +25,8 @@ from lap_planner.optimizer import PlanOptions, curvature, iteration, plan  # noq
 from lap_planner.paths import config_dir  # noqa: E402
 from lap_planner.robots import load_robot  # noqa: E402
 
+from bench_iterations import stages  # noqa: E402  (bench/ is the script's path)
+
 MODES = {'main': (False, False, False), 'sqp': (True, False, False),
          'sqp-gated': (True, False, True), 'sqp+qp': (True, True, False)}
 
@@ -101,11 +103,6 @@ def row(robot, contour, problem, m, repeats):
             if summary(res, problem)['solves'] != out[name]['solves']:
                 raise RuntimeError('a repeat plan took another number of LP/QPs')
     return out
-
-
-def stages(counts):
-    short = {'p2_force': 'F', 'p2_distribution': 'Q', 'p1': 'P1', 'phase1': 'ph1'}
-    return ' + '.join(f'{v} {short.get(k, k)}' for k, v in counts.items())
 
 
 def main(argv=None):
