@@ -108,15 +108,10 @@ def iterate(ctx, ev, stage, state, f_fixed=None, trust_start=None, phi0=None):
                     ctx.phi0 if phi0 is None else phi0)
         second = (not paper and backend == 'clarabel' and curvature.applies(stage, f_fixed)
                   and (crawled or not curvature.gated()))
-        if second and lp.curvature is None:
-            lp.solvers().pop('clarabel', None)      # a new P pattern: a new solver setup
-            lp.solvers().pop('screened', None)
         hessian = curvature.load(ctx, ev, lp, state, lin) if second else None
         if not paper and backend == 'clarabel' and curvature.applies_distribution(stage):
             hessian = curvature.load_distribution(ctx, ev, lp, state, lin)
         if not second and getattr(lp, 'curvature', None) is not None:
-            lp.solvers().pop('clarabel', None)
-            lp.solvers().pop('screened', None)
             lp.curvature = None
         radius = rho
         res = solve(lp.problem, backend, cancel=ctx.cancel if ctx.cancel_given else None,

@@ -303,7 +303,7 @@ class SparseProblem:
         self.origin = None      # the condensed QP's variables are x - origin (see set)
         self._new_origin = True     # take a new origin at the next set (a new plan)
         self.scale = 1.0        # the solver's objective is scale times the stage's
-        self.curvature = None   # (P, q shift) of optimizer.curvature (an experiment)
+        self._curvature = None  # (P, q shift) of optimizer.curvature (an experiment)
         self.duals = None       # the last solve's duals, every row (0 where screened out)
         self._build(stage, h, scheme, closed, masked, force_rate)
         self._data = None
@@ -559,6 +559,20 @@ class SparseProblem:
     def solvers(self):
         """The solver objects of this plan's solves, by back-end (kept between iterations)."""
         return self._solvers
+
+    @property
+    def curvature(self):
+        """The second-order term ``(P, q shift)`` of :mod:`.curvature` (an experiment), or
+        None."""
+        return self._curvature
+
+    @curvature.setter
+    def curvature(self, value):
+        if (value is None) != (self._curvature is None):
+            # another P pattern: Clarabel's solvers (whole and screened) are set up anew
+            self._solvers.pop('clarabel', None)
+            self._solvers.pop('screened', None)
+        self._curvature = value
 
     def compiled(self):
         """Built is compiled: the pattern and its maps are made once, in the constructor."""
