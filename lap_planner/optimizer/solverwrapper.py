@@ -205,9 +205,7 @@ def _clarabel(problem, refined, guess=None):
     solver = solvers.get('clarabel')
     try:
         if solver is not None and solver.is_data_update_allowed():
-            # P too: the condensed QP's values change with the data (same pattern)
-            solver.update(**({'P': P.data} if P.nnz else {}), q=q, A=A.data, b=b,
-                          settings=settings)
+            _update(solver, P, q, A.data, b, settings)
         else:
             cones = [clarabel.ZeroConeT(n_eq), clarabel.NonnegativeConeT(len(b) - n_eq)]
             solver = solvers['clarabel'] = clarabel.DefaultSolver(P, q, A, b, cones, settings)
@@ -228,6 +226,13 @@ def _clarabel(problem, refined, guess=None):
     if x is not None:
         solvers['screen'] = x
     return status
+
+
+def _update(solver, P, q, a, b, settings):
+    """A kept Clarabel solver given the iteration's values in its pattern (``a``: the kept
+    rows' entries of ``A``); P too where there is one, as the condensed QP's and the
+    curvature's values change with the data."""
+    solver.update(**({'P': P.data} if P.nnz else {}), q=q, A=a, b=b, settings=settings)
 
 
 def _stop(info):
@@ -301,8 +306,7 @@ def _screened(problem, P, q, A, b, n_eq, at, first=False):
         try:
             if held is not None and held[1].is_data_update_allowed():
                 solver, entries = held[1], held[2]
-                solver.update(**({'P': P.data} if P.nnz else {}), q=q, A=A.data[entries],
-                              b=b[keep], settings=settings)
+                _update(solver, P, q, A.data[entries], b[keep], settings)
             else:
                 entries, indices, indptr = pattern.select(keep)
                 sub = sp.csc_matrix((A.data[entries], indices, indptr),
