@@ -5,7 +5,6 @@ import os
 import subprocess
 import sys
 
-import pytest
 
 ENV = dict(os.environ, OMP_NUM_THREADS='1')
 CUTTER_LOCATION_ONLY = ('scipy.integrate', 'scipy.interpolate')
@@ -20,8 +19,8 @@ class Watch:
     chains = {}
 
     def find_spec(self, name, path=None, target=None):
-        top = name.split('.')[0] + '.' + (name.split('.') + [''])[1]
-        if top in WATCHED and top not in self.chains:
+        top = next((w for w in WATCHED if name == w or name.startswith(w + '.')), None)
+        if top is not None and top not in self.chains:
             frame, chain = sys._getframe(1), []
             while frame is not None:
                 mod = frame.f_globals.get('__name__', '')
@@ -58,12 +57,20 @@ def test_the_model_and_contours_do_not_import_scipy_integrate_or_interpolate():
 
 def test_import_lap_planner_cli_does_not_import_scipy_integrate():
     chain = importers('import lap_planner.cli')['scipy.integrate']
-    if chain is not None and any(m.startswith('cvxpy') for m in chain):
-        # cvxpy imports scipy.stats, which imports scipy.integrate; lap_planner.cli imports
-        # cvxpy through lap_planner.optimizer (options -> solverwrapper, map -> formulations)
-        pytest.xfail('scipy.integrate comes with cvxpy (the LP/QPs without cvxpy remove it): '
-                     + ' <- '.join(chain))
     assert chain is None, ' <- '.join(chain)
+
+
+def test_a_default_method_plan_imports_no_solver_it_does_not_use():
+    """cvxpy (1-3 s to import on a loaded machine) is for the paper's method only; HiGHS and
+    OSQP are imported where a plan asks for them."""
+    found = importers("from lap_planner.contours import PaperCircle\n"
+                      "from lap_planner.optimizer import PlanOptions, plan\n"
+                      "from lap_planner.paths import config_dir\n"
+                      "from lap_planner.robots import load_robot\n"
+                      "res = plan(load_robot(config_dir() / 'stewart.yaml'), PaperCircle(),\n"
+                      "           PlanOptions(problem='p1', segments=30))\n"
+                      "assert res.success, res.error\n", ('cvxpy', 'highspy', 'osqp'))
+    assert found == {'cvxpy': None, 'highspy': None, 'osqp': None}, found
 
 
 def test_a_cutter_location_contour_still_integrates_its_frame(tmp_path):

@@ -2,8 +2,6 @@
 (optimizer.formulations), the independent reference: the same linearisation loaded into both
 gives the same optimum, stage by stage and option by option, and whole plans give the same
 forces."""
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -233,22 +231,6 @@ def test_a_masked_program_contour_and_a_window_give_the_cvxpy_forces(
     assert direct.phi[0] == pytest.approx(boundary.phi0, abs=1e-9)
     assert direct.phi_dot[0] == pytest.approx(boundary.phi_dot0, abs=1e-9)
     assert np.allclose(direct.f, reference.f, rtol=1e-6, atol=1e-6 * np.abs(reference.f).max())
-
-
-def test_the_default_method_does_not_import_cvxpy():
-    """cvxpy (1-3 s to import on a loaded machine) is for the paper's method only."""
-    code = ('import sys\n'
-            'from lap_planner.contours import PaperCircle\n'
-            'from lap_planner.optimizer import PlanOptions, plan\n'
-            'from lap_planner.paths import config_dir\n'
-            'from lap_planner.robots import load_robot\n'
-            'assert "cvxpy" not in sys.modules\n'
-            "res = plan(load_robot(config_dir() / 'stewart.yaml'), PaperCircle(),\n"
-            "           PlanOptions(problem='p1', segments=30))\n"
-            'print(res.success, "cvxpy" in sys.modules)\n')
-    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                         check=True, timeout=120)
-    assert out.stdout.split() == ['True', 'False']
 
 
 def test_the_pool_counts_a_direct_problem_by_its_arrays():
