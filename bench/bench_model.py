@@ -56,6 +56,7 @@ sys.path.insert(0, str(ROOT / 'bench'))
 from lap_planner.contours import load_contour  # noqa: E402
 from lap_planner.paths import config_dir  # noqa: E402
 from lap_planner.robots import load_robot  # noqa: E402
+from timing import interleaved  # noqa: E402
 
 
 def _state(contour, robot, n):
@@ -79,16 +80,7 @@ def _warm_allocator():
 def _best(fns, repeats):
     """Best CPU time (s) of each callable, calls interleaved ``repeats`` times (after two
     untimed rounds: the allocator and the caches warm up)."""
-    for _ in range(2):
-        for fn in fns:
-            fn()
-    best = [np.inf] * len(fns)
-    for _ in range(repeats):
-        for k, fn in enumerate(fns):
-            t0 = time.process_time()
-            fn()
-            best[k] = min(best[k], time.process_time() - t0)
-    return best
+    return interleaved(fns, repeats, clock=time.process_time, warmup=2)
 
 
 def _peer(robot, jit):

@@ -43,7 +43,6 @@ import importlib.util
 import os
 import subprocess
 import tempfile
-import time
 
 os.environ.setdefault('OMP_NUM_THREADS', '1')
 os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
@@ -58,26 +57,7 @@ from lap_planner.optimizer.setup_cache import SETUP_CACHE  # noqa: E402
 from lap_planner.paths import config_dir, default_contour  # noqa: E402
 from lap_planner.robots import load_robot  # noqa: E402
 
-
-def best(fn, repeats):
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return min(times)
-
-
-def interleaved(fns, repeats):
-    """Best time of each of ``fns``, run in turn ``repeats`` times (a load change then hits
-    all of them alike)."""
-    times = [float('inf')] * len(fns)
-    for _ in range(repeats):
-        for i, fn in enumerate(fns):
-            start = time.perf_counter()
-            fn()
-            times[i] = min(times[i], time.perf_counter() - start)
-    return times
+from timing import best, interleaved  # noqa: E402  (bench/ is the script's path)
 
 
 def plain_dense_check(robot, contour, rate, trajectory, force):

@@ -1,0 +1,23 @@
+"""Timing shared by the bench scripts: the best time of callables run in turn in one
+process (a load change on this noisy VM then hits all of them alike)."""
+import time
+
+
+def interleaved(fns, repeats, clock=time.perf_counter, warmup=0):
+    """Best time (s, by ``clock``) of each of ``fns``, called in turn ``repeats`` times after
+    ``warmup`` untimed rounds (the allocator and the caches warm up)."""
+    for _ in range(warmup):
+        for fn in fns:
+            fn()
+    best = [float('inf')] * len(fns)
+    for _ in range(repeats):
+        for k, fn in enumerate(fns):
+            start = clock()
+            fn()
+            best[k] = min(best[k], clock() - start)
+    return best
+
+
+def best(fn, repeats, clock=time.perf_counter):
+    """Best time (s) of ``fn`` over ``repeats`` calls."""
+    return interleaved([fn], repeats, clock)[0]
