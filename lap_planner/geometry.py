@@ -105,6 +105,14 @@ def segment_distances(a0, a1, b0, b1):
                                  for x in np.broadcast_arrays(a0, a1, b0, b1)))
 
 
+def dot_c(a, b):
+    """Dot product of component-first vectors (3, ...) -> (...)."""
+    out = a[0] * b[0]
+    out += a[1] * b[1]
+    out += a[2] * b[2]
+    return out
+
+
 def segment_distances_c(a0, a1, b0, b1):
     """:func:`segment_distances` of component-first segment ends ``(3, ...)``: each
     component a contiguous row (the arithmetic of a (..., 3) layout runs over strided
@@ -113,17 +121,11 @@ def segment_distances_c(a0, a1, b0, b1):
     d2 = b1 - b0
     r = a0 - b0
 
-    def dot3(u, v):
-        out = u[0] * v[0]
-        out += u[1] * v[1]
-        out += u[2] * v[2]
-        return out
-
-    a = dot3(d1, d1)
-    e = dot3(d2, d2)
-    f = dot3(d2, r)
-    c = dot3(d1, r)
-    b = dot3(d1, d2)
+    a = dot_c(d1, d1)
+    e = dot_c(d2, d2)
+    f = dot_c(d2, r)
+    c = dot_c(d1, r)
+    b = dot_c(d1, d2)
     denom = a * e - b * b
     with np.errstate(divide='ignore', invalid='ignore'):
         s = np.where(denom > 1e-15 * a * e,
@@ -133,4 +135,4 @@ def segment_distances_c(a0, a1, b0, b1):
                      np.where(t > 1.0, np.minimum(np.maximum((b - c) / a, 0.0), 1.0), s))
     t = np.minimum(np.maximum(t, 0.0), 1.0)
     diff = r + d1 * s - d2 * t
-    return np.sqrt(dot3(diff, diff))
+    return np.sqrt(dot_c(diff, diff))

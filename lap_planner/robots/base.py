@@ -12,7 +12,7 @@ import numpy as np
 
 from ..config import GRAVITY
 from ..errors import KinematicsError
-from ..geometry import axis_angle, dot, rot_z, skew
+from ..geometry import axis_angle, dot, dot_c, rot_z, skew
 
 
 @dataclass
@@ -214,14 +214,6 @@ def cross_c(a, b, out=None):
     out[1] -= a[0] * b[2]
     np.multiply(a[0], b[1], out=out[2])
     out[2] -= a[1] * b[0]
-    return out
-
-
-def dot_c(a, b):
-    """Dot product of component-first vectors (3, ...) -> (...)."""
-    out = a[0] * b[0]
-    out += a[1] * b[1]
-    out += a[2] * b[2]
     return out
 
 
