@@ -45,8 +45,8 @@ class Counters:
         solve, exact, linearise = (iteration.solve, evaluation.Evaluator.exact,
                                    evaluation.Evaluator.linearise)
 
-        def counted_solve(problem, backend, cancel=None):
-            res = solve(problem, backend, cancel)
+        def counted_solve(problem, backend, cancel=None, **kwargs):
+            res = solve(problem, backend, cancel, **kwargs)
             self.ipm += int(getattr(problem.solver_stats, 'num_iters', 0) or 0)
             return res
 
@@ -65,7 +65,7 @@ class Counters:
         self.ipm = self.exact = self.linearise = 0
 
 
-COUNT = Counters()
+COUNT = None       # the Counters, installed by main() (importing this module wraps nothing)
 
 
 def load_average():
@@ -129,6 +129,8 @@ def main(argv=None):
     ap.add_argument('--repeats', type=int, default=2)
     ap.add_argument('--json', help='write every row to this file')
     args = ap.parse_args(argv)
+    global COUNT
+    COUNT = Counters()
     contour = load_contour(config_dir() / 'contours' / 'paper_circle.yaml')
     print(f'load average before: {" ".join(load_average())}')
     print('| robot | problem | m | LP/QPs legacy | LP/QPs fewer | IPM it. legacy / fewer | '

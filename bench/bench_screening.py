@@ -32,6 +32,7 @@ from lap_planner.contours import load_contour  # noqa: E402
 from lap_planner.optimizer import PlanOptions, iteration, plan, solverwrapper  # noqa: E402
 from lap_planner.paths import config_dir  # noqa: E402
 from lap_planner.robots import load_robot  # noqa: E402
+from timing import accumulating  # noqa: E402  (bench/ is the script's path)
 
 FORCE = {'stewart': 150.0, 'hexaglide': 100.0}
 CASES = ('stewart:p2:200,stewart:p1:200,stewart:margin:200,hexaglide:p2:200,'
@@ -104,15 +105,12 @@ class TimedSolver:
         return getattr(self._solver, name)
 
 
-def timed_solve(*args, **kwargs):
-    start = time.perf_counter()
-    try:
-        return ORIGINAL_SOLVE(*args, **kwargs)
-    finally:
-        COUNTS.wall += time.perf_counter() - start
+def _add_wall(seconds):
+    COUNTS.wall += seconds
 
 
 ORIGINAL_SOLVE = iteration.solve
+timed_solve = accumulating(ORIGINAL_SOLVE, _add_wall)
 
 
 def configured(config):

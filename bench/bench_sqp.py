@@ -26,6 +26,7 @@ from lap_planner.paths import config_dir  # noqa: E402
 from lap_planner.robots import load_robot  # noqa: E402
 
 from bench_iterations import stages  # noqa: E402  (bench/ is the script's path)
+from timing import accumulating  # noqa: E402
 
 MODES = {'main': (False, False, False), 'sqp': (True, False, False),
          'sqp-gated': (True, False, True), 'sqp+qp': (True, True, False)}
@@ -37,26 +38,16 @@ class Clock:
 
     def __init__(self):
         self.curvature = self.solve = 0.0
-        solve = iteration.solve
+        curvature.load = accumulating(curvature.load, self._add_curvature)
+        curvature.load_distribution = accumulating(curvature.load_distribution,
+                                                   self._add_curvature)
+        iteration.solve = accumulating(iteration.solve, self._add_solve)
 
-        def timed(load):
-            def timed_load(*a, **k):
-                t = time.perf_counter()
-                try:
-                    return load(*a, **k)
-                finally:
-                    self.curvature += time.perf_counter() - t
-            return timed_load
+    def _add_curvature(self, seconds):
+        self.curvature += seconds
 
-        def timed_solve(*a, **k):
-            t = time.perf_counter()
-            try:
-                return solve(*a, **k)
-            finally:
-                self.solve += time.perf_counter() - t
-        curvature.load = timed(curvature.load)
-        curvature.load_distribution = timed(curvature.load_distribution)
-        iteration.solve = timed_solve
+    def _add_solve(self, seconds):
+        self.solve += seconds
 
     def reset(self):
         self.curvature = self.solve = 0.0
