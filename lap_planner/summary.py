@@ -97,7 +97,8 @@ def format_plan(result, closure=None):
                      + (f", constant {s['f_const']:.2f} N" if s['f_const'] is not None else '')
                      + (f", smallest margin {100 * s['margin']:.2f} % of the range"
                         if s['margin'] is not None else ''))
-        lines.append(_initial_line(np.asarray(result.initial['f_max'])))
+        if result.initial is not None:         # P3 starts from no initial trajectory
+            lines.append(_initial_line(np.asarray(result.initial['f_max'])))
     if s['max_violation_N'] is not None:
         lines.append(f"  verification (nonlinear, {result.options.verify_rate:g} Hz): worst "
                      f"violation {s['max_violation_N']:.3g} N "

@@ -13,7 +13,10 @@ from lap_planner.contours.loading import load_contour
 from lap_planner.errors import ConfigError
 from lap_planner.optimizer import plan
 from lap_planner.optimizer.options import PlanOptions
-from lap_planner.optimizer.time_optimal.plan import plan_p3
+from lap_planner.summary import format_plan
+from lap_planner.optimizer.time_optimal.grid import PathGrid
+from lap_planner.optimizer.time_optimal.plan import plan_p3, reference_rows
+from lap_planner.optimizer.time_optimal.problem import optimise, path_jerk
 from lap_planner.optimizer.time_optimal.speed_law import PathSpeed
 
 ROOT = __import__('pathlib').Path(__file__).resolve().parents[2]
@@ -144,3 +147,29 @@ def test_p3_shipped_job_no_slower_than_its_time_law(robots):
     r = plan(robot, contour, PlanOptions(problem='p3', force=FORCE, segments=400))
     assert r.success, r.error
     assert r.cycle_time_s <= contour.duration
+
+
+def test_p3_converges_in_few_iterations(planned):
+    """The jerk rows' inner approximation and the second-order correction of the force
+    rows let the trust region grow: a handful of QPs, not the iteration limit."""
+    assert planned.converged
+    assert len(planned.iterations) <= 20
+
+
+def test_p3_first_step_meets_the_path_speed_jerk_bound(short):
+    """Every QP answer meets the exact jerk bound |da/dsigma| sqrt(b) <= max_jerk (the
+    rows are an inner approximation at the iterate), the unlimited first step too."""
+    robot, contour = short
+    grid = PathGrid(robot, contour, 60, FORCE)
+    law, n = contour.time_law, grid.n
+    _, sd, sdd = law.sigma(law.time_at(grid.s), order=2)
+    jerk = contour.settings.max_jerk
+    x0 = np.r_[np.zeros(3 * n), sd ** 2, sdd]
+    it, _ = optimise(grid, x0, jerk, fixed=reference_rows(grid), max_iterations=1)
+    assert path_jerk(grid, it.x).max() <= jerk * (1 + 1e-6)
+
+
+def test_p3_plan_text_summary(planned):
+    """The CLI's plain-text account of a P3 plan (no initial trajectory to describe)."""
+    text = format_plan(planned)
+    assert 'P3' in text and 'OK' in text

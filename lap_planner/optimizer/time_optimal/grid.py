@@ -22,7 +22,7 @@ from ..context import BAND_MARGIN
 from ..setup_cache import workspace_band
 from .speed_law import UnitSpeed
 
-BLEND_SEGMENTS = 4
+BLEND_SEGMENTS = 3
 VARIABLES = ('phi', 'p', 'r', 'b', 'a')
 
 

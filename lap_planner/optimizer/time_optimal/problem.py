@@ -7,17 +7,22 @@ iterate (a QP); a tiny price on ``r = d2phi/dsigma2`` picks the smooth phi among
 Rows (the Clarabel problem is built as scipy.sparse data, solved by
 :func:`..solverwrapper.solve`): the segment laws (equalities), rest at both ends, the phi
 band, ``b <= cap^2`` (programmed feed, rapids at ``rapid_feed``), the path-speed jerk
-``|da/dsigma| sqrt(b) <= max_jerk`` (with the iterate's speed), ``|g| <= G_MAX`` linearised
-(:mod:`.rows`) and the trust region. Each candidate is evaluated exactly; the ratio of
-actual to predicted merit decrease grows or shrinks the region, as in the MAP loop.
+``|da/dsigma| sqrt(b) <= max_jerk`` (an inner approximation, :func:`_jerk_rows`), ``|g| <=
+G_MAX`` linearised (:mod:`.rows`, screened by the solver) and the trust region. Each
+candidate is evaluated exactly (one second-order correction of the force rows where it
+exceeds them); the ratio of actual to predicted merit decrease grows or shrinks the region,
+as in the MAP loop.
 """
+import copy
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 
 import numpy as np
 import scipy.sparse as sp
 
 from ...errors import PlanningError
 from ..solverwrapper import solve
+from ..stages import CONSTANT
 from .rows import evaluate, linearise, row_state
 
 G_MAX = 0.995             # |g| the rows keep: the rest of the range absorbs the sampling
@@ -75,16 +80,29 @@ class _QP:
     """One convex subproblem in the solver wrapper's protocol (``data()``, ``solvers()``,
     ``load_solution``): ``min 1/2 x'Px + q'x, A x + s = b, s in {0}^n_eq x R+``."""
 
-    direct, sign, force_rows = True, 1.0, None
+    direct, sign = True, 1.0
+    stage = SimpleNamespace(force=CONSTANT)     # the solver's row screening: a share kept
 
-    def __init__(self, P, q, eq, ineq):
+    def __init__(self, P, q, eq, ineq, forces):
         (Ae, be), (Ai, bi) = eq, ineq
         self.P, self.q = sp.triu(P, format='csc'), q
         self.A = sp.vstack([Ae, Ai], format='csc')
         self.b = np.r_[be, bi]
         self.n_eq = Ae.shape[0]
+        self.force_rows = np.arange(2 * forces)     # the first inequalities: +-J
         self._solvers = {}
         self.x, self.status, self.value = None, '', float('nan')
+
+    def shifted(self, shift):
+        """The same QP with the force rows' bounds lowered by ``shift`` (6 R: the two-sided
+        rows ``|g| <= G_MAX`` become ``|g + shift| <= G_MAX``)."""
+        out = copy.copy(self)
+        k, m = self.n_eq, len(shift)        # the first inequalities: J, then -J
+        out.b = self.b.copy()
+        out.b[k:k + m] -= shift
+        out.b[k + m:k + 2 * m] += shift
+        out._solvers = {}
+        return out
 
     def data(self):
         return self.P, self.q, self.A, self.b, self.n_eq
@@ -158,23 +176,24 @@ def inequalities(grid, it, g0, J, rho, fixed_phi, jerk):
 
 def _jerk_rows(grid, cur, eye, jerk):
     """``|da| sqrt(b_j) <= jerk ds`` at both ends ``j`` of every segment (``da = a_k+1 -
-    a_k``; the end segments: ``|a| sqrt(b) <= 3 jerk ds``), the product linearised in both
-    factors at the iterate: ``sqrt(b_j) da + da_k (b_j - b_j,k) / (2 sqrt(b_j,k))``."""
+    a_k``; the end segments: ``|a| sqrt(b) <= 3 jerk ds``), as ``|da| <= jerk ds /
+    sqrt(b_j)`` with the right side, convex in ``b_j``, replaced by its tangent at the
+    iterate: ``jerk ds (3 - b_j / b_j,k) / (2 sqrt(b_j,k))``. The tangent lies below the
+    convex side, so every point of the QP meets the exact bound (an inner approximation:
+    no step overshoots it, and the iterate is a point of the next QP)."""
     n, ds = grid.n, grid.ds
     m = n - 1
-    sb = np.sqrt(np.maximum(cur['b'], B_MIN))
+    bk = np.maximum(cur['b'], B_MIN)
     A = eye[4 * n + 1:5 * n] - eye[4 * n:5 * n - 1]          # da per segment
     A = sp.vstack([eye[4 * n + 1], A[1:-1], eye[5 * n - 2]], format='csr')
-    da = A @ np.r_[np.zeros(4 * n), cur['a']]
     lim = jerk * ds
     lim[0], lim[-1] = 3.0 * jerk * ds[0], 3.0 * jerk * ds[-1]
     out = []
     for end in (np.r_[1, np.arange(1, m - 1), n - 2], np.r_[1, np.arange(2, m), n - 2]):
-        v = sb[end]
-        B = eye[3 * n + end]
-        row = sp.diags(v) @ A + sp.diags(da / (2.0 * v)) @ B
-        rhs = da * v / 2.0
-        out += [(row, lim + rhs), (-row, lim - rhs)]
+        v = np.sqrt(bk[end])
+        slope = sp.diags(lim / (2.0 * v * bk[end])) @ eye[3 * n + end]
+        rhs = 1.5 * lim / v
+        out += [(A + slope, rhs), (-A + slope, rhs)]
     return out
 
 
@@ -258,6 +277,24 @@ def _model_time(grid, it, x):
     return T + grad @ d + 0.5 * d @ ((H + H.T - sp.diags(H.diagonal())) @ d)
 
 
+def _step(grid, it, qp, g0, J, fixed, jerk, cancel, correct):
+    """The QP's answer from ``it`` as a scored :class:`Iterate` (None: the QP failed).
+    ``correct``: where the answer exceeds a force row, a second-order correction: the QP
+    again with the force rows shifted by the linearisation's error at the answer (the
+    exact ``g`` minus its model), kept if its merit is better."""
+    if not solve(qp, 'clarabel', cancel, guess=it.x).ok:
+        return None
+    cand = score(grid, qp.x, fixed, jerk)
+    if not correct or cand.excess <= FEASIBLE:
+        return cand
+    model = g0.T.ravel() + J @ (qp.x - it.x)
+    second = qp.shifted(cand.g.T.ravel() - model)
+    if not solve(second, 'clarabel', cancel, guess=qp.x).ok:
+        return cand
+    other = score(grid, second.x, fixed, jerk)
+    return other if other.merit < cand.merit else cand
+
+
 def optimise(grid, x0, jerk, phi0=0.0, phi_end=None, fixed=None, max_iterations=50,
              tolerance=STOP, cancel=None, record=None, rho=np.inf):
     """The trust-region loop from ``x0`` (which need not meet the segment laws: its first
@@ -270,18 +307,17 @@ def optimise(grid, x0, jerk, phi0=0.0, phi_end=None, fixed=None, max_iterations=
     for _ in range(max_iterations):
         g0, J = linearise(grid, row_state(grid, it.x, fixed), fixed_phi)
         P, q = objective(grid, it, fixed_phi)
-        qp = _QP(P, q, eq, inequalities(grid, it, g0, J, rho, fixed_phi, jerk))
-        res = solve(qp, 'clarabel', cancel)
-        if not res.ok:
+        qp = _QP(P, q, eq, inequalities(grid, it, g0, J, rho, fixed_phi, jerk), J.shape[0])
+        cand = _step(grid, it, qp, g0, J, fixed, jerk, cancel, correct=not first)
+        if cand is None:
             if first:
-                raise PlanningError(f'p3: the path-speed QP is {res.status} at the start: the '
+                raise PlanningError(f'p3: the path-speed QP is {qp.status} at the start: the '
                                     'force cannot be held along the path at any speed')
             rho *= 0.25
             if rho < RHO_MIN:
                 return it, False
             continue
-        cand = score(grid, qp.x, fixed, jerk)
-        predicted = it.merit - _model_time(grid, it, qp.x)
+        predicted = it.merit - _model_time(grid, it, cand.x)
         if not first and it.excess <= FEASIBLE and predicted <= tolerance * it.time:
             return (cand, True) if cand.excess <= FEASIBLE and cand.time < it.time else (it, True)
         actual = it.merit - cand.merit
