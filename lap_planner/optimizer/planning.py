@@ -8,12 +8,13 @@ from .map import plan
 from .memory import memory_estimate
 from .options import PlanOptions
 from .windows import memory_estimate_program, plan_program, wants_windows
+from .time_optimal.windowed import wants_windows as p3_windows
 
 
 def windowed(contour, options):
     """Whether ``contour`` is planned in windows: longer than the windows' threshold, or a
-    window length or a Dask scheduler given (:func:`.windows.wants_windows`); P3 always in
-    one piece (its path speed is planned over the whole program)."""
+    window length or a Dask scheduler given (:func:`.windows.wants_windows`); P3 has its
+    own windows in the path parameter (:mod:`.time_optimal.windowed`)."""
     return options.problem != 'p3' and wants_windows(contour, options)
 
 
@@ -34,6 +35,9 @@ def plan_job(robot, contour, options=None, progress=None, window_progress=None, 
     ``settings`` (:class:`.settings.OptimizerSettings`) applies to one-piece plans; windows
     plan with the defaults, and a windowed plan given other settings is refused."""
     options = options or PlanOptions()
+    if options.problem == 'p3' and p3_windows(contour, options):
+        from .time_optimal.plan import plan_p3
+        return plan_p3(robot, contour, options, window_progress, cancel, executor=executor)
     if windowed(contour, options):
         if settings is not None:
             raise ConfigError('settings', 'a windowed plan uses the default optimizer '

@@ -31,14 +31,15 @@ def _init_worker(robot, contour, options, branch_t, branch_phi, home, cancel_eve
                    branch_phi=branch_phi, home=home, cancel=cancel_event)
 
 
-def _solve_task(task, spec):
+def _solve_task(task, spec, solve=None):
     """One window on an executor's worker (:class:`.cluster.WindowTask`): the worker is
-    initialised from the task once per plan (its token), then :func:`_solve_window`."""
+    initialised from the task once per plan (its token), then ``solve`` (default
+    :func:`_solve_window`)."""
     if _WORKER.get('token') != task.token:
         _WORKER.clear()
         _init_worker(*task.args, None)
         _WORKER['token'] = task.token
-    return _solve_window(spec)
+    return (solve or _solve_window)(spec)
 
 
 def _solve_window(spec):
@@ -239,10 +240,13 @@ def _explanation_in_program_time(explanation, t0, program):
 
 class _Runner:
     """Runs window specs on a process pool, a given executor (a Dask cluster's) or inline,
-    reports progress, honours cancel (on an executor: the windows not started)."""
+    reports progress, honours cancel (on an executor: the windows not started). ``solve``:
+    what plans one window spec in a worker (default :func:`_solve_window`, P2's windows;
+    P3's windows bring their own)."""
 
     def __init__(self, robot, contour, options, workers, branch, home, progress, cancel,
-                 start_method, executor=None):
+                 start_method, executor=None, solve=None):
+        self.solve = solve or _solve_window
         self.progress, self.cancel = progress, cancel or (lambda: False)
         self.start, self.done, self.total = time.perf_counter(), 0, 0
         self.cancelled = False
@@ -276,7 +280,7 @@ class _Runner:
                 if self._check_cancel():
                     results[spec.index] = _cancelled(spec)
                     continue
-                results[spec.index] = self._finished(_solve_window(spec))
+                results[spec.index] = self._finished(self.solve(spec))
             return [results[s.index] for s in specs]
         futures = self._submit_all(specs)
         if futures is None:               # cancelled while the pool's workers started
@@ -310,8 +314,8 @@ class _Runner:
         def submit():
             try:
                 for s in specs:
-                    futures[self.pool.submit(_solve_window, s) if self.task is None
-                            else self.pool.submit(_solve_task, self.task, s)] = s
+                    futures[self.pool.submit(self.solve, s) if self.task is None
+                            else self.pool.submit(_solve_task, self.task, s, self.solve)] = s
             except RuntimeError:          # the pool was shut down by a cancel meanwhile
                 pass
             finally:

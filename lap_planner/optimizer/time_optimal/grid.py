@@ -29,19 +29,15 @@ VARIABLES = ('phi', 'p', 'r', 'b', 'a')
 class PathGrid:
     """The points, rows and fixed data (unit-speed samples, band, feed caps) of P3."""
 
-    def __init__(self, robot, contour, segments, force):
+    def __init__(self, robot, contour, segments, force, span=None):
         law = contour.time_law
         self.robot, self.contour, self.force = robot, contour, float(force)
-        self.s = _points(law, segments)
+        self.s = _points(law, segments, span)
+        # at rest where the grid ends with the program (a window of it may end in motion)
+        self.rest = (self.s[0] <= law.path.start[0], self.s[-1] >= law.path.end)
         self.n = n = len(self.s)
         self.ds = np.diff(self.s)
-        unit = copy.copy(contour)
-        unit.time_law = copy.copy(law)
-        speed = UnitSpeed(law.path.end)
-        unit.time_law.sigma, unit.time_law.duration = speed.sigma, speed.duration
-        unit.duration = speed.duration
-        unit.__dict__.pop('_reference_branch', None)
-        self.unit = unit
+        self.unit = unit = unit_contour(contour)
         lt = robot.config.tool_length
         mids = 0.5 * (self.s[:-1] + self.s[1:])
         move = law.move_at(self.s)
@@ -73,7 +69,7 @@ class PathGrid:
     def row_maps(self):
         """``{variable: (R, 5 n) sparse}``: each row's value of a variable from the grid
         vector ``x``: identity at the points, the segment laws at the midpoints (phi cubic
-        in sigma, b quadratic and a linear, the end segments at constant jerk)."""
+        in sigma, b quadratic and a linear, the end segments at rest at constant jerk)."""
         n, ds = self.n, self.ds
         m = n - 1
         k = np.arange(m)
@@ -83,9 +79,12 @@ class PathGrid:
         w_b = (np.ones(m), np.zeros(m))
         w_ba = (0.75 * ds, 0.25 * ds)
         w_aa = (np.full(m, 0.5), np.full(m, 0.5))
-        w_b[0][0], w_b[1][0], w_ba[0][0], w_ba[1][0] = 0.0, c2, 0.0, 0.0
-        w_b[0][-1], w_b[1][-1], w_ba[0][-1], w_ba[1][-1] = c2, 0.0, 0.0, 0.0
-        w_aa[0][0], w_aa[1][0], w_aa[0][-1], w_aa[1][-1] = 0.0, c1, c1, 0.0
+        if self.rest[0]:
+            w_b[0][0], w_b[1][0], w_ba[0][0], w_ba[1][0] = 0.0, c2, 0.0, 0.0
+            w_aa[0][0], w_aa[1][0] = 0.0, c1
+        if self.rest[1]:
+            w_b[0][-1], w_b[1][-1], w_ba[0][-1], w_ba[1][-1] = c2, 0.0, 0.0, 0.0
+            w_aa[0][-1], w_aa[1][-1] = c1, 0.0
         mid = {('phi', 'phi'): (np.ones(m), np.zeros(m)),
                ('phi', 'p'): (ds / 2, np.zeros(m)),
                ('phi', 'r'): (ds ** 2 * (1 / 8 - 1 / 48), ds ** 2 / 48),
@@ -120,6 +119,19 @@ class PathGrid:
         return scaled_samples(self.samples, v, b, a)
 
 
+def unit_contour(contour):
+    """A copy of the program contour that runs its path at ``sigma = t``: its samples carry
+    the path's own derivatives (P3's rows scale them by the path speed)."""
+    law = contour.time_law
+    unit = copy.copy(contour)
+    unit.time_law = copy.copy(law)
+    speed = UnitSpeed(law.path.end)
+    unit.time_law.sigma, unit.time_law.duration = speed.sigma, speed.duration
+    unit.duration = speed.duration
+    unit.__dict__.pop('_reference_branch', None)
+    return unit
+
+
 def scaled_samples(u, v, b, a):
     """MotionSamples at path speed ``v``, ``b`` (the square's stand-in) and path
     acceleration ``a`` (each (N,)) from the unit-speed samples ``u``: the chain rule."""
@@ -130,9 +142,10 @@ def scaled_samples(u, v, b, a):
                          alpha0=u.alpha0 * col(b) + u.omega0 * col(a), u_t=u.u_t)
 
 
-def _points(law, segments):
+def _points(law, segments, span=None):
     """Grid points in sigma: every piece cut into equal segments (module docstring), the
-    cut/rapid switch vertices added."""
+    cut/rapid switch vertices added; ``span`` ``(lo, hi)``: those in it (a window: its ends
+    are the program's points nearest ``lo`` and ``hi``, so windows share their joints)."""
     P = law.path
     step = P.end / segments
     count = np.maximum(np.ceil(P.length / step).astype(int), 1)
@@ -143,7 +156,11 @@ def _points(law, segments):
     change = np.flatnonzero(law.cutting[1:] != law.cutting[:-1]) + 1
     pts = np.union1d(np.r_[pts, law.S[change], P.end], [])
     keep = np.r_[True, np.diff(pts) > 1e-9 * max(P.end, 1e-3)]
-    return pts[keep]
+    pts = pts[keep]
+    if span is not None:
+        lo, hi = (int(np.argmin(np.abs(pts - x))) for x in span)
+        pts = pts[lo:hi + 1]
+    return pts
 
 
 def _feed_cap(law, s, samples):

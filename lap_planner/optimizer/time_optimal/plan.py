@@ -19,6 +19,7 @@ from ..results import Iteration, PlanResult
 from .grid import PathGrid
 from .problem import optimise, split
 from .speed_law import PathSpeed, with_speed
+from .windowed import plan_windowed, wants_windows
 
 MAX_DURATION = 120.0      # s under the program's own time law: P3 plans it in one piece
 
@@ -30,18 +31,20 @@ def check_request(contour, options):
     if getattr(contour, 'time_law', None) is None:
         raise ConfigError('contour', 'problem p3 plans part programs (G-code, APT or a job '
                           'file): this contour has a fixed timing')
-    if contour.duration > MAX_DURATION:
-        raise ConfigError('problem', f'p3 plans a program of at most {MAX_DURATION:g} s in one '
-                          f'piece (this one runs {contour.duration:.4g} s under its time law); '
-                          'windowed P3 is not implemented')
     if options.method != 'default':
         raise ConfigError('method', 'problem p3 is planned by the default method only')
 
 
-def plan_p3(robot, contour, options, progress=None, cancel=None, fixed_phi=False):
+def plan_p3(robot, contour, options, progress=None, cancel=None, fixed_phi=False,
+            executor=None):
     """The P3 plan (:class:`PlanResult`, with ``contour`` the program as timed by it and
-    ``cycle_time_s``). ``fixed_phi``: phi stays the reference (the bench's peer (b))."""
+    ``cycle_time_s``). ``fixed_phi``: phi stays the reference (the bench's peer (b)).
+    A program longer than ``MAX_DURATION`` (or with a window or a scheduler asked for) is
+    planned in windows (:mod:`.windowed`; ``progress`` then gets each finished window,
+    ``executor`` runs them)."""
     check_request(contour, options)
+    if wants_windows(contour, options):
+        return plan_windowed(robot, contour, options, progress, cancel, executor, fixed_phi)
     start = time.perf_counter()
     log = []
     result = PlanResult(options=options, robot=robot.config.name, iterations=log)
@@ -70,14 +73,16 @@ def plan_p3(robot, contour, options, progress=None, cancel=None, fixed_phi=False
     result.converged = converged
     if not converged:
         result.error = f'p3 did not converge in {options.max_iterations} iterations'
-    return _finish(robot, grid, it, result, fixed_phi, start, cancel)
+    return finish(robot, grid, it, result, fixed_phi, start, cancel)
 
 
-def solve_on_grid(grid, contour, options, fixed_phi, cancel, record):
+def solve_on_grid(grid, contour, options, fixed_phi, cancel, record, window=False):
     """The reference-phi path speed, then (free phi) both together from it. Returns
     ``(iterate, converged, phi_fixed)``: the together plan, or the reference-phi one where
     that runs shorter (it is a point of the same problem, phi = the reference exactly,
-    which the piecewise cubic phi only approximates)."""
+    which the piecewise cubic phi only approximates; not for a ``window``, whose phi
+    values its neighbours join). phi is held at the program's start (``phi0`` or the
+    reference) and, closed, end where the grid has them."""
     law, n = contour.time_law, grid.n
     t = law.time_at(grid.s)
     _, sd, sdd = law.sigma(t, order=2)
@@ -90,9 +95,12 @@ def solve_on_grid(grid, contour, options, fixed_phi, cancel, record):
     b = split(ref.x, n)
     phi0 = grid.reference[0] if options.phi0 is None else float(options.phi0)
     x1 = np.r_[grid.reference, grid.reference_p, grid.reference_r, b['b'], b['a']]
-    closed = contour.is_closed(grid.robot.config.tool_length)
+    closed = all(grid.rest) and contour.is_closed(grid.robot.config.tool_length)
     phi_end = phi0 + grid.reference[-1] - grid.reference[0] if closed else None
+    phi0 = phi0 if grid.rest[0] else None
     both, conv = optimise(grid, x1, jerk, phi0=phi0, phi_end=phi_end, rho=1.0, **kw)
+    if window:
+        return both, conv, False
     if options.phi0 is None and _duration(grid, ref) < _duration(grid, both):
         return ref, conv_ref, True
     return both, conv, False
@@ -150,7 +158,7 @@ class GivenForce:
         return self.force * np.asarray(self.contour.cutting_mask(t), dtype=float)
 
 
-def _finish(robot, grid, it, result, fixed_phi, start, cancel):
+def finish(robot, grid, it, result, fixed_phi, start, cancel):
     """The timed contour, the grid series and the dense verification of the plan."""
     opts = result.options
     v = split(it.x, grid.n)

@@ -49,29 +49,36 @@ def split(x, n):
     return {k: x[i * n:(i + 1) * n] for i, k in enumerate(('phi', 'p', 'r', 'b', 'a'))}
 
 
-def cycle_time(ds, b):
+def quadratic_segments(n, rest):
+    """Indices of the segments with the quadratic ``b`` (all but the end segments that start
+    or end at rest, ``rest = (start, end)``)."""
+    return np.arange(int(rest[0]), n - 1 - int(rest[1]))
+
+
+def cycle_time(ds, b, rest=(True, True)):
     """T(b) of the module docstring, its gradient and its (tridiagonal) Hessian."""
     n = len(b)
     sb = np.sqrt(np.maximum(b, 1e-300))
-    x, y, d = sb[1:-2], sb[2:-1], ds[1:-1]         # interior segments (k = 1 .. n - 3)
+    k = quadratic_segments(n, rest)
+    x, y, d = sb[k], sb[k + 1], ds[k]
     S = x + y
-    T = float(np.sum(2.0 * d / S) + 3.0 * ds[0] / sb[1] + 3.0 * ds[-1] / sb[-2])
+    T = float(np.sum(2.0 * d / S))
     grad = np.zeros(n)
     gx, gy = -d / (S ** 2 * x), -d / (S ** 2 * y)
-    np.add.at(grad, np.arange(1, n - 2), gx)
-    np.add.at(grad, np.arange(2, n - 1), gy)
-    grad[1] += -1.5 * ds[0] / sb[1] ** 3
-    grad[-2] += -1.5 * ds[-1] / sb[-2] ** 3
+    np.add.at(grad, k, gx)
+    np.add.at(grad, k + 1, gy)
     hxx = d * (1.0 / (S ** 3 * x * x) + 0.5 / (S ** 2 * x ** 3))
     hyy = d * (1.0 / (S ** 3 * y * y) + 0.5 / (S ** 2 * y ** 3))
-    hxy = d / (S ** 3 * x * y)
     diag = np.zeros(n)
-    np.add.at(diag, np.arange(1, n - 2), hxx)
-    np.add.at(diag, np.arange(2, n - 1), hyy)
-    diag[1] += 2.25 * ds[0] / sb[1] ** 5
-    diag[-2] += 2.25 * ds[-1] / sb[-2] ** 5
+    np.add.at(diag, k, hxx)
+    np.add.at(diag, k + 1, hyy)
+    for j, d0, on in ((1, ds[0], rest[0]), (n - 2, ds[-1], rest[1])):
+        if on:                          # the constant-jerk end segment: 3 ds / sqrt(b)
+            T += 3.0 * d0 / sb[j]
+            grad[j] += -1.5 * d0 / sb[j] ** 3
+            diag[j] += 2.25 * d0 / sb[j] ** 5
     off = np.zeros(n - 1)
-    off[1:n - 2] = hxy
+    off[k] = d / (S ** 3 * x * y)
     H = sp.diags(diag) + sp.diags(off, 1)
     return T, grad, H
 
@@ -114,8 +121,11 @@ class _QP:
         self.x, self.status, self.value = x, status, value
 
 
-def equalities(grid, phi0, phi_end, fixed_phi):
-    """The segment laws and the boundary values as ``(A, b)`` over the grid vector."""
+def equalities(grid, phi0, phi_end, fixed_phi, ends=(None, None)):
+    """The segment laws and the boundary values as ``(A, b)`` over the grid vector: rest at
+    the ends where the grid has them (``grid.rest``), ``phi0`` / ``phi_end`` (None: free)
+    and ``ends``: the first / last point's ``(phi, p, r, b, a)`` held (a window's joint
+    states; None: free)."""
     n, ds = grid.n, grid.ds
     m = n - 1
     k = np.arange(m)
@@ -139,15 +149,24 @@ def equalities(grid, phi0, phi_end, fixed_phi):
                  (RR + j + 1, -d * d / 6.0)], 0.0)
             row([(PP + j + 1, 1.0), (PP + j, -1.0), (RR + j, -d / 2.0), (RR + j + 1, -d / 2.0)],
                 0.0)
-        row([(PHI, 1.0)], phi0)
+        if phi0 is not None:
+            row([(PHI, 1.0)], phi0)
         if phi_end is not None:
             row([(PHI + n - 1, 1.0)], phi_end)
-    for j in range(1, m - 1):
+    for j in quadratic_segments(n, grid.rest):
         row([(B + j + 1, 1.0), (B + j, -1.0), (A + j, -ds[j]), (A + j + 1, -ds[j])], 0.0)
-    for c in (B, A, B + n - 1, A + n - 1):
-        row([(c, 1.0)], 0.0)
-    row([(B + 1, 1.0), (A + 1, -1.5 * ds[0])], 0.0)
-    row([(B + n - 2, 1.0), (A + n - 2, 1.5 * ds[-1])], 0.0)
+    if grid.rest[0]:
+        row([(B, 1.0)], 0.0)
+        row([(A, 1.0)], 0.0)
+        row([(B + 1, 1.0), (A + 1, -1.5 * ds[0])], 0.0)
+    if grid.rest[1]:
+        row([(B + n - 1, 1.0)], 0.0)
+        row([(A + n - 1, 1.0)], 0.0)
+        row([(B + n - 2, 1.0), (A + n - 2, 1.5 * ds[-1])], 0.0)
+    for point, state in ((0, ends[0]), (n - 1, ends[1])):
+        if state is not None:
+            for i in range(3 * bool(fixed_phi), 5):
+                row([(i * n + point, 1.0)], float(state[i]))
     return sp.csr_matrix((vals, (rows, cols)), shape=(len(rhs), 5 * n)), np.array(rhs)
 
 
@@ -162,7 +181,7 @@ def inequalities(grid, it, g0, J, rho, fixed_phi, jerk):
     blocks += [(J, G_MAX - g + Jx), (-J, G_MAX + g - Jx)]
     eye = sp.identity(5 * n, format='csr')
     blocks.append(_feed(grid, eye))
-    inner = np.arange(1, n - 1)
+    inner = np.arange(int(grid.rest[0]), n - int(grid.rest[1]))
     blocks.append((-eye[3 * n + inner], np.full(len(inner), -B_MIN)))
     blocks += _jerk_rows(grid, cur, eye, jerk)
     if not fixed_phi:
@@ -184,12 +203,18 @@ def _jerk_rows(grid, cur, eye, jerk):
     n, ds = grid.n, grid.ds
     m = n - 1
     bk = np.maximum(cur['b'], B_MIN)
-    A = eye[4 * n + 1:5 * n] - eye[4 * n:5 * n - 1]          # da per segment
-    A = sp.vstack([eye[4 * n + 1], A[1:-1], eye[5 * n - 2]], format='csr')
+    rows = [eye[4 * n + 1:5 * n] - eye[4 * n:5 * n - 1]]          # da per segment
     lim = jerk * ds
-    lim[0], lim[-1] = 3.0 * jerk * ds[0], 3.0 * jerk * ds[-1]
+    left, right = np.arange(m), np.arange(1, m + 1)
+    if grid.rest[0]:                # the end segment at rest: |a_1| sqrt(b_1) <= 3 J ds
+        rows = [eye[4 * n + 1], rows[0][1:]]
+        lim[0], left[0], right[0] = 3.0 * lim[0], 1, 1
+    if grid.rest[1]:
+        rows = [*rows[:-1], rows[-1][:-1], eye[5 * n - 2]]
+        lim[-1], left[-1], right[-1] = 3.0 * lim[-1], n - 2, n - 2
+    A = sp.vstack(rows, format='csr')
     out = []
-    for end in (np.r_[1, np.arange(1, m - 1), n - 2], np.r_[1, np.arange(2, m), n - 2]):
+    for end in (left, right):
         v = np.sqrt(bk[end])
         slope = sp.diags(lim / (2.0 * v * bk[end])) @ eye[3 * n + end]
         rhs = 1.5 * lim / v
@@ -204,8 +229,8 @@ def _feed(grid, eye):
     n = grid.n
     cap = np.minimum(grid.feed_cap, 1e3) ** 2
     point, mid = cap[:n], cap[n:2 * n - 1]
-    seg = np.minimum(np.minimum(point[:-1], point[1:]), mid)[1:-1]
-    k = np.arange(1, n - 2)
+    k = quadratic_segments(n, grid.rest)
+    seg = np.minimum(np.minimum(point[:-1], point[1:]), mid)[k]
     hull = eye[3 * n + k] + sp.diags(grid.ds[k]) @ eye[4 * n + k]
     return sp.vstack([eye[3 * n:4 * n], hull], format='csr'), np.r_[point, seg]
 
@@ -233,7 +258,7 @@ def objective(grid, it, fixed_phi):
     """``(P, q)`` of the QP: T to second order at the iterate, the smoothness price."""
     n = grid.n
     b = split(it.x, n)['b']
-    T, grad, H = cycle_time(grid.ds, b)
+    T, grad, H = cycle_time(grid.ds, b, grid.rest)
     P = sp.block_diag([sp.csr_matrix((3 * n, 3 * n)), H + H.T - sp.diags(H.diagonal()),
                        sp.csr_matrix((n, n))], format='csc')
     q = np.zeros(5 * n)
@@ -254,7 +279,8 @@ def score(grid, x, fixed, jerk):
     b = split(x, grid.n)['b']
     excess = float(np.maximum(np.abs(ev.g) - G_MAX, 0.0).sum()
                    + np.maximum(path_jerk(grid, x) / jerk - 1.0, 0.0).sum())
-    T = cycle_time(grid.ds, b)[0] if np.all(b[1:-1] > 0) else np.inf
+    inner = b[int(grid.rest[0]):grid.n - int(grid.rest[1])]
+    T = cycle_time(grid.ds, b, grid.rest)[0] if np.all(inner > 0) else np.inf
     return Iterate(x=x, time=T, excess=excess, merit=T * (1.0 + PENALTY * excess), g=ev.g)
 
 
@@ -264,7 +290,10 @@ def path_jerk(grid, x):
     v = split(x, grid.n)
     sb, a, ds = np.sqrt(np.maximum(v['b'], 0.0)), v['a'], grid.ds
     out = np.abs(np.diff(a)) / ds * np.maximum(sb[:-1], sb[1:])
-    out[0], out[-1] = abs(a[1]) * sb[1] / (3 * ds[0]), abs(a[-2]) * sb[-2] / (3 * ds[-1])
+    if grid.rest[0]:
+        out[0] = abs(a[1]) * sb[1] / (3 * ds[0])
+    if grid.rest[1]:
+        out[-1] = abs(a[-2]) * sb[-2] / (3 * ds[-1])
     return out
 
 
@@ -272,7 +301,7 @@ def _model_time(grid, it, x):
     """The QP's model of T at ``x`` (second order about the iterate)."""
     n = grid.n
     b0, b1 = split(it.x, n)['b'], split(x, n)['b']
-    T, grad, H = cycle_time(grid.ds, b0)
+    T, grad, H = cycle_time(grid.ds, b0, grid.rest)
     d = b1 - b0
     return T + grad @ d + 0.5 * d @ ((H + H.T - sp.diags(H.diagonal())) @ d)
 
@@ -296,13 +325,14 @@ def _step(grid, it, qp, g0, J, fixed, jerk, cancel, correct):
 
 
 def optimise(grid, x0, jerk, phi0=0.0, phi_end=None, fixed=None, max_iterations=50,
-             tolerance=STOP, cancel=None, record=None, rho=np.inf):
+             tolerance=STOP, cancel=None, record=None, rho=np.inf, ends=(None, None)):
     """The trust-region loop from ``x0`` (which need not meet the segment laws: its first
     step is taken, limited by the trust radius ``rho`` in b only: unlimited by default).
-    ``fixed``: phi at the rows held (``{phi, p, r}``).
+    ``fixed``: phi at the rows held (``{phi, p, r}``); ``ends``: the first / last point's
+    ``(phi, p, r, b, a)`` held (:func:`equalities`).
     Returns ``(iterate, converged)``; an infeasible first QP raises PlanningError."""
     fixed_phi = fixed is not None
-    eq = equalities(grid, phi0, phi_end, fixed_phi)
+    eq = equalities(grid, phi0, phi_end, fixed_phi, ends)
     it, first = score(grid, x0, fixed, jerk), True
     for _ in range(max_iterations):
         g0, J = linearise(grid, row_state(grid, it.x, fixed), fixed_phi)

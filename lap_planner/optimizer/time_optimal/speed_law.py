@@ -26,49 +26,59 @@ _GAUSS = np.polynomial.legendre.leggauss(6)
 _END = np.linalg.inv(np.array([[1.0, 1.0, 1.0], [3.0, 4.0, 5.0], [6.0, 12.0, 20.0]]))
 
 
-def segment_profile(s, b, a, u):
+def segment_profile(s, b, a, u, rest=(True, True)):
     """``(b, a)`` at fractions ``u`` (M,) of every grid segment: ``(N, M)`` arrays, the
-    first and last segments by the constant-jerk law (module docstring)."""
+    first and last segments by the constant-jerk law where they start / end at rest
+    (``rest``; module docstring)."""
     ds = np.diff(s)[:, None]
     x = u[None, :] * ds
     bb = b[:-1, None] + 2.0 * a[:-1, None] * x + (a[1:] - a[:-1])[:, None] * x * x / ds
     aa = a[:-1, None] + (a[1:] - a[:-1])[:, None] * u[None, :]
-    bb[0], aa[0] = b[1] * u ** (4.0 / 3.0), a[1] * np.cbrt(u)
-    w = 1.0 - u
-    bb[-1], aa[-1] = b[-2] * w ** (4.0 / 3.0), a[-2] * np.cbrt(w)
+    if rest[0]:
+        bb[0], aa[0] = b[1] * u ** (4.0 / 3.0), a[1] * np.cbrt(u)
+    if rest[1]:
+        w = 1.0 - u
+        bb[-1], aa[-1] = b[-2] * w ** (4.0 / 3.0), a[-2] * np.cbrt(w)
     return np.maximum(bb, 0.0), aa
 
 
-def segment_times(s, b, a):
+def segment_times(s, b, a, rest=(True, True)):
     """Time to run each grid segment: Gauss-Legendre on ``1/sqrt(b)`` in the interior
     segments (``b`` quadratic), ``3 ds / sqrt(b)`` in the constant-jerk end segments."""
     x, w = _GAUSS
     u = 0.5 * (x + 1.0)
-    bb, _ = segment_profile(s, b, a, u)
+    bb, _ = segment_profile(s, b, a, u, rest)
     ds = np.diff(s)
     with np.errstate(divide='ignore'):
         dt = 0.5 * ds * (w[None, :] / np.sqrt(bb)).sum(axis=1)
-    dt[0] = 3.0 * ds[0] / np.sqrt(b[1])
-    dt[-1] = 3.0 * ds[-1] / np.sqrt(b[-2])
+    if rest[0]:
+        dt[0] = 3.0 * ds[0] / np.sqrt(b[1])
+    if rest[1]:
+        dt[-1] = 3.0 * ds[-1] / np.sqrt(b[-2])
     return dt
 
 
 class PathSpeed:
     """``sigma(t)`` through P3's grid values ``(s, b, a)``: quintic Hermite in time between
-    knots where ``sigma, sigma_dot = sqrt(b), sigma_ddot = a`` are the grid law's (C2)."""
+    knots where ``sigma, sigma_dot = sqrt(b), sigma_ddot = a`` are the grid law's (C2).
+    ``rest``: whether it starts / ends at rest (a window of a program may not); time 0 at
+    ``s[0]``."""
 
-    def __init__(self, s, b, a, knots=KNOTS_PER_SEGMENT):
+    def __init__(self, s, b, a, knots=KNOTS_PER_SEGMENT, rest=(True, True)):
         s, b, a = (np.asarray(x, dtype=float) for x in (s, b, a))
-        if len(s) < 4 or np.any(np.diff(s) <= 0) or np.any(b[1:-1] <= 0):
+        self.rest = rest
+        moving = b[int(rest[0]):len(b) - int(rest[1])]
+        if len(s) < 4 or np.any(np.diff(s) <= 0) or np.any(moving <= 0):
             raise ConfigError('p3', 'a path-speed law needs >= 4 increasing points and a '
                               'positive speed inside')
         u = np.arange(knots) / knots
         # knots: in every segment at u, times by quadrature of each sub-interval
         sub = np.concatenate([s[:-1, None] + u[None, :] * np.diff(s)[:, None]], axis=1)
         sk = np.r_[sub.ravel(), s[-1]]
-        bk, ak = segment_profile(s, b, a, u)
-        bk, ak = np.r_[bk.ravel(), 0.0], np.r_[ak.ravel(), 0.0]
-        dt = self._sub_times(s, b, a, knots)
+        bk, ak = segment_profile(s, b, a, u, rest)
+        last = (0.0, 0.0) if rest[1] else (max(b[-1], 0.0), a[-1])
+        bk, ak = np.r_[bk.ravel(), last[0]], np.r_[ak.ravel(), last[1]]
+        dt = self._sub_times(s, b, a, knots, rest)
         tk = np.r_[0.0, np.cumsum(dt)]
         self.t, self.p, self.v, self.acc = tk, sk, np.sqrt(bk), ak
         self.duration = float(tk[-1])
@@ -80,7 +90,7 @@ class PathSpeed:
         self.h = h
 
     @staticmethod
-    def _sub_times(s, b, a, knots):
+    def _sub_times(s, b, a, knots, rest):
         """Times of the ``knots`` sub-intervals of every segment (end segments exact)."""
         edges = np.arange(knots + 1) / knots
         x, w = _GAUSS
@@ -88,12 +98,14 @@ class PathSpeed:
         out = np.empty((len(ds), knots))
         for j in range(knots):
             u = edges[j] + (edges[j + 1] - edges[j]) * 0.5 * (x + 1.0)
-            bb, _ = segment_profile(s, b, a, u)
+            bb, _ = segment_profile(s, b, a, u, rest)
             out[:, j] = 0.5 * (edges[j + 1] - edges[j]) * ds * (w / np.sqrt(bb)).sum(axis=1)
         # constant jerk from rest: t(u) = t_1 u^(1/3), t_1 = 3 ds / sqrt(b_1)
         cube = np.cbrt(edges)
-        out[0] = 3.0 * ds[0] / np.sqrt(b[1]) * np.diff(cube)
-        out[-1] = 3.0 * ds[-1] / np.sqrt(b[-2]) * np.diff(cube)[::-1]
+        if rest[0]:
+            out[0] = 3.0 * ds[0] / np.sqrt(b[1]) * np.diff(cube)
+        if rest[1]:
+            out[-1] = 3.0 * ds[-1] / np.sqrt(b[-2]) * np.diff(cube)[::-1]
         return out.ravel()
 
     def sigma(self, t, order=3):
