@@ -8,6 +8,7 @@ from .map import plan
 from .memory import memory_estimate
 from .options import PlanOptions
 from .windows import memory_estimate_program, plan_program, wants_windows
+from .time_optimal.windowed import plan_windowed as plan_p3_windowed
 from .time_optimal.windowed import wants_windows as p3_windows
 
 
@@ -36,8 +37,7 @@ def plan_job(robot, contour, options=None, progress=None, window_progress=None, 
     plan with the defaults, and a windowed plan given other settings is refused."""
     options = options or PlanOptions()
     if options.problem == 'p3' and p3_windows(contour, options):
-        from .time_optimal.plan import plan_p3
-        return plan_p3(robot, contour, options, window_progress, cancel, executor=executor)
+        return plan_p3_windowed(robot, contour, options, window_progress, cancel, executor)
     if windowed(contour, options):
         if settings is not None:
             raise ConfigError('settings', 'a windowed plan uses the default optimizer '

@@ -23,6 +23,7 @@ from ..setup_cache import workspace_band
 from .speed_law import UnitSpeed
 
 BLEND_SEGMENTS = 3
+END_SPLITS = 3
 VARIABLES = ('phi', 'p', 'r', 'b', 'a')
 
 
@@ -157,6 +158,12 @@ def _points(law, segments, span=None):
     pts = np.union1d(np.r_[pts, law.S[change], P.end], [])
     keep = np.r_[True, np.diff(pts) > 1e-9 * max(P.end, 1e-3)]
     pts = pts[keep]
+    # the end segments run at constant jerk from and to rest (3 ds / sqrt(b) where a
+    # segment at speed takes ds / sqrt(b)): their first and last segment halved END_SPLITS
+    # times, so the start and stop take a short piece of the path only
+    first = pts[0] + (pts[1] - pts[0]) * 0.5 ** np.arange(1, END_SPLITS + 1)
+    tail = P.end - (P.end - pts[-2]) * 0.5 ** np.arange(1, END_SPLITS + 1)
+    pts = np.union1d(pts, np.r_[first, tail])
     if span is not None:
         lo, hi = (int(np.argmin(np.abs(pts - x))) for x in span)
         pts = pts[lo:hi + 1]

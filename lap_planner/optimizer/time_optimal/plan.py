@@ -19,7 +19,6 @@ from ..results import Iteration, PlanResult
 from .grid import PathGrid
 from .problem import optimise, split
 from .speed_law import PathSpeed, with_speed
-from .windowed import plan_windowed, wants_windows
 
 MAX_DURATION = 120.0      # s under the program's own time law: P3 plans it in one piece
 
@@ -35,16 +34,12 @@ def check_request(contour, options):
         raise ConfigError('method', 'problem p3 is planned by the default method only')
 
 
-def plan_p3(robot, contour, options, progress=None, cancel=None, fixed_phi=False,
-            executor=None):
-    """The P3 plan (:class:`PlanResult`, with ``contour`` the program as timed by it and
-    ``cycle_time_s``). ``fixed_phi``: phi stays the reference (the bench's peer (b)).
-    A program longer than ``MAX_DURATION`` (or with a window or a scheduler asked for) is
-    planned in windows (:mod:`.windowed`; ``progress`` then gets each finished window,
-    ``executor`` runs them)."""
+def plan_p3(robot, contour, options, progress=None, cancel=None, fixed_phi=False):
+    """The P3 plan in one piece (:class:`PlanResult`, with ``contour`` the program as timed
+    by it and ``cycle_time_s``). ``fixed_phi``: phi stays the reference (the bench's peer
+    (b)). A program longer than ``MAX_DURATION`` is planned in windows instead
+    (:mod:`.windowed`, dispatched by :func:`..planning.plan_job`)."""
     check_request(contour, options)
-    if wants_windows(contour, options):
-        return plan_windowed(robot, contour, options, progress, cancel, executor, fixed_phi)
     start = time.perf_counter()
     log = []
     result = PlanResult(options=options, robot=robot.config.name, iterations=log)

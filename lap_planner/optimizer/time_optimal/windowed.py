@@ -30,6 +30,7 @@ from ..results import PlanResult
 from ..window_workers import _WORKER, _Runner
 from ..windows import default_workers, layout
 from .grid import VARIABLES, PathGrid, unit_contour
+from .plan import MAX_DURATION, check_request, finish, reference_rows, solve_on_grid
 from .problem import optimise, split
 
 STAGES = ('overlap', 'core')
@@ -103,7 +104,6 @@ def solve_window(spec):
 def _solve(grid, contour, options, spec, cancel):
     """The window's P3: the overlapping pass as a one-piece plan (its ends free), the core
     pass from the overlapping window's answer with the joint states held."""
-    from .plan import reference_rows, solve_on_grid      # plan dispatches to this module
     if spec.stage == 'overlap':
         it, converged, _ = solve_on_grid(grid, contour, options, spec.fixed_phi, cancel,
                                          None, window=True)
@@ -121,7 +121,6 @@ def _solve(grid, contour, options, spec, cancel):
 def wants_windows(contour, options):
     """Whether P3 plans ``contour`` in windows: longer than ``plan.MAX_DURATION`` under its
     time law, or a window length or a Dask scheduler given."""
-    from .plan import MAX_DURATION
     return (contour.duration > MAX_DURATION or options.window is not None
             or options.scheduler is not None)
 
@@ -132,7 +131,7 @@ def plan_windowed(robot, contour, options, progress=None, cancel=None, executor=
     a one-piece plan's. ``progress`` gets a :class:`..window_types.ProgramProgress` after
     every window; ``executor``: a ``concurrent.futures`` executor for the windows (a Dask
     client's), else the process pool of ``options.workers`` (default: every core)."""
-    from .plan import finish
+    check_request(contour, options)
     start = time.perf_counter()
     if executor is None and options.scheduler is not None:
         from ..cluster import scheduler_executor
@@ -154,8 +153,10 @@ def plan_windowed(robot, contour, options, progress=None, cancel=None, executor=
             joints = _joints(windows, first)
             windows = runner.run(_core_specs(windows, first, joints, contour, robot))
             if not _failed(result, windows, runner, start):
-                grid, x = stitch(robot, contour, windows, joints)
+                grid, x, mismatch = stitch(robot, contour, windows, joints)
                 result.converged = True
+                result.joints_sigma = np.array([spec.core[0] for spec in first[1:]])
+                result.joint_mismatch = mismatch
                 return finish(robot, grid, _Point(x), result, fixed_phi, start, cancel)
     finally:
         runner.close()
@@ -242,12 +243,16 @@ class StitchedGrid:
 
 
 def stitch(robot, contour, windows, joints):
-    """``(StitchedGrid, x)``: the cores joined, each joint once at its agreed state."""
+    """``(StitchedGrid, x, mismatch)``: the cores joined, each joint once at its agreed
+    state; ``mismatch`` the largest difference of a core's own end value from it."""
     parts = {k: [] for k in ('s', 'lower', 'upper', *VARIABLES)}
+    mismatch = 0.0
     for k, w in enumerate(windows):
         keep = slice(0, len(w.s) if k == len(windows) - 1 else len(w.s) - 1)
         v = split(w.x, len(w.s))
         if k > 0:
+            mismatch = max(mismatch, float(np.max(np.abs(_at(w, w.s[0]) - joints[k - 1]))),
+                           float(np.max(np.abs(_at(windows[k - 1], w.s[0]) - joints[k - 1]))))
             for name, value in zip(VARIABLES, joints[k - 1]):
                 v[name] = v[name].copy()
                 v[name][0] = value
@@ -258,4 +263,4 @@ def stitch(robot, contour, windows, joints):
     cat = {k: np.concatenate(v) for k, v in parts.items()}
     grid = StitchedGrid(robot, contour, cat['s'], cat['lower'], cat['upper'],
                         windows[0].reference[0])
-    return grid, np.concatenate([cat[name] for name in VARIABLES])
+    return grid, np.concatenate([cat[name] for name in VARIABLES]), mismatch
