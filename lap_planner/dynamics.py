@@ -17,8 +17,7 @@ import numpy as np
 from .config import GRAVITY
 from .contours.base import spin_of
 from .geometry import cross_c, dot
-from .robots import base as robot_base
-from .robots.base import blocks
+from .robots.motion import BLOCK, blocks
 
 
 def effective_wrench(body):
@@ -135,13 +134,14 @@ class ForceSplit:
     R: np.ndarray
 
 
-def force_split(robot, samples, phi, phi_dot, phi_ddot):
+def force_split(robot, samples, phi, phi_dot, phi_ddot, block=BLOCK):
     """``tau0`` and ``A1 = d tau / d f`` of Eq. 16 from one pose, one rate level and one
     ``J_p^T`` factorisation for both right-hand sides (:class:`ForceSplit`), in cache-sized
-    pieces. The arrays are views of the component-first results (no copies)."""
+    pieces of ``block`` points (:data:`~lap_planner.robots.motion.BLOCK`). The arrays are
+    views of the component-first results (no copies)."""
     n = len(samples)
     args = [np.broadcast_to(x, (n,)) for x in (phi, phi_dot, phi_ddot)]
-    pieces = blocks(n)
+    pieces = blocks(n, block)
     parts = []
     for b in pieces:
         sub = samples.take(b) if len(pieces) > 1 else samples
@@ -230,7 +230,7 @@ class Linearisation:
         return Linearisation(**{k: v[index] for k, v in self.__dict__.items()})
 
 
-def linearise(robot, samples, phi, phi_dot, phi_ddot, f):
+def linearise(robot, samples, phi, phi_dot, phi_ddot, f, block=BLOCK):
     """Linearise Eq. 25 about ``(phi, phi_dot, phi_ddot, f)`` on the grid (Eq. 32).
 
     One pose (:meth:`Robot.pose`) carries four rate levels ``(phi_dot, phi_ddot)``,
@@ -241,13 +241,14 @@ def linearise(robot, samples, phi, phi_dot, phi_ddot, f):
     ``D = -J_p^-T (F' + J_p'^T tau)``: ``J_p'`` and the pose's ``d/dphi`` analytic
     (:meth:`Robot.pose_step`), ``F'`` by complex step through the rate level alone, so no
     complex geometry and no complex solve; ``K`` makes the model exact at the iterate.
-    Evaluated in pieces of ``robots.base.BLOCK / 4`` points (4 rate sets: the rate level's
-    arrays then stay in the cache).
+    Evaluated in pieces of ``block / 4`` points (4 rate sets of ``block`` rate-level
+    evaluations, :data:`~lap_planner.robots.motion.BLOCK`: the rate level's arrays then stay
+    in the cache).
     """
     n = len(samples)
     args = [np.broadcast_to(np.asarray(x, dtype=float), (n,))
             for x in (phi, phi_dot, phi_ddot, f)]
-    pieces = blocks(n, max(1, robot_base.BLOCK // 4))
+    pieces = blocks(n, max(1, block // 4))
     parts = [_linearise(robot, samples.take(b) if len(pieces) > 1 else samples,
                         *(x[b] for x in args)) for b in pieces]
     return parts[0] if len(parts) == 1 else Linearisation(

@@ -178,3 +178,50 @@ def inverse3_c(A, unit_columns=False):
             squares = (A * A.conj()).real if np.iscomplexobj(A) else A * A
             ratio /= np.sqrt(squares.sum(axis=0).prod(axis=0))
     return inverse, ratio
+
+
+def skew_c(v):
+    """Cross-product matrices ``[v]x`` (3, 3, ...) of component-first vectors ``v`` (3, ...)."""
+    out = np.zeros((3,) + v.shape, v.dtype)
+    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+        out[i, j], out[j, i] = -v[k], v[k]
+    return out
+
+
+def acceleration_map_c(omega, alpha, out=None):
+    """``[alpha]x + [omega]x^2 = omega omega^T - |omega|^2 E + [alpha]x`` (3, 3, ...) of
+    component-first ``omega``, ``alpha`` (3, ...), into ``out`` if given: it maps the arm of
+    a point fixed to a rotating body to the point's acceleration relative to the arm's
+    origin."""
+    out = np.multiply(omega[:, None], omega[None], out=out)
+    square = dot_c(omega, omega)
+    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+        out[i, i] -= square
+        out[i, j] -= alpha[k]
+        out[j, i] += alpha[k]
+    return out
+
+
+def lift(arms):
+    """``G_i = [I, -[s_i]x]`` (..., 3, 6): a point's displacement at arm ``s_i`` from the
+    displacement and rotation ``dX`` of the body that carries it."""
+    eye = np.broadcast_to(np.eye(3), arms.shape[:-1] + (3, 3))
+    return np.concatenate([eye, -skew(arms)], axis=-1)
+
+
+def is_axisymmetric(inertia):
+    """A body-frame inertia ``diag(a, a, c)``: axisymmetric about the body's z axis."""
+    return np.array_equal(inertia, np.diag([inertia[0, 0], inertia[0, 0], inertia[2, 2]]))
+
+
+def rotated_inertia_c(inertia, Rc, w, axisymmetric):
+    """``R I R^T`` (3, 3, N), the fixed-frame inertia of a body-frame inertia ``I`` for
+    component-first rotations ``Rc`` (3, 3, N); for ``I = diag(a, a, c)`` (``axisymmetric``
+    about the body's z axis, ``w`` (3, N) in the fixed frame) ``a E + (c - a) w w^T``, no
+    product."""
+    if axisymmetric:
+        a, c = inertia[0, 0], inertia[2, 2]
+        out = (c - a) * (w[:, None] * w[None])
+        out[[0, 1, 2], [0, 1, 2]] += a
+        return out
+    return np.einsum('aln,bln->abn', np.matmul(inertia.T, Rc), Rc)

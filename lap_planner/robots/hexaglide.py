@@ -4,7 +4,9 @@ import numpy as np
 from ..config import GRAVITY, MAX_LENGTH, _array, _get, _per_leg, unit_vectors
 from ..errors import ConfigError
 from ..geometry import cross, cross_c, dot, dot_c, skew
-from .base import LegGeometry, Robot, derived, leg_body
+from .base import Robot, derived
+from .bodies import leg_body
+from .pose import LegGeometry
 
 
 class Hexaglide(Robot):

@@ -4,7 +4,9 @@ import numpy as np
 from ..config import GRAVITY
 from ..errors import ConfigError
 from ..geometry import cross, cross_c, dot, dot_c, norm, skew
-from .base import LegGeometry, Robot, derived, leg_body
+from .base import Robot, derived
+from .bodies import leg_body
+from .pose import LegGeometry
 
 
 class StewartPlatform(Robot):

@@ -189,24 +189,25 @@ def test_fast_path_is_as_accurate_as_the_reference(robot, circle):
 
 
 @pytest.mark.slow
-def test_pieces_of_a_long_grid_equal_the_whole(robot, circle, monkeypatch):
-    """Above ``BLOCK`` points the model is evaluated in pieces (for the cache; ``linearise``
-    above ``BLOCK / 4``); the pieces put together are the reference's whole-grid evaluation
-    (``BLOCK`` made small here to keep the test short)."""
-    from lap_planner.robots import base
-    from lap_planner.robots.base import blocks
-    monkeypatch.setattr(base, 'BLOCK', 1024)
-    n = base.BLOCK + 77
-    assert [b.stop - b.start for b in blocks(n)] == [n // 2, n - n // 2]
+def test_pieces_of_a_long_grid_equal_the_whole(robot, circle):
+    """Above ``block`` points the model is evaluated in pieces (for the cache; ``linearise``
+    above ``block / 4``); the pieces put together are the reference's whole-grid evaluation
+    (``block`` made small here, below the default ``BLOCK``, to keep the test short)."""
+    from lap_planner.robots.motion import BLOCK, blocks
+    block = 1024
+    assert block < BLOCK
+    n = block + 77
+    assert [b.stop - b.start for b in blocks(n, block)] == [n // 2, n - n // 2]
     s, phi, pd, pdd, f = _states(robot, circle, 31, n=n)
     old = ref.linearise(robot, s, phi, pd, pdd, f)
-    new = linearise(robot, s, phi, pd, pdd, f)
+    new = linearise(robot, s, phi, pd, pdd, f, block=block)
     scale = np.abs(old.tau).max()
     for key in old.__dict__:
         _close(getattr(new, key), getattr(old, key), scale if key in FORCES else None, key)
-    split = force_split(robot, s, phi, pd, pdd)
+    split = force_split(robot, s, phi, pd, pdd, block=block)
     _close(split.tau0 + split.a1 * f[:, None], old.tau, what='force_split')
-    motion = robot.motion(s, phi, pd, pdd)
+    motion = robot.motion(s, phi, pd, pdd, block=block)
+    assert len(motion.parts) == 2
     _close(actuator_forces(robot, s, phi, pd, pdd, f, motion=motion), old.tau, what='tau')
     _close(motion.q_dot, old.q_dot, what='q_dot')
     _close(motion.geometry.joints, ref.geometry(robot, s.P, motion.R)['joints'], what='joints')
@@ -282,7 +283,7 @@ def test_block_factorisation_of_jp_transposed_equals_lapack(robot, circle):
     points go to LAPACK), for a batch of right-hand sides; a singular ``J_p`` raises as
     LAPACK does."""
     from lap_planner.geometry import inverse3_c
-    from lap_planner.robots.base import WELL_CONDITIONED, TransposedJacobian
+    from lap_planner.robots.jacobian import WELL_CONDITIONED, TransposedJacobian
     s, phi, pd, pdd, f = _states(robot, circle, 35, n=400, spread=1.5)
     pose = robot.pose(s, phi)
     jac_t = np.ascontiguousarray(pose.jacobian_c.transpose(2, 0, 1))       # (N, 6, 6)
