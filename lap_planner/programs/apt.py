@@ -108,113 +108,153 @@ def read_apt(text, source='<program>', chord_tolerance=CHORD_TOLERANCE, max_poin
     if not (np.isfinite(chord_tolerance) and chord_tolerance > 0):
         raise ConfigError('chord_tolerance', f'must be a positive length in m, got '
                           f'{chord_tolerance!r}')
-    out = ToolpathBuilder(source, max_points)
-    unit, units_seen = MM, False
-    feed = None                        # m/s
-    axis = np.array([0.0, 0.0, 1.0])
-    rapid_next = False
-    circle = None                      # (line, centre, normal, radius)
-    spindle, spindle_seen = True, False
-    msys = None
+    reader = _AptReader(ToolpathBuilder(source, max_points), chord_tolerance)
     for line, major, params in _records(text, source):
         if major == 'FINI':
             break
-        if major == 'UNITS':
-            word = params[0].upper() if params else ''
-            if word in ('MM', 'MILLIMETERS', 'MILLIMETRES'):
-                unit = MM
-            elif word in ('INCHES', 'INCH', 'IN'):
-                unit = INCH
-            else:
-                raise program_error(source, line, f'UNITS/{word or "?"}: unknown units '
-                                    '(MM or INCHES)')
-            units_seen = True
-        elif major == 'MULTAX':
-            word = params[0].upper() if params else 'ON'
-            if word not in ('ON', 'OFF'):
-                raise program_error(source, line, f'MULTAX/{word}: ON or OFF expected')
-            if word == 'OFF':
-                axis = np.array([0.0, 0.0, 1.0])
-        elif major == 'FEDRAT':
-            feed = _fedrat(params, unit, source, line)
-        elif major == 'RAPID':
-            rapid_next = True
-        elif major == 'DELAY':
-            if any(p.upper() == 'REV' for p in params):
-                raise program_error(source, line, 'DELAY/REV (a dwell in spindle '
-                                    'revolutions) is not supported: give it in seconds')
-            values = _numbers(params, source, line, major)
-            if len(values) != 1:
-                raise program_error(source, line, 'DELAY needs one time in seconds')
-            out.dwell(values[0], spindle, line, f'DELAY/{values[0]:g}')
-        elif major == 'SPINDL':
-            words = {p.upper() for p in params}
-            spindle = 'OFF' not in words and 'LOCK' not in words
-            spindle_seen = True
-            out.spindle_state = _spindl(params, out.spindle_state, spindle, source, line)
-        elif major == 'TLAXIS':
-            axis = _axis(_numbers(params, source, line, major)[:3], source, line)
-        elif major == 'CIRCLE':
-            values = _numbers(params, source, line, major)
-            if len(values) < 7:
-                raise program_error(source, line, 'CIRCLE needs xc, yc, zc, i, j, k, r')
-            if not out.started:
-                raise program_error(source, line, 'CIRCLE before the first GOTO: the arc '
-                                    'has no start')
-            normal = _axis(values[3:6], source, line, 'circle axis')
-            if not values[6] > 0:
-                raise program_error(source, line, f'CIRCLE radius {values[6]:g} must be '
-                                    'positive')
-            circle = (line, np.array(values[:3]) * unit, normal, values[6] * unit)
-        elif major in ('GOTO', 'FROM', 'GODLTA'):
-            values = _numbers(params, source, line, major)
-            if len(values) not in (3, 6):
-                raise program_error(source, line, f'{major} needs 3 or 6 numbers, got '
-                                    f'{len(values)}')
-            point = np.array(values[:3], dtype=float) * unit
-            if major == 'GODLTA':
-                if not out.started:
-                    raise program_error(source, line, 'GODLTA before the first GOTO')
-                point = out.position + point
-            if len(values) == 6:
-                axis = _axis(values[3:], source, line)
-            if major == 'FROM' or not out.started:
-                if out.started:
-                    raise program_error(source, line, 'FROM after the first move')
-                if circle is not None:
-                    raise program_error(source, line, 'CIRCLE before the first GOTO')
-                out.start(point, axis)
-                rapid_next = False
-                continue
-            _goto(out, line, point, axis, feed, rapid_next, circle, spindle, chord_tolerance)
-            rapid_next, circle = False, None
-        elif major == 'MSYS':
-            values = tuple(_numbers(params, source, line, major))
-            if len(values) != 9:
-                raise program_error(source, line, 'MSYS needs 9 numbers (origin, X and Y axes)')
-            if msys is not None and values != msys:
-                raise program_error(source, line, f'MSYS: {_REFUSED["MSYS"]}')
-            msys = values
-            out.note(line, 'MSYS', 'MSYS: GOTOs are taken in the machine coordinate system '
-                     'it names (the placement puts that frame on the robot)')
+        reader.record(line, major, params)
+    return reader.finish()
+
+
+class _AptReader:
+    """A CL file being read, record by record: the modal state (units, feed, tool axis, a
+    pending ``RAPID`` or ``CIRCLE``, the spindle, the ``MSYS`` frame) and one method per
+    record that moves the tool or changes that state."""
+
+    def __init__(self, out, chord_tolerance):
+        self.out, self.source, self.chord_tolerance = out, out.source, chord_tolerance
+        self.unit, self.units_seen = MM, False
+        self.feed = None                        # m/s
+        self.axis = np.array([0.0, 0.0, 1.0])
+        self.rapid_next = False
+        self.arc = None                         # CIRCLE: (line, centre, normal, radius)
+        self.spindle, self.spindle_seen = True, False
+        self.frame = None                       # MSYS's nine numbers
+        self.handlers = {'UNITS': self.units, 'MULTAX': self.multax, 'FEDRAT': self.fedrat,
+                         'RAPID': self.rapid, 'DELAY': self.delay, 'SPINDL': self.spindl,
+                         'TLAXIS': self.tlaxis, 'CIRCLE': self.circle, 'GOTO': self.motion,
+                         'FROM': self.motion, 'GODLTA': self.motion, 'MSYS': self.msys}
+
+    def error(self, line, text):
+        return program_error(self.source, line, text)
+
+    def record(self, line, major, params):
+        """Read one record: its handler, or a note for a record that does not move the
+        tool, or a refusal; a pending ``CIRCLE`` must be followed by the ``GOTO`` ending
+        it."""
+        handler = self.handlers.get(major)
+        if handler is not None:
+            handler(line, major, params)
         elif major in _HARMLESS_OFF and [p.upper() for p in params] == ['OFF']:
-            out.note(line, major, f'{major}/OFF ignored')
+            self.out.note(line, major, f'{major}/OFF ignored')
         elif major in _REFUSED:
-            raise program_error(source, line, f'{major}: {_REFUSED[major]}')
+            raise self.error(line, f'{major}: {_REFUSED[major]}')
         elif major in _IGNORED:
-            out.note(line, major, f'{major} ignored ({_IGNORED[major]})')
+            self.out.note(line, major, f'{major} ignored ({_IGNORED[major]})')
         else:
-            raise program_error(source, line, f'unknown APT record {major!r}: remove it or '
-                                'output the CL file without it')
-        if circle is not None and major not in ('CIRCLE', 'FEDRAT', 'PPRINT', 'RAPID'):
+            raise self.error(line, f'unknown APT record {major!r}: remove it or output the '
+                             'CL file without it')
+        if self.arc is not None and major not in ('CIRCLE', 'FEDRAT', 'PPRINT', 'RAPID'):
             if major not in _IGNORED:
-                raise program_error(source, line, f'CIRCLE on line {circle[0]} must be '
-                                    f'followed by the GOTO that ends the arc, not {major}')
-    if circle is not None:
-        raise program_error(source, circle[0], 'CIRCLE is not followed by the GOTO ending it')
-    if not units_seen:
-        out.note(None, 'units', 'no UNITS record: millimetres assumed')
-    return out.build(spindle_seen=spindle_seen)
+                raise self.error(line, f'CIRCLE on line {self.arc[0]} must be followed by the '
+                                 f'GOTO that ends the arc, not {major}')
+
+    def finish(self):
+        """The toolpath, once every record is read."""
+        if self.arc is not None:
+            raise self.error(self.arc[0], 'CIRCLE is not followed by the GOTO ending it')
+        if not self.units_seen:
+            self.out.note(None, 'units', 'no UNITS record: millimetres assumed')
+        return self.out.build(spindle_seen=self.spindle_seen)
+
+    def units(self, line, major, params):
+        word = params[0].upper() if params else ''
+        if word in ('MM', 'MILLIMETERS', 'MILLIMETRES'):
+            self.unit = MM
+        elif word in ('INCHES', 'INCH', 'IN'):
+            self.unit = INCH
+        else:
+            raise self.error(line, f'UNITS/{word or "?"}: unknown units (MM or INCHES)')
+        self.units_seen = True
+
+    def multax(self, line, major, params):
+        word = params[0].upper() if params else 'ON'
+        if word not in ('ON', 'OFF'):
+            raise self.error(line, f'MULTAX/{word}: ON or OFF expected')
+        if word == 'OFF':
+            self.axis = np.array([0.0, 0.0, 1.0])
+
+    def fedrat(self, line, major, params):
+        self.feed = _fedrat(params, self.unit, self.source, line)
+
+    def rapid(self, line, major, params):
+        self.rapid_next = True
+
+    def delay(self, line, major, params):
+        if any(p.upper() == 'REV' for p in params):
+            raise self.error(line, 'DELAY/REV (a dwell in spindle revolutions) is not '
+                             'supported: give it in seconds')
+        values = _numbers(params, self.source, line, major)
+        if len(values) != 1:
+            raise self.error(line, 'DELAY needs one time in seconds')
+        self.out.dwell(values[0], self.spindle, line, f'DELAY/{values[0]:g}')
+
+    def spindl(self, line, major, params):
+        words = {p.upper() for p in params}
+        self.spindle = 'OFF' not in words and 'LOCK' not in words
+        self.spindle_seen = True
+        self.out.spindle_state = _spindl(params, self.out.spindle_state, self.spindle,
+                                         self.source, line)
+
+    def tlaxis(self, line, major, params):
+        self.axis = _axis(_numbers(params, self.source, line, major)[:3], self.source, line)
+
+    def circle(self, line, major, params):
+        values = _numbers(params, self.source, line, major)
+        if len(values) < 7:
+            raise self.error(line, 'CIRCLE needs xc, yc, zc, i, j, k, r')
+        if not self.out.started:
+            raise self.error(line, 'CIRCLE before the first GOTO: the arc has no start')
+        normal = _axis(values[3:6], self.source, line, 'circle axis')
+        if not values[6] > 0:
+            raise self.error(line, f'CIRCLE radius {values[6]:g} must be positive')
+        self.arc = (line, np.array(values[:3]) * self.unit, normal, values[6] * self.unit)
+
+    def motion(self, line, major, params):
+        """``GOTO``, ``FROM``, ``GODLTA``: the start of the toolpath, or a move (rapid,
+        straight, or the arc of a pending ``CIRCLE``)."""
+        out = self.out
+        values = _numbers(params, self.source, line, major)
+        if len(values) not in (3, 6):
+            raise self.error(line, f'{major} needs 3 or 6 numbers, got {len(values)}')
+        point = np.array(values[:3], dtype=float) * self.unit
+        if major == 'GODLTA':
+            if not out.started:
+                raise self.error(line, 'GODLTA before the first GOTO')
+            point = out.position + point
+        if len(values) == 6:
+            self.axis = _axis(values[3:], self.source, line)
+        if major == 'FROM' or not out.started:
+            if out.started:
+                raise self.error(line, 'FROM after the first move')
+            if self.arc is not None:
+                raise self.error(line, 'CIRCLE before the first GOTO')
+            out.start(point, self.axis)
+            self.rapid_next = False
+            return
+        _goto(out, line, point, self.axis, self.feed, self.rapid_next, self.arc, self.spindle,
+              self.chord_tolerance)
+        self.rapid_next, self.arc = False, None
+
+    def msys(self, line, major, params):
+        values = tuple(_numbers(params, self.source, line, major))
+        if len(values) != 9:
+            raise self.error(line, 'MSYS needs 9 numbers (origin, X and Y axes)')
+        if self.frame is not None and values != self.frame:
+            raise self.error(line, f'MSYS: {_REFUSED["MSYS"]}')
+        self.frame = values
+        self.out.note(line, 'MSYS', 'MSYS: GOTOs are taken in the machine coordinate system '
+                      'it names (the placement puts that frame on the robot)')
 
 
 def _fedrat(params, unit, source, line):
