@@ -46,6 +46,19 @@ def _cap_reach(v1, dist, acc, jerk):
     return v1 + max(float(x), 0.0)
 
 
+def _look_ahead(speeds, lengths, acc, jerk):
+    """The join speeds (a list, ``len(lengths) + 1``) lowered so that every segment can slow
+    down in time for the next join (backward pass) and speed up in time from the last one
+    (forward pass), with the segments' ``lengths`` and acceleration and jerk limits."""
+    speeds = list(speeds)
+    n = len(lengths)
+    for i in range(n - 1, -1, -1):           # backward: able to slow down in time
+        speeds[i] = min(speeds[i], _cap_reach(speeds[i + 1], lengths[i], acc[i], jerk[i]))
+    for i in range(n):                       # forward: able to speed up in time
+        speeds[i + 1] = min(speeds[i + 1], _cap_reach(speeds[i], lengths[i], acc[i], jerk[i]))
+    return speeds
+
+
 class FeedProfile:
     """Speed caps and the feed ``sigma(t)`` of :class:`~.timelaw.TimeLaw`."""
 
@@ -131,10 +144,20 @@ class FeedProfile:
         The profile of a segment starts and ends at zero path acceleration, so a run of short
         pieces is one segment: otherwise their slightly different caps would make the feed
         ripple with an S-curve per piece."""
-        InputParameter, Result, Ruckig, Trajectory = self._ruckig
+        starts, cap, acc, jerk, lengths, speeds, hold = self._segments()
+        speeds = _look_ahead(speeds, lengths.tolist(), (_PASS_MARGIN * acc).tolist(),
+                             (_PASS_MARGIN * jerk).tolist())
+        self.join_speed = np.array(speeds)
+        phases = self._profiles(starts, cap, acc, jerk, lengths, speeds)
+        self._phase_table(phases, hold)
+
+    def _segments(self):
+        """The feed segments: their first pieces, the smallest cap on speed, acceleration
+        and jerk of their pieces, their lengths in ``sigma``, the largest speeds at their
+        joins before look-ahead and the time held at rest at each join (a dwell at an
+        interior vertex: a segment starts there, at rest, an exact stop)."""
         P = self.path
         starts = _feed_runs(self.piece_cap.tolist(), FEED_RUN_SPREAD)
-        # a dwell at an interior vertex: a segment starts there, at rest (exact stop)
         dwell = self.vertex_dwell
         stops = np.flatnonzero(dwell[1:-1] > 0) + 1
         stop_pieces = np.searchsorted(P.start, self.S[stops])
@@ -142,8 +165,7 @@ class FeedProfile:
         cap = np.minimum.reduceat(self.piece_cap, starts)
         acc = np.minimum.reduceat(self.piece_acc, starts)
         jerk = np.minimum.reduceat(self.piece_jerk, starts)
-        seg_start = P.start[starts]
-        lengths = np.diff(np.r_[seg_start, P.end])
+        lengths = np.diff(np.r_[P.start[starts], P.end])
         n = len(starts)
         self.segment_piece = starts
         V = np.zeros(n + 1)
@@ -153,27 +175,28 @@ class FeedProfile:
         stop_join = np.searchsorted(starts, stop_pieces)
         V[stop_join] = 0.0
         hold[stop_join] = dwell[stops]
-        a_pass, j_pass = (_PASS_MARGIN * acc).tolist(), (_PASS_MARGIN * jerk).tolist()
-        lens = lengths.tolist()
-        Vl = V.tolist()
-        for i in range(n - 1, -1, -1):           # backward: able to slow down in time
-            Vl[i] = min(Vl[i], _cap_reach(Vl[i + 1], lens[i], a_pass[i], j_pass[i]))
-        for i in range(n):                       # forward: able to speed up in time
-            Vl[i + 1] = min(Vl[i + 1], _cap_reach(Vl[i], lens[i], a_pass[i], j_pass[i]))
-        self.join_speed = np.array(Vl)
+        return starts, cap, acc, jerk, lengths, V.tolist(), hold
+
+    def _profiles(self, starts, cap, acc, jerk, lengths, speeds):
+        """Ruckig's jerk-limited profile of every segment, from its start speed to its end
+        speed (``speeds`` at the joins) at zero acceleration: per segment the durations and
+        jerks of its 7 phases, and the acceleration, speed and position at their 8
+        boundaries, ``(t, j, a, v, p)``."""
+        InputParameter, Result, Ruckig, Trajectory = self._ruckig
+        n = len(starts)
         otg, traj, inp = Ruckig(1), Trajectory(1), InputParameter(1)
         phase_t = np.empty((n, 7))
         phase_j = np.empty((n, 7))
         phase_a = np.empty((n, 8))
         phase_v = np.empty((n, 8))
         phase_p = np.empty((n, 8))
-        capl, accl, jerkl = cap.tolist(), acc.tolist(), jerk.tolist()
+        capl, accl, jerkl, lens = cap.tolist(), acc.tolist(), jerk.tolist(), lengths.tolist()
         inp.current_acceleration, inp.target_acceleration = [0.0], [0.0]
         inp.current_position = [0.0]
         for i in range(n):
-            inp.current_velocity = [Vl[i]]
-            inp.target_position, inp.target_velocity = [lens[i]], [Vl[i + 1]]
-            inp.max_velocity = [max(capl[i], Vl[i], Vl[i + 1])]
+            inp.current_velocity = [speeds[i]]
+            inp.target_position, inp.target_velocity = [lens[i]], [speeds[i + 1]]
+            inp.max_velocity = [max(capl[i], speeds[i], speeds[i + 1])]
             inp.max_acceleration, inp.max_jerk = [accl[i]], [jerkl[i]]
             res = otg.calculate(inp, traj)
             if res not in (Result.Working, Result.Finished):
@@ -182,6 +205,17 @@ class FeedProfile:
             prof = traj.profiles[0][0]
             phase_t[i], phase_j[i] = prof.t, prof.j
             phase_a[i], phase_v[i], phase_p[i] = prof.a, prof.v, prof.p
+        return phase_t, phase_j, phase_a, phase_v, phase_p
+
+    def _phase_table(self, phases, hold):
+        """The feed as one table of constant-jerk phases in time order (what :meth:`sigma`
+        and :meth:`time_at` look up): the segments' profiles one after the other, and the
+        holds at rest (``hold`` at each join) as phases of zero speed; the dwells' times and
+        the pieces' times."""
+        phase_t, phase_j, phase_a, phase_v, phase_p = phases
+        P = self.path
+        n = len(phase_t)
+        seg_start = P.start[self.segment_piece]
         dur = phase_t.sum(axis=1)
         # segment i starts after the segments before it and the holds up to its start
         self.segment_time = np.concatenate([[0.0], np.cumsum(dur)]) + np.cumsum(hold)
@@ -205,6 +239,7 @@ class FeedProfile:
         self._ph_dur = np.concatenate([phase_t.ravel(), hold[held]])[order]
         self.duration = float(self.segment_time[-1] + hold[-1])
         # the dwells in time: [hold_start, hold_end) per dwelling vertex, its cutting state
+        dwell = self.vertex_dwell
         vertex = np.flatnonzero(dwell > 0)
         self.hold_vertex = vertex
         self.hold_start = np.sort(hold_t0)
