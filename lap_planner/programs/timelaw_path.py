@@ -116,6 +116,15 @@ class BlendedPath:
 
     def _moves(self, tp):
         """Per-move data; moves without tip or axis motion are dropped (counted)."""
+        idx, turn = self._kept_moves(tp)
+        self.kind, self.cutting, self.line = tp.kind[idx], tp.cutting[idx], tp.line[idx]
+        self._programmed_feed(tp, idx, turn)
+
+    def _kept_moves(self, tp):
+        """The moves kept (indices into the toolpath's, returned with their axis turns,
+        rad), their polyline in ``sigma`` (points, axes, lengths, ``S``) and the dwells at
+        its vertices; refuses a program whose tool does not move or whose axis turns by 90
+        degrees or more in one move."""
         tip_len = tp.lengths()
         turn = np.arccos(np.clip(dot(tp.axes[1:], tp.axes[:-1]), -1.0, 1.0))
         sig = np.hypot(tip_len, AXIS_LENGTH_SCALE * turn)
@@ -145,7 +154,13 @@ class BlendedPath:
         turn = np.arccos(np.clip(dot(ax[1:], ax[:-1]), -1.0, 1.0))
         self.sigma_length = np.hypot(self.tip_length, AXIS_LENGTH_SCALE * turn)
         self.S = np.concatenate([[0.0], np.cumsum(self.sigma_length)])
-        self.kind, self.cutting, self.line = tp.kind[idx], tp.cutting[idx], tp.line[idx]
+        return idx, turn
+
+    def _programmed_feed(self, tp, idx, turn):
+        """The kept moves' (``idx``, axis turns ``turn``) programmed tool-tip feed (G94,
+        rapids; G93: length over block time), nominal durations and cap on
+        ``d sigma / dt``; refuses a move without a feed and a program longer than
+        ``MAX_PROGRAM_DURATION``."""
         s = self.settings
         feed = np.where(self.kind == RAPID, s.rapid_feed, tp.feed[idx])
         block = tp.block_time[idx]
@@ -174,8 +189,8 @@ class BlendedPath:
                               f'time (rapids at {s.rapid_feed:g} m/s) reaches {total[k]:.6g} s '
                               f'here, more than {MAX_PROGRAM_DURATION:g} s: split the program')
         # cap on d sigma / dt from the programme
-        self.D_tip = np.diff(pts, axis=0) / self.sigma_length[:, None]
-        self.D_axis = np.diff(ax, axis=0) / self.sigma_length[:, None]
+        self.D_tip = np.diff(self.points, axis=0) / self.sigma_length[:, None]
+        self.D_axis = np.diff(self.axes, axis=0) / self.sigma_length[:, None]
         rate = np.linalg.norm(self.D_tip, axis=1)
         with np.errstate(divide='ignore', invalid='ignore'):
             tip_cap = np.where(rate > 1e-12, self.programmed_feed / rate, np.inf)
