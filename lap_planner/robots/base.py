@@ -65,8 +65,10 @@ class Robot(abc.ABC):
       (K, 6, N)`` and the links' summed wrenches ``y (3, K, 6, N)``.
 
     Optional: :meth:`reachable` (default: every pose), :meth:`config_fields` and
-    ``axisymmetric_links`` (its configuration), ``unit_columns``. Everything else (poses,
-    rates, inertias, the dynamics of :mod:`lap_planner.dynamics`) is shared.
+    ``axisymmetric_links`` (its configuration), ``unit_columns``. Everything else is
+    shared: the pose (:mod:`.pose`), the rate level (:mod:`.rates`), the motion in pieces
+    (:mod:`.motion`), the bodies (:mod:`.bodies`), ``J_p^T`` factored (:mod:`.jacobian`) and
+    the dynamics of :mod:`lap_planner.dynamics` (docs/architecture.md, "The robot models").
     """
 
     kind = ''
