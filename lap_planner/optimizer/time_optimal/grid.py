@@ -30,12 +30,15 @@ VARIABLES = ('phi', 'p', 'r', 'b', 'a')
 class PathGrid:
     """The points, rows and fixed data (unit-speed samples, band, feed caps) of P3."""
 
-    def __init__(self, robot, contour, segments, force, span=None):
+    def __init__(self, robot, contour, segments, force, span=None, rest=None):
         law = contour.time_law
         self.robot, self.contour, self.force = robot, contour, float(force)
-        self.s = _points(law, segments, span)
-        # at rest where the grid ends with the program (a window of it may end in motion)
-        self.rest = (self.s[0] <= law.path.start[0], self.s[-1] >= law.path.end)
+        s = _points(law, segments, span)
+        # the program's own ends; at rest there, or where ``rest`` says (a dwell), not
+        # elsewhere (a window of the program may end in motion)
+        self.ends_program = (s[0] <= law.path.start[0], s[-1] >= law.path.end)
+        self.rest = tuple(rest) if rest is not None else self.ends_program
+        self.s = _split_ends(s, self.rest)
         self.n = n = len(self.s)
         self.ds = np.diff(self.s)
         self.unit = unit = unit_contour(contour)
@@ -145,7 +148,7 @@ def scaled_samples(u, v, b, a):
 
 def _points(law, segments, span=None):
     """Grid points in sigma: every piece cut into equal segments (module docstring), the
-    cut/rapid switch vertices added; ``span`` ``(lo, hi)``: those in it (a window: its ends
+    cut/rapid switch and dwell vertices added; ``span`` ``(lo, hi)``: those in it (a window: its ends
     are the program's points nearest ``lo`` and ``hi``, so windows share their joints)."""
     P = law.path
     step = P.end / segments
@@ -155,19 +158,24 @@ def _points(law, segments, span=None):
     frac = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
     pts = starts + frac / np.repeat(count, count) * np.repeat(P.length, count)
     change = np.flatnonzero(law.cutting[1:] != law.cutting[:-1]) + 1
-    pts = np.union1d(np.r_[pts, law.S[change], P.end], [])
+    dwell = np.flatnonzero(law.vertex_dwell > 0)
+    pts = np.union1d(np.r_[pts, law.S[change], law.S[dwell], P.end], [])
     keep = np.r_[True, np.diff(pts) > 1e-9 * max(P.end, 1e-3)]
     pts = pts[keep]
-    # the end segments run at constant jerk from and to rest (3 ds / sqrt(b) where a
-    # segment at speed takes ds / sqrt(b)): their first and last segment halved END_SPLITS
-    # times, so the start and stop take a short piece of the path only
-    first = pts[0] + (pts[1] - pts[0]) * 0.5 ** np.arange(1, END_SPLITS + 1)
-    tail = P.end - (P.end - pts[-2]) * 0.5 ** np.arange(1, END_SPLITS + 1)
-    pts = np.union1d(pts, np.r_[first, tail])
     if span is not None:
         lo, hi = (int(np.argmin(np.abs(pts - x))) for x in span)
         pts = pts[lo:hi + 1]
     return pts
+
+
+def _split_ends(s, rest):
+    """The grid's first / last segment halved ``END_SPLITS`` times where it starts / ends at
+    rest: that segment runs at constant jerk (``3 ds / sqrt(b)``, where a segment at speed
+    takes ``ds / sqrt(b)``), so the start and the stop take a short piece of the path only."""
+    halves = 0.5 ** np.arange(1, END_SPLITS + 1)
+    extra = [s[0] + (s[1] - s[0]) * halves] if rest[0] else []
+    extra += [s[-1] - (s[-1] - s[-2]) * halves] if rest[1] else []
+    return np.union1d(s, np.concatenate(extra)) if extra else s
 
 
 def _feed_cap(law, s, samples):

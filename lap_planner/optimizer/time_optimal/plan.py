@@ -18,6 +18,7 @@ from ..cancellation import PlanCancelled
 from ..results import Iteration, PlanResult
 from .grid import PathGrid
 from .problem import optimise, split
+from .dwells import ChainedTrajectory, HeldSpeed, dwell_spans
 from .speed_law import PathSpeed, with_speed
 
 MAX_DURATION = 120.0      # s under the program's own time law: P3 plans it in one piece
@@ -55,6 +56,9 @@ def plan_p3(robot, contour, options, progress=None, cancel=None, fixed_phi=False
         if cancel is not None and cancel():
             raise PlanCancelled('planning cancelled')
     try:
+        spans = dwell_spans(contour.time_law)
+        if spans is not None:
+            return _plan_pieces(robot, contour, result, fixed_phi, spans, start, cancel, record)
         grid = PathGrid(robot, contour, options.segments, options.force)
         it, converged, fixed_phi = solve_on_grid(grid, contour, options, fixed_phi, cancel, record)
     except PlanCancelled as exc:
@@ -71,13 +75,54 @@ def plan_p3(robot, contour, options, progress=None, cancel=None, fixed_phi=False
     return finish(robot, grid, it, result, fixed_phi, start, cancel)
 
 
-def solve_on_grid(grid, contour, options, fixed_phi, cancel, record, window=False):
+def _plan_pieces(robot, contour, result, fixed_phi, spans, start, cancel, record):
+    """A program with dwells: every piece between dwelling vertices planned from rest to
+    rest in turn (phi from where the piece before stopped), the tool held at each for its
+    dwell (:mod:`.dwells`)."""
+    options, (cuts, holds) = result.options, spans
+    speeds, trajs, times, lower, upper, converged, phi0 = [], [], [], [], [], True, None
+    for s0, s1 in zip(cuts[:-1], cuts[1:]):
+        grid = PathGrid(robot, contour, options.segments, options.force, (s0, s1),
+                        rest=(True, True))
+        it, conv, fixed = solve_on_grid(grid, contour, options, fixed_phi, cancel, record,
+                                        phi0=phi0)
+        v = split(it.x, grid.n)
+        speeds.append(PathSpeed(grid.s, v['b'], v['a']))
+        trajs.append(PathTrajectory(grid, it.x, speeds[-1], fixed))
+        phi0 = float(trajs[-1].of_sigma(grid.s[-1:])[0][0])
+        t = speeds[-1].time_at(grid.s)
+        t[0], t[-1] = 0.0, speeds[-1].duration
+        times.append(t)
+        lower.append(grid.bounds.lower)
+        upper.append(grid.bounds.upper)
+        converged &= conv
+    speed = HeldSpeed(speeds, holds)
+    t = np.concatenate([ti + t0 for ti, t0 in zip(times, speed.start)])
+    lo, hi = np.concatenate(lower), np.concatenate(upper)
+    if holds[0] > 0:
+        t, lo, hi = np.r_[0.0, t], np.r_[lo[0], lo], np.r_[hi[0], hi]
+    if holds[-1] > 0:
+        t, lo, hi = np.r_[t, speed.duration], np.r_[lo, lo[-1]], np.r_[hi, hi[-1]]
+    result.converged = converged
+    if not converged:
+        result.error = f'p3 did not converge in {options.max_iterations} iterations'
+    return publish(robot, contour, speed, ChainedTrajectory(speed, trajs), t, _Band(lo, hi),
+                   result, start, cancel)
+
+
+class _Band:
+    def __init__(self, lower, upper):
+        self.lower, self.upper = lower, upper
+
+
+def solve_on_grid(grid, contour, options, fixed_phi, cancel, record, window=False,
+                  phi0=None):
     """The reference-phi path speed, then (free phi) both together from it. Returns
     ``(iterate, converged, phi_fixed)``: the together plan, or the reference-phi one where
     that runs shorter (it is a point of the same problem, phi = the reference exactly,
     which the piecewise cubic phi only approximates; not for a ``window``, whose phi
-    values its neighbours join). phi is held at the program's start (``phi0`` or the
-    reference) and, closed, end where the grid has them."""
+    values its neighbours join). phi is held at the grid's start where it is at rest
+    (``phi0``, else ``options.phi0`` or the reference) and, closed, at the program's end."""
     law, n = contour.time_law, grid.n
     t = law.time_at(grid.s)
     _, sd, sdd = law.sigma(t, order=2)
@@ -88,9 +133,10 @@ def solve_on_grid(grid, contour, options, fixed_phi, cancel, record, window=Fals
     if fixed_phi:
         return ref, conv_ref, True
     b = split(ref.x, n)
-    phi0 = grid.reference[0] if options.phi0 is None else float(options.phi0)
+    if phi0 is None:
+        phi0 = grid.reference[0] if options.phi0 is None else float(options.phi0)
     x1 = np.r_[grid.reference, grid.reference_p, grid.reference_r, b['b'], b['a']]
-    closed = all(grid.rest) and contour.is_closed(grid.robot.config.tool_length)
+    closed = all(grid.ends_program) and contour.is_closed(grid.robot.config.tool_length)
     phi_end = phi0 + grid.reference[-1] - grid.reference[0] if closed else None
     phi0 = phi0 if grid.rest[0] else None
     both, conv = optimise(grid, x1, jerk, phi0=phi0, phi_end=phi_end, rho=1.0, **kw)
@@ -155,20 +201,27 @@ class GivenForce:
 
 def finish(robot, grid, it, result, fixed_phi, start, cancel):
     """The timed contour, the grid series and the dense verification of the plan."""
-    opts = result.options
     v = split(it.x, grid.n)
     speed = PathSpeed(grid.s, v['b'], v['a'])
-    timed = with_speed(grid.contour, speed)
     traj = PathTrajectory(grid, it.x, speed, fixed_phi)
-    force = GivenForce(timed, opts.force)
     t = speed.time_at(grid.s)
     t[0], t[-1] = 0.0, speed.duration
+    return publish(robot, grid.contour, speed, traj, t, grid.bounds, result, start, cancel)
+
+
+def publish(robot, contour, speed, traj, t, bounds, result, start, cancel):
+    """``result`` filled from the plan's ``sigma(t)`` (``speed``) and ``phi(t)`` (``traj``):
+    the timed contour, the grid series at times ``t``, the band ``bounds`` at them, and the
+    dense verification."""
+    opts = result.options
+    timed = with_speed(contour, speed)
+    force = GivenForce(timed, opts.force)
     ev = evaluate_dense(robot, timed, t, traj(t, 0), traj(t, 1), traj(t, 2), force(t))
     result.t, result.phi, result.phi_dot, result.phi_ddot = t, ev.phi, ev.phi_dot, ev.phi_ddot
     result.f, result.tau, result.q_dot = ev.f, ev.tau, ev.motion.q_dot
     result.q = ev.motion.pose.q if hasattr(ev.motion.pose, 'q') else None
     result.tau_lower, result.tau_upper = force_bounds(robot.config, ev.motion.q_dot)
-    result.phi_lower, result.phi_upper = grid.bounds.lower, grid.bounds.upper
+    result.phi_lower, result.phi_upper = bounds.lower, bounds.upper
     result.margin = float(normalised_margin(ev.tau, ev.lower, ev.upper).min())
     result.interpolant, result.force_profile = traj, force
     result.cutting = np.asarray(timed.cutting_mask(t), dtype=bool)

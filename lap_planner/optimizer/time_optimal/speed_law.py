@@ -152,17 +152,18 @@ class UnitSpeed:
 
 def with_speed(contour, speed):
     """A copy of the program contour ``contour`` that executes ``speed`` (``sigma(t)``):
-    same path, frame, cutting flags and report, new timing. Dwells are refused (P3 plans
-    the motion between them only as one piece: not implemented)."""
+    same path, frame, cutting flags and report, new timing. The program's dwells are the
+    holds of ``speed`` (a :class:`.dwells.HeldSpeed`: ``hold_times``); a speed without them
+    is refused for a program with dwells."""
     law = contour.time_law
-    if np.any(law.vertex_dwell > 0):
-        raise ConfigError('problem', 'p3 does not plan programs with dwells (G4) yet')
     new_law = copy.copy(law)
     new_law.sigma, new_law.time_at = speed.sigma, speed.time_at
     new_law.duration = speed.duration
-    none = np.zeros(0)
-    new_law.hold_vertex, new_law.hold_start, new_law.hold_end = none.astype(int), none, none
-    new_law.hold_cutting = none.astype(bool)
+    if len(law.hold_vertex):
+        if not hasattr(speed, 'hold_times'):
+            raise ConfigError('problem', 'a path-speed law without holds cannot execute a '
+                              'program with dwells (G4)')
+        new_law.hold_start, new_law.hold_end = speed.hold_times(law.S[law.hold_vertex])
     P = law.path
     new_law.piece_time = speed.time_at(np.r_[P.start, P.end])
     new_law.piece_time[0], new_law.piece_time[-1] = 0.0, speed.duration

@@ -25,10 +25,11 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from ...errors import LapPlannerError
+from ...errors import ConfigError, LapPlannerError
 from ..results import PlanResult
 from ..window_workers import _WORKER, _Runner
 from ..windows import default_workers, layout
+from .dwells import dwell_spans
 from .grid import VARIABLES, PathGrid, unit_contour
 from .plan import MAX_DURATION, check_request, finish, reference_rows, solve_on_grid
 from .problem import optimise, split
@@ -132,6 +133,10 @@ def plan_windowed(robot, contour, options, progress=None, cancel=None, executor=
     every window; ``executor``: a ``concurrent.futures`` executor for the windows (a Dask
     client's), else the process pool of ``options.workers`` (default: every core)."""
     check_request(contour, options)
+    if dwell_spans(contour.time_law) is not None:
+        raise ConfigError('problem', 'p3 plans a program with dwells (G4) in one piece only '
+                          f'(at most {MAX_DURATION:g} s under its time law, no --window); this '
+                          f'one runs {contour.duration:.4g} s')
     start = time.perf_counter()
     if executor is None and options.scheduler is not None:
         from ..cluster import scheduler_executor
