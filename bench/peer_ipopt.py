@@ -51,7 +51,7 @@ from lap_planner.optimizer import (PlanOptions, context, evaluation, formulation
                                    iteration, map as map_module, plan, sparse_problems)
 from lap_planner.optimizer.context import PlanContext  # noqa: E402
 from lap_planner.optimizer.discretisation import initial_trajectory, interpolate  # noqa
-from lap_planner.optimizer.sparse_problems import collocation_maps  # noqa: E402
+from lap_planner.optimizer.collocation import collocation_maps  # noqa: E402
 from lap_planner.paths import config_dir  # noqa: E402
 from lap_planner.robots import load_robot  # noqa: E402
 from support import casadi_model  # noqa: E402

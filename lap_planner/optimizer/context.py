@@ -12,7 +12,7 @@ from ..contours.base import MotionSamples
 from ..errors import ConfigError
 from .boundary import DEFAULT_MODES, Boundary
 from .cancellation import PlanCancelled
-from .sparse_problems import collocation_maps, step_weights, subpoints
+from .collocation import collocation_maps, step_weights, subpoints
 from .pool import POOL
 from .results import Iteration
 from .settings import DEFAULT, OptimizerSettings
@@ -141,7 +141,7 @@ class PlanContext:
 
     def grid_point(self, row):
         """The grid point at or just before collocation point ``row`` (grid points first,
-        then the sub-points in :func:`formulations.subpoints` order)."""
+        then the sub-points in :func:`.collocation.subpoints` order)."""
         return row if row < self.n else int(self.sub_seg[row - self.n])
 
     def problem(self, stage):
@@ -253,7 +253,7 @@ class StepForce:
     """The cutting force at any instant of a grid force ``f``: 0 where the contour does not
     cut, else the grid force of the cutting ends of the instant's segment (linear between
     two, the one where one cuts, the nearest cutting grid point where neither does: see
-    :func:`formulations.step_weights`), so P2's constant level holds up to the very end of
+    :func:`.collocation.step_weights`), so P2's constant level holds up to the very end of
     a cut. The same weights form the LP/QP's row force. Without a mask (``cutting`` None):
     ``f`` linear, masked by the contour (picklable, unlike a closure)."""
 

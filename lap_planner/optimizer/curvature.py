@@ -23,7 +23,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..constraints.actuator_forces import linearised_rows
-from .sparse_problems import _product
+from .sparse_pattern import product
 
 EPS_PHI = 1e-7      # rad, the forward difference in phi (truncation 1e-5 relative, measured)
 EPS_RATE = 1.0      # rad/s: Eq. 32's coefficients are affine in phi_dot (exact at any step)
@@ -97,7 +97,7 @@ class GridCurvature:
         rows, cols, weights, sources = [], [], [], []
         for i in range(k):
             for j in range(k):
-                a, b, w, r = _product(maps[i].T, maps[j])     # M_i' diag(W_ij) M_j
+                a, b, w, r = product(maps[i].T, maps[j])     # M_i' diag(W_ij) M_j
                 rows.append(a + offsets[i])
                 cols.append(b + offsets[j])
                 weights.append(w)

@@ -16,7 +16,7 @@ from ..verification import dense_check
 from .context import mask_force
 from .discretisation import interpolate
 from .results import Exact, State
-from .sparse_problems import SMOOTHING
+from .condensed_qp import SMOOTHING
 
 PENALTY = 1e3      # merit penalty per unit of normalised bound violation
 VIOLATION_TOL = 1e-6   # normalised bound violation treated as zero (solver accuracy)

@@ -28,8 +28,8 @@ import numpy as np
 from ..constraints.actuator_forces import linearised_rows
 from .boundary import DEFAULT_MODES, GIVEN, ZERO
 from .discretisation import difference_matrices, recursion_constraints
-from .sparse_problems import (ACTUATORS, SMOOTHING, collocation_maps, grid_differences,
-                              subpoints, tile)
+from .collocation import ACTUATORS, collocation_maps, grid_differences, subpoints, tile
+from .condensed_qp import SMOOTHING
 from .stages import CONSTANT, PER_POINT, STAGES
 
 KINDS = tuple(STAGES)

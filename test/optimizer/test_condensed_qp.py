@@ -1,5 +1,5 @@
 """P2's force-distribution QP condensed onto the trajectory (no ``g`` variables,
-sparse_problems._Distribution) against the uncondensed form (``g_variables=True``, what the
+condensed_qp.Distribution) against the uncondensed form (``g_variables=True``, what the
 cvxpy formulation also solves): the same objective and force rows at any point, the same
 exact optimum and predicted objective, in-place re-solves with the new P, the other
 back-ends, and whole plans."""

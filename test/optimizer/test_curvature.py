@@ -13,7 +13,7 @@ from lap_planner.optimizer import PlanOptions, curvature, plan
 from lap_planner.optimizer.context import PlanContext
 from lap_planner.optimizer.settings import Curvature, OptimizerSettings
 from lap_planner.optimizer.evaluation import Evaluator
-from lap_planner.optimizer.sparse_problems import collocation_maps
+from lap_planner.optimizer.collocation import collocation_maps
 from lap_planner.optimizer.stages import P2_FORCE
 from lap_planner.paths import config_dir
 from lap_planner.robots import load_robot

@@ -8,7 +8,7 @@ from lap_planner import paths
 from lap_planner.optimizer import PlanOptions, plan
 from lap_planner.optimizer.context import (SWITCH_OFFSET, PlanContext, StepForce,
                                            switch_subpoints, switch_times)
-from lap_planner.optimizer.sparse_problems import collocation_maps, subpoints
+from lap_planner.optimizer.collocation import collocation_maps, subpoints
 from lap_planner.programs.contour import ProgramContour, load_program
 from lap_planner.programs.job import load_job
 from lap_planner.robots import load_robot
