@@ -12,6 +12,8 @@ configuration's, Clarabel solver objects made, interior-point iterations, Clarab
 (``DefaultSolver(...)`` and ``update``) and solve time, wall time in
 ``solverwrapper.solve`` (with the screens' Python), screened solves / extra rounds / whole
 fallbacks, and the objective's relative difference to the first configuration's.
+The counts come from the plan's own solver events (``SolverSettings.listener``,
+``optimizer.solverwrapper.SolverEvent``) and its solve log (``PlanResult.solves``).
 ``--dumps``: a pickled list of ``(P, q, A, b, cones)`` (the lead's Stewart P2 m = 200 plan)
 solved with each settings variant (set-up + solve ms / iterations per problem, best of
 ``--dump-repeats``). Run with ``taskset -c 1``; ``uptime`` is printed with the tables.
@@ -21,7 +23,6 @@ import os
 import pickle
 import subprocess
 import time
-import types
 
 os.environ.setdefault('OMP_NUM_THREADS', '1')
 os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
@@ -29,7 +30,7 @@ os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 import clarabel  # noqa: E402
 
 from lap_planner.contours.loading import load_contour  # noqa: E402
-from lap_planner.optimizer import PlanOptions, plan, solverwrapper  # noqa: E402
+from lap_planner.optimizer import PlanOptions, plan  # noqa: E402
 from lap_planner.optimizer.settings import (OptimizerSettings, Screening,  # noqa: E402
                                             SolverSettings)
 from lap_planner.paths import config_dir  # noqa: E402
@@ -73,60 +74,43 @@ SETTINGS = {'default': {}, 'presolve off': dict(presolve_enable=False),
 
 
 class Counts:
+    """A plan's Clarabel work, from its solver events: solvers made, interior-point
+    iterations, set-up (``DefaultSolver(...)`` and ``update``) and solve seconds."""
+
     def __init__(self):
         self.made = self.iterations = 0
         self.setup = self.solve = self.wall = 0.0
 
-
-COUNTS = Counts()
-
-
-class TimedSolver:
-    """clarabel.DefaultSolver, its set-up and solves timed into COUNTS."""
-
-    def __init__(self, *args):
-        start = time.perf_counter()
-        self._solver = clarabel.DefaultSolver(*args)
-        COUNTS.setup += time.perf_counter() - start
-        COUNTS.made += 1
-
-    def solve(self):
-        start = time.perf_counter()
-        out = self._solver.solve()
-        COUNTS.solve += time.perf_counter() - start
-        COUNTS.iterations += out.iterations
-        return out
-
-    def update(self, **kwargs):
-        start = time.perf_counter()
-        self._solver.update(**kwargs)
-        COUNTS.setup += time.perf_counter() - start
-
-    def __getattr__(self, name):
-        return getattr(self._solver, name)
+    def __call__(self, event):
+        if event.backend != 'clarabel':
+            return
+        if event.action == 'solve':
+            self.solve += event.seconds
+            self.iterations += event.iterations
+        else:
+            self.setup += event.seconds
+            self.made += event.action == 'setup'
 
 
-def configured(config):
-    """The optimizer settings of ``config`` (a CONFIGS entry)."""
+def configured(config, listener=None):
+    """The optimizer settings of ``config`` (a CONFIGS entry), events to ``listener``."""
     config = dict(config)
     clarabel_options = tuple(config.pop('clarabel', {}).items())
     return OptimizerSettings(solver=SolverSettings(screening=Screening(**config),
-                                                   clarabel=clarabel_options))
+                                                   clarabel=clarabel_options,
+                                                   listener=listener))
 
 
-def one_plan(robot, contour, opts, settings):
-    global COUNTS
-    COUNTS = Counts()
+def one_plan(robot, contour, opts, config):
+    counts = Counts()
     start = time.perf_counter()
-    res = plan(robot, contour, opts, settings=settings)
+    res = plan(robot, contour, opts, settings=configured(config, counts))
     seconds = time.perf_counter() - start
-    COUNTS.wall = sum(s['seconds'] for s in res.solves)
-    return seconds, res, COUNTS, res.screens
+    counts.wall = sum(s['seconds'] for s in res.solves)
+    return seconds, res, counts, res.screens
 
 
 def bench_plans(cases, configs, repeats):
-    solverwrapper.clarabel = types.SimpleNamespace(**{**vars(clarabel),
-                                                      'DefaultSolver': TimedSolver})
     print('| case | config | plan s | ratio | solvers made | IP its | set-up ms | solve ms | '
           'solve() wall ms | screened / extra rounds / whole | objective | rel. diff |')
     print('|---|---|---|---|---|---|---|---|---|---|---|---|')
@@ -140,7 +124,7 @@ def bench_plans(cases, configs, repeats):
         best = {}
         for _ in range(repeats):
             for name in configs:
-                run = one_plan(robot, contour, opts, configured(CONFIGS[name]))
+                run = one_plan(robot, contour, opts, CONFIGS[name])
                 if name not in best or run[0] < best[name][0]:
                     best[name] = run
         ref = best[configs[0]]
@@ -155,7 +139,6 @@ def bench_plans(cases, configs, repeats):
                   f'{c.iterations} | {1e3 * c.setup:.1f} | {1e3 * c.solve:.1f} | '
                   f'{1e3 * c.wall:.1f} | {len(log)} / {extra} / {whole} | '
                   f'{"" if obj is None else f"{obj:.6g}"} | {diff} |', flush=True)
-    solverwrapper.clarabel = clarabel
 
 
 def bench_dumps(path, repeats):

@@ -24,14 +24,16 @@ forms' plans interleaved: the repeat plan and the wall time of the distribution 
 largest ``tau`` difference, and each Clarabel solve of those QPs re-run on its captured data
 (best of 5: setup = ``DefaultSolver(...)``, solve = ``.solve()``, IP iterations), with the
 ratios condensed / uncondensed. Only the P2 cases of ``--cases`` are run.
+
+The paths and forms are chosen by ``OptimizerSettings.formulation``; times and counts come
+from the plans' solve logs (``PlanResult.solves``) and solver events
+(``SolverSettings.listener``).
 """
 import argparse
-import contextlib
 import os
 import subprocess
 import sys
 import time
-import types
 
 os.environ.setdefault('OMP_NUM_THREADS', '1')
 os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
@@ -40,8 +42,9 @@ import clarabel  # noqa: E402
 import numpy as np  # noqa: E402
 
 from lap_planner.contours.loading import load_contour  # noqa: E402
-from lap_planner.optimizer import PlanOptions, iteration, plan, solverwrapper  # noqa: E402
-from lap_planner.optimizer import pool as pool_module  # noqa: E402
+from lap_planner.optimizer import PlanOptions, plan, solverwrapper  # noqa: E402
+from lap_planner.optimizer.settings import (Formulation, OptimizerSettings,  # noqa: E402
+                                            SolverSettings)
 from lap_planner.paths import config_dir  # noqa: E402
 from lap_planner.robots import load_robot  # noqa: E402
 
@@ -68,53 +71,31 @@ print(f'{t1 - t0:.3f} {t2 - t1:.3f} {t3 - t2:.3f} {t4 - t3:.3f} {res.success} '
 '''
 
 
-@contextlib.contextmanager
-def formulation(direct):
-    """Plans in this block build the direct problems (``direct``) or cvxpy's."""
-    acquire = pool_module.POOL.acquire
-    pool_module.POOL.acquire = (lambda *a, **k: acquire(*a, **{**k, 'direct': direct}))
-    try:
-        yield
-    finally:
-        pool_module.POOL.acquire = acquire
+def formulation(direct=True, g_variables=False, listener=None):
+    """The settings of plans through the direct problems (``direct``) or cvxpy's, P2's
+    distribution QP with its ``g`` variables or without, solver events to ``listener``."""
+    return OptimizerSettings(formulation=Formulation(direct=direct, g_variables=g_variables),
+                             solver=SolverSettings(listener=listener))
 
 
 class SolveTimer:
-    """Wall time in ``solverwrapper.solve`` (as ``iteration`` calls it), the solvers' own
-    reported time inside it and the count."""
+    """Wall time in ``solverwrapper.solve`` (as the MAP loop calls it), the solvers' own
+    reported time inside it and the count, of the solves of ``stages`` (None: all), from a
+    plan's solve log."""
 
-    def __init__(self):
-        self.seconds = self.own = 0.0
-        self.count = 0
-
-    @contextlib.contextmanager
-    def installed(self):
-        solve = iteration.solve
-
-        def timed(problem, *args, **kw):
-            start = time.perf_counter()
-            try:
-                return solve(problem, *args, **kw)
-            finally:
-                self.seconds += time.perf_counter() - start
-                self.count += 1
-                stats = problem.solver_stats
-                self.own += (stats.solve_time or 0.0) if stats else 0.0
-        iteration.solve = timed
-        try:
-            yield self
-        finally:
-            iteration.solve = solve
+    def __init__(self, res, stages=None):
+        solves = [s for s in res.solves if stages is None or s['stage'] in stages]
+        self.seconds = sum(s['seconds'] for s in solves)
+        self.own = sum(s['solver_s'] for s in solves)
+        self.count = len(solves)
 
 
 def one_plan(robot, contour, options, direct):
     """``(seconds, SolveTimer, result)`` of one plan through this formulation."""
-    timer = SolveTimer()
-    with formulation(direct), timer.installed():
-        start = time.perf_counter()
-        res = plan(robot, contour, options)
-        total = time.perf_counter() - start
-    return total, timer, res
+    start = time.perf_counter()
+    res = plan(robot, contour, options, settings=formulation(direct))
+    total = time.perf_counter() - start
+    return total, SolveTimer(res), res
 
 
 def run(robot, contour, paths, repeats):
@@ -131,54 +112,17 @@ def run(robot, contour, paths, repeats):
     return {name: (first[name], best.get(name, first[name])) for name in paths}
 
 
-@contextlib.contextmanager
-def qp_form(g_variables):
-    """Direct plans in this block build P2's distribution QP with (``g_variables``) or
-    without its ``g`` variables."""
-    acquire = pool_module.POOL.acquire
-    pool_module.POOL.acquire = (lambda *a, **k: acquire(
-        *a, **({**k, 'g_variables': g_variables} if k.get('direct') else k)))
-    try:
-        yield
-    finally:
-        pool_module.POOL.acquire = acquire
-
-
 class QPCapture:
-    """The distribution QPs of a plan: wall time of their ``solverwrapper.solve`` calls and
-    the data of every Clarabel solver made for them (whole and screened)."""
+    """The data of every Clarabel solver made for a plan's distribution QPs (whole and
+    screened), copied, from the solver events."""
 
-    def __init__(self, keep=False):
-        self.seconds, self.count, self.problems, self.on = 0.0, 0, [], False
-        self.keep = keep        # copy the problems (not while timing plans)
+    def __init__(self):
+        self.problems = []
 
-    @contextlib.contextmanager
-    def installed(self):
-        solve, real = iteration.solve, solverwrapper.clarabel
-        proxy = types.SimpleNamespace(**{k: getattr(real, k) for k in dir(real)
-                                         if not k.startswith('__')})
-
-        def made(P, q, A, b, cones, settings):
-            if self.on and self.keep:
-                self.problems.append((P.copy(), q.copy(), A.copy(), b.copy(), cones))
-            return real.DefaultSolver(P, q, A, b, cones, settings)
-        proxy.DefaultSolver = made
-
-        def timed(problem, *args, **kw):
-            self.on = problem.kind == 'p2_distribution'
-            start = time.perf_counter()
-            try:
-                return solve(problem, *args, **kw)
-            finally:
-                if self.on:
-                    self.seconds += time.perf_counter() - start
-                    self.count += 1
-                self.on = False
-        iteration.solve, solverwrapper.clarabel = timed, proxy
-        try:
-            yield self
-        finally:
-            iteration.solve, solverwrapper.clarabel = solve, real
+    def __call__(self, event):
+        if event.kind == 'p2_distribution' and event.action == 'setup':
+            P, q, A, b, cones = event.data
+            self.problems.append((P.copy(), q.copy(), A.copy(), b.copy(), cones))
 
 
 def clarabel_times(P, q, A, b, cones, repeats=5):
@@ -203,21 +147,19 @@ def qp_forms(robot, contour, m, repeats):
     options = PlanOptions(problem='p2', segments=m)
     runs = {True: [], False: []}
     for g_variables in runs:        # the first plan of this grid in the process: not timed
-        with qp_form(g_variables):
-            plan(robot, contour, options)
+        plan(robot, contour, options, settings=formulation(g_variables=g_variables))
     for _ in range(repeats):
         for g_variables in runs:
-            timer = QPCapture()
-            with qp_form(g_variables), timer.installed():
-                start = time.perf_counter()
-                res = plan(robot, contour, options)
-                total = time.perf_counter() - start
+            start = time.perf_counter()
+            res = plan(robot, contour, options, settings=formulation(g_variables=g_variables))
+            total = time.perf_counter() - start
+            timer = SolveTimer(res, stages={'p2_distribution'})
             runs[g_variables].append((total, timer.seconds, timer.count, res))
     rows = {}
     for g_variables, done in runs.items():
-        capture = QPCapture(keep=True)      # one more plan: the problems, copied
-        with qp_form(g_variables), capture.installed():
-            plan(robot, contour, options)
+        capture = QPCapture()      # one more plan: the problems, copied
+        plan(robot, contour, options,
+             settings=formulation(g_variables=g_variables, listener=capture))
         solves = [clarabel_times(*p) for p in capture.problems]
         shapes = ', '.join(f'{p[2].shape[0]}x{p[2].shape[1]}' for p in capture.problems)
         total, qp_wall = (np.array([d[i] for d in done]) for i in (0, 1))

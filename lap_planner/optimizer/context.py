@@ -146,9 +146,12 @@ class PlanContext:
 
     def problem(self, stage):
         """The LP/QP of ``stage`` for this plan (from the pool): the direct sparse problem
-        for the default method, the cvxpy formulation for the paper's."""
+        for the default method, the cvxpy formulation for the paper's (and for the default
+        method's where ``settings.formulation`` asks for it)."""
         if stage.name not in self.problems:
             paper = self.options.method == 'paper'
+            form = self.settings.formulation
+            direct = not paper and form.direct
             # structure beyond the paper's only where asked for: the pool keys (and so the
             # compiled problems) of plans without a boundary or a cutting mask are unchanged
             more = {}
@@ -159,8 +162,10 @@ class PlanContext:
                 more['masked'] = True
                 if self.point_cutting is not None:
                     more['cutting'] = self.point_cutting
+            if direct and form.g_variables:
+                more['g_variables'] = True
             self.problems[stage.name] = POOL.acquire(
-                self.n, self.h, self.options.scheme, stage.name, direct=not paper,
+                self.n, self.h, self.options.scheme, stage.name, direct=direct,
                 condensed=paper, trust_region=True,
                 step_penalty=not paper and stage.step_penalty,
                 force_rate=self.options.force_rate if stage.force_rate else None,

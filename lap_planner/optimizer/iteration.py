@@ -105,10 +105,11 @@ def _solve(ctx, lp, stage, backend, state, curvature_s):
     """Solve the loaded LP/QP (screened at the iterate) and note the solve in the plan."""
     res = solve(lp.problem, backend, cancel=ctx.cancel if ctx.cancel_given else None,
                 guess=_guess(lp, state), settings=ctx.settings.solver, log=ctx.screens)
+    stats = lp.problem.solver_stats
     ctx.solves.append(dict(
         stage=stage.name, backend=backend, status=res.status, seconds=res.seconds,
-        ipm_iterations=int(getattr(lp.problem.solver_stats, 'num_iters', 0) or 0),
-        curvature_s=curvature_s))
+        solver_s=float(getattr(stats, 'solve_time', 0.0) or 0.0),
+        ipm_iterations=int(getattr(stats, 'num_iters', 0) or 0), curvature_s=curvature_s))
     return res
 
 

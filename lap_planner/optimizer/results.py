@@ -103,7 +103,8 @@ class PlanResult(GridSeries):
     contour: object = None        # P3: the program as timed by the plan (None: the given one)
     cycle_time_s: float = None    # P3: the planned cycle time
     # what the plan did (not in the JSON; benchmarks count and time from these): one dict
-    # per LP/QP solve (stage, backend, status, seconds, ipm_iterations, curvature_s), one
+    # per LP/QP solve (stage, backend, status, seconds, solver_s: the solver's own, its
+    # ipm_iterations: interior-point or simplex, curvature_s), one
     # per screened Clarabel solve (status, first, rows, rounds, reused), and the model's
     # exact evaluations and linearisations ({'exact': n, 'linearise': n})
     solves: list = field(default_factory=list)

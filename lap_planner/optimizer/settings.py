@@ -37,11 +37,39 @@ class Screening:
 
 @dataclass(frozen=True)
 class SolverSettings:
-    """What :func:`.solverwrapper.solve` does beyond the problem: screening, and Clarabel
-    settings (``(name, value)`` pairs) set on every Clarabel solve."""
+    """What :func:`.solverwrapper.solve` does beyond the problem: screening, Clarabel
+    settings (``(name, value)`` pairs) set on every Clarabel solve, and a ``listener``: a
+    callable given a :class:`.solverwrapper.SolverEvent` for every Clarabel set-up, update
+    and solve and every HiGHS / OSQP solve of a direct problem (what benchmarks observe; it
+    never changes a plan; None: no events)."""
 
     screening: Screening = field(default_factory=Screening)
     clarabel: tuple = ()
+    listener: object = None
+
+    def __post_init__(self):
+        if self.listener is not None and not callable(self.listener):
+            raise ConfigError('settings.solver.listener', 'must be callable or None, got '
+                              f'{type(self.listener).__name__}')
+
+
+@dataclass(frozen=True)
+class Formulation:
+    """How the default method's LP/QPs are built: ``direct`` (scipy.sparse data on the
+    solvers' own APIs, :mod:`.sparse_problems`) or, false, the same problems as cvxpy
+    formulations (:mod:`.formulations`, the reference they are tested against);
+    ``g_variables``: P2's distribution QP uncondensed, its normalised forces as variables
+    (direct only). Both give the same plans within the solvers' tolerance (benchmarks
+    compare them)."""
+
+    direct: bool = True
+    g_variables: bool = False
+
+    def __post_init__(self):
+        for name in ('direct', 'g_variables'):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f'formulation.{name}', 'must be a bool, got '
+                                  f'{type(getattr(self, name)).__name__}')
 
 
 @dataclass(frozen=True)
@@ -98,15 +126,16 @@ class Curvature:
 @dataclass(frozen=True)
 class OptimizerSettings:
     """Everything of :mod:`lap_planner.optimizer` that is not a user's option: the solver
-    settings, the MAP loop's rules and the curvature experiment."""
+    settings, the MAP loop's rules, the curvature experiment and how the LP/QPs are built."""
 
     solver: SolverSettings = field(default_factory=SolverSettings)
     rules: Rules = FEWER
     curvature: Curvature = field(default_factory=Curvature)
+    formulation: Formulation = field(default_factory=Formulation)
 
     def __post_init__(self):
         for name, kind in (('solver', SolverSettings), ('rules', Rules),
-                           ('curvature', Curvature)):
+                           ('curvature', Curvature), ('formulation', Formulation)):
             if not isinstance(getattr(self, name), kind):
                 raise ConfigError(f'settings.{name}', f'must be a {kind.__name__}, got '
                                   f'{type(getattr(self, name)).__name__}')

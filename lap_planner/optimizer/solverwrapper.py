@@ -68,11 +68,39 @@ def solve(problem, backend, cancel=None, guess=None, settings=None, log=None):
 
 
 @dataclass(frozen=True)
+class SolverEvent:
+    """What a direct problem's solver did, for the ``listener`` of
+    :class:`.settings.SolverSettings`: ``action`` 'setup' (a Clarabel solver made: ``data``
+    is its ``(P, q, A, b, cones)``, the solver's own arrays, not to be changed), 'update' (a
+    kept Clarabel solver given new values) or 'solve'; ``seconds`` of wall time in that call,
+    ``iterations`` (interior-point or simplex, a solve's), ``screened`` (rows screened:
+    :class:`.settings.Screening`), the problem's stage ``kind`` and the solver's ``rows`` x
+    ``columns``."""
+    kind: str
+    backend: str
+    action: str
+    seconds: float
+    rows: int
+    columns: int
+    iterations: int = 0
+    screened: bool = False
+    status: str = None
+    data: tuple = None
+
+
+@dataclass(frozen=True)
 class _Call:
     """What one :func:`solve` call passes down to its attempts."""
     settings: object
     guess: object = None
     log: object = None
+
+    def tell(self, problem, backend, action, start, shape, **more):
+        """A :class:`SolverEvent` to the listener (if any), timed from ``start``."""
+        listener = self.settings.listener
+        if listener is not None:
+            listener(SolverEvent(problem.kind, backend, action, time.perf_counter() - start,
+                                 *shape, **more))
 
 
 def _attempt(problem, backend, call):
@@ -86,8 +114,8 @@ def _attempt(problem, backend, call):
         return status
     if backend == 'highs':
         quiet_highs_banner()
-        return _highs(problem)
-    return _osqp(problem)
+        return _highs(problem, call)
+    return _osqp(problem, call)
 
 
 def _failed(problem, backend, why):
@@ -113,13 +141,12 @@ def _clarabel(problem, refined, call):
     solver = solvers.get('clarabel')
     try:
         if solver is not None and solver.is_data_update_allowed():
-            _update(solver, P, q, A.data, b, settings)
+            _update(solver, P, q, A.data, b, settings, call, problem, A.shape)
         else:
-            cones = [clarabel.ZeroConeT(n_eq), clarabel.NonnegativeConeT(len(b) - n_eq)]
-            solver = solvers['clarabel'] = clarabel.DefaultSolver(P, q, A, b, cones, settings)
+            solver = solvers['clarabel'] = _made(P, q, A, b, n_eq, settings, call, problem)
         solver.set_termination_callback(_stop)
         try:
-            out = solver.solve()
+            out = _solved(solver, call, problem, A.shape)
         finally:
             solver.unset_termination_callback()
     except Exception as exc:        # a solver that raises: a status, like cvxpy's
@@ -129,18 +156,41 @@ def _clarabel(problem, refined, call):
     if status is None:
         return _failed(problem, 'clarabel', str(out.status))
     x = np.array(out.x) if status in OK else None
-    problem.load_solution(x, status, problem.sign * out.obj_val, out.solve_time)
+    problem.load_solution(x, status, problem.sign * out.obj_val, out.solve_time,
+                          out.iterations)
     problem.duals = np.array(out.z) if x is not None else None
     if x is not None:
         solvers['screen'] = x
     return status
 
 
-def _update(solver, P, q, a, b, settings):
+def _update(solver, P, q, a, b, settings, call, problem, shape, screened=False):
     """A kept Clarabel solver given the iteration's values in its pattern (``a``: the kept
     rows' entries of ``A``); P too where there is one, as the condensed QP's and the
     curvature's values change with the data."""
+    start = time.perf_counter()
     solver.update(**({'P': P.data} if P.nnz else {}), q=q, A=a, b=b, settings=settings)
+    call.tell(problem, 'clarabel', 'update', start, shape, screened=screened)
+
+
+def _made(P, q, A, b, n_eq, settings, call, problem, screened=False):
+    """A new Clarabel solver of ``A x + s = b``, ``s`` in the zero cone (``n_eq`` rows)
+    then the nonnegative one."""
+    start = time.perf_counter()
+    cones = [clarabel.ZeroConeT(n_eq), clarabel.NonnegativeConeT(len(b) - n_eq)]
+    solver = clarabel.DefaultSolver(P, q, A, b, cones, settings)
+    call.tell(problem, 'clarabel', 'setup', start, A.shape, screened=screened,
+              data=(P, q, A, b, cones))
+    return solver
+
+
+def _solved(solver, call, problem, shape, screened=False):
+    """A Clarabel solver's answer."""
+    start = time.perf_counter()
+    out = solver.solve()
+    call.tell(problem, 'clarabel', 'solve', start, shape, iterations=out.iterations,
+              screened=screened, status=str(out.status))
+    return out
 
 
 def _stop(info):
@@ -190,7 +240,6 @@ def _screened(problem, P, q, A, b, n_eq, at, call, first=False):
     ``first``: ``at`` is the guess of a first solve); returns the status, or None where the
     whole problem must be solved."""
     screen = call.settings.screening
-    pattern = _rows(problem, A)
     force_rows = problem.force_rows + n_eq
     rows = len(b)
     slack = b - A @ at
@@ -209,23 +258,16 @@ def _screened(problem, P, q, A, b, n_eq, at, call, first=False):
     tolerance = screen.tolerance * (1.0 + np.abs(b))
     tolerance[:n_eq] = np.inf      # the equalities are always kept
     settings = _clarabel_settings(False, call.settings.clarabel)
-    spent = 0.0
+    spent, iterations = 0.0, 0
     log = functools.partial(_logged, call.log, first=first, reused=reused)
     for round_ in range(1, screen.rounds + 1):
         kept = int(keep.sum())
         try:
-            if held is not None and held[1].is_data_update_allowed():
-                solver, entries = held[1], held[2]
-                _update(solver, P, q, A.data[entries], b[keep], settings)
-            else:
-                entries, indices, indptr = pattern.select(keep)
-                sub = sp.csc_matrix((A.data[entries], indices, indptr),
-                                    shape=(kept, A.shape[1]))
-                cones = [clarabel.ZeroConeT(n_eq), clarabel.NonnegativeConeT(kept - n_eq)]
-                solver = clarabel.DefaultSolver(P, q, sub, b[keep], cones, settings)
+            solver, entries = _screened_solver(problem, P, q, A, b, n_eq, keep, held,
+                                               settings, call)
             held = None
             solver.set_termination_callback(_stop)
-            out = solver.solve()
+            out = _solved(solver, call, problem, (kept, A.shape[1]), screened=True)
             solved = CLARABEL_STATUS.get(str(out.status)) == 'optimal'
         except Exception:       # noqa: BLE001 - the whole problem decides
             solved = False
@@ -234,11 +276,12 @@ def _screened(problem, P, q, A, b, n_eq, at, call, first=False):
             # excess >= 0): this problem is solved whole for the rest of the plan
             solvers['unscreened'] = True
             return log(None, kept, round_)
-        spent += out.solve_time
+        spent, iterations = spent + out.solve_time, iterations + out.iterations
         x = np.array(out.x)
         violated = (A @ x - b) > tolerance
         if not np.any(violated & ~keep):
-            problem.load_solution(x, 'optimal', problem.sign * out.obj_val, spent)
+            problem.load_solution(x, 'optimal', problem.sign * out.obj_val, spent,
+                                  iterations)
             problem.duals = np.zeros(rows)
             problem.duals[keep] = out.z
             solvers['screen'] = x
@@ -247,6 +290,20 @@ def _screened(problem, P, q, A, b, n_eq, at, call, first=False):
             return log('optimal', kept, round_)
         keep |= violated
     return log(None, kept, round_)
+
+
+def _screened_solver(problem, P, q, A, b, n_eq, keep, held, settings, call):
+    """``(solver, entries)`` of the rows ``keep``: the ``held`` one (its rows, kept with
+    its solver) given this iteration's values, or a new one (``entries``: the kept rows'
+    entries of ``A.data``)."""
+    if held is not None and held[1].is_data_update_allowed():
+        solver, entries = held[1], held[2]
+        _update(solver, P, q, A.data[entries], b[keep], settings, call, problem,
+                (int(keep.sum()), A.shape[1]), screened=True)
+        return solver, entries
+    entries, indices, indptr = _rows(problem, A).select(keep)
+    sub = sp.csc_matrix((A.data[entries], indices, indptr), shape=(int(keep.sum()), A.shape[1]))
+    return _made(P, q, sub, b[keep], n_eq, settings, call, problem, screened=True), entries
 
 
 def _least(values, k):
@@ -279,7 +336,7 @@ def _clarabel_settings(refined, options=()):
     return settings
 
 
-def _highs(problem):
+def _highs(problem, call):
     """HiGHS on the problem's data, from the basis of its last optimal solve (if any; a
     warm start that fails is retried cold). QPs get the Hessian."""
     hp = highs_module()
@@ -320,32 +377,38 @@ def _highs(problem):
             break
     own = time.perf_counter() - start
     status = HIGHS_STATUS.get(name)
+    info = solver.getInfo()
+    iterations = int(info.simplex_iteration_count) + int(info.qp_iteration_count)
+    call.tell(problem, 'highs', 'solve', start, A.shape, iterations=iterations, status=name)
     if status is None:
         solvers.pop('highs', None)
         return _failed(problem, 'highs', name)
     basis = solver.getBasis() if status == 'optimal' and not P.nnz else None
     solvers['highs'] = (solver, basis)
     x = np.array(solver.getSolution().col_value) if status in OK else None
-    value = solver.getInfo().objective_function_value
-    problem.load_solution(x, status, problem.sign * value, own)
+    value = info.objective_function_value
+    problem.load_solution(x, status, problem.sign * value, own, iterations)
     return status
 
 
-def _osqp(problem):
+def _osqp(problem, call):
     """OSQP (a new setup per solve: it is the fallback, and a QP back-end on request)."""
     import osqp      # on first use (heavy), as backends.highs_module
     P, q, A, b, n_eq = problem.data()
     lower = np.concatenate([b[:n_eq], np.full(len(b) - n_eq, -np.inf)])
     solver = osqp.OSQP()
+    start = time.perf_counter()
     try:
         solver.setup(P, q, A, lower, b, **OSQP_SETTINGS)
         out = solver.solve(raise_error=False)
     except Exception as exc:
         return _failed(problem, 'osqp', str(exc).splitlines()[0] if str(exc) else exc)
     status = OSQP_STATUS.get(str(out.info.status))
+    call.tell(problem, 'osqp', 'solve', start, A.shape, iterations=int(out.info.iter),
+              status=str(out.info.status))
     if status is None:
         return _failed(problem, 'osqp', str(out.info.status))
     x = np.array(out.x) if status in OK else None
     problem.load_solution(x, status, problem.sign * out.info.obj_val,
-                          out.info.setup_time + out.info.solve_time)
+                          out.info.setup_time + out.info.solve_time, int(out.info.iter))
     return status

@@ -107,17 +107,18 @@ class SparseProblem:
             P, q = self.curvature[0], q + self.curvature[1]
         return P, q, self.affine.matrix(values), b, self.equalities
 
-    def load_solution(self, x, status, value, solve_time):
-        """A solver's answer (:mod:`.solverwrapper`); ``solver_stats.solve_time`` sums the
-        solver's own time over the attempts of one :func:`.solverwrapper.solve`. ``x`` and
+    def load_solution(self, x, status, value, solve_time, iterations=0):
+        """A solver's answer (:mod:`.solverwrapper`); ``solver_stats.solve_time`` and
+        ``num_iters`` sum the solver's own time and iterations over the attempts of one
+        :func:`.solverwrapper.solve`. ``x`` and
         ``value`` are the solver's (``sign`` applied): the condensed QP's ``origin``, ``scale``
         and constant ``offset`` are undone here."""
         if x is not None and self.origin is not None:
             x = x + self.origin
         self.x, self.status = x, status
         self.value = value / self.scale + self.sign * self.offset
-        spent = self.solver_stats.solve_time if self.solver_stats is not None else 0.0
-        self.solver_stats = _Stats(spent + solve_time)
+        before = self.solver_stats or _Stats(0.0, 0)
+        self.solver_stats = _Stats(before.solve_time + solve_time, before.num_iters + iterations)
 
     def solver_variables(self, x):
         """The columns ``x`` (this problem's variables, as ``solution`` and ``x``) in the
@@ -235,5 +236,7 @@ class _Value:
 
 
 class _Stats:
-    def __init__(self, solve_time):
-        self.solve_time = solve_time
+    """A direct problem's solver statistics, named like cvxpy's ``SolverStats``."""
+
+    def __init__(self, solve_time, num_iters):
+        self.solve_time, self.num_iters = solve_time, num_iters
