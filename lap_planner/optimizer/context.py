@@ -12,7 +12,7 @@ from ..contours.base import MotionSamples
 from ..errors import ConfigError
 from .boundary import DEFAULT_MODES, Boundary
 from .cancellation import PlanCancelled
-from .sparse_problems import collocation_maps, step_weights, subpoints
+from .collocation import collocation_maps, step_weights, subpoints
 from .pool import POOL
 from .results import Iteration
 from .settings import DEFAULT, OptimizerSettings
@@ -141,14 +141,17 @@ class PlanContext:
 
     def grid_point(self, row):
         """The grid point at or just before collocation point ``row`` (grid points first,
-        then the sub-points in :func:`formulations.subpoints` order)."""
+        then the sub-points in :func:`.collocation.subpoints` order)."""
         return row if row < self.n else int(self.sub_seg[row - self.n])
 
     def problem(self, stage):
         """The LP/QP of ``stage`` for this plan (from the pool): the direct sparse problem
-        for the default method, the cvxpy formulation for the paper's."""
+        for the default method, the cvxpy formulation for the paper's (and for the default
+        method's where ``settings.formulation`` asks for it)."""
         if stage.name not in self.problems:
             paper = self.options.method == 'paper'
+            form = self.settings.formulation
+            direct = not paper and form.direct
             # structure beyond the paper's only where asked for: the pool keys (and so the
             # compiled problems) of plans without a boundary or a cutting mask are unchanged
             more = {}
@@ -159,8 +162,10 @@ class PlanContext:
                 more['masked'] = True
                 if self.point_cutting is not None:
                     more['cutting'] = self.point_cutting
+            if direct and form.g_variables:
+                more['g_variables'] = True
             self.problems[stage.name] = POOL.acquire(
-                self.n, self.h, self.options.scheme, stage.name, direct=not paper,
+                self.n, self.h, self.options.scheme, stage.name, direct=direct,
                 condensed=paper, trust_region=True,
                 step_penalty=not paper and stage.step_penalty,
                 force_rate=self.options.force_rate if stage.force_rate else None,
@@ -253,7 +258,7 @@ class StepForce:
     """The cutting force at any instant of a grid force ``f``: 0 where the contour does not
     cut, else the grid force of the cutting ends of the instant's segment (linear between
     two, the one where one cuts, the nearest cutting grid point where neither does: see
-    :func:`formulations.step_weights`), so P2's constant level holds up to the very end of
+    :func:`.collocation.step_weights`), so P2's constant level holds up to the very end of
     a cut. The same weights form the LP/QP's row force. Without a mask (``cutting`` None):
     ``f`` linear, masked by the contour (picklable, unlike a closure)."""
 
