@@ -8,6 +8,7 @@ time law (:func:`.speed_law.with_speed`) and is checked at ``verify_rate`` with 
 model (:func:`lap_planner.verification.dense_check`).
 """
 import time
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -106,13 +107,8 @@ def _plan_pieces(robot, contour, result, fixed_phi, spans, start, cancel, record
     result.converged = converged
     if not converged:
         result.error = f'p3 did not converge in {options.max_iterations} iterations'
-    return publish(robot, contour, speed, ChainedTrajectory(speed, trajs), t, _Band(lo, hi),
-                   result, start, cancel)
-
-
-class _Band:
-    def __init__(self, lower, upper):
-        self.lower, self.upper = lower, upper
+    return publish(robot, contour, speed, ChainedTrajectory(speed, trajs), t,
+                   SimpleNamespace(lower=lo, upper=hi), result, start, cancel)
 
 
 def solve_on_grid(grid, contour, options, fixed_phi, cancel, record, window=False,

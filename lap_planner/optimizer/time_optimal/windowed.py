@@ -79,6 +79,10 @@ class P3WindowResult:
         return (f'window {self.index} ({self.stage} pass) [{self.t0:.2f}, {self.t1:.2f}] s '
                 'of the time law')
 
+    def verdict(self):
+        """One word for progress lines (as a P2 window's): ``ok`` or ``failed``."""
+        return 'ok' if self.success else 'failed'
+
 
 def solve_window(spec):
     """Plan one window in this process (a pool worker, or the caller)."""
@@ -169,6 +173,8 @@ def plan_windowed(robot, contour, options, progress=None, cancel=None, executor=
 
 
 class _Point:
+    """The stitched grid vector as the iterate :func:`.plan.finish` reads."""
+
     def __init__(self, x):
         self.x = x
 
