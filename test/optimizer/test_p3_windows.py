@@ -84,3 +84,15 @@ def test_p3_long_program_planned_in_windows(robots, tmp_path):
     assert r.cycle_time_s <= contour.duration
     s, sd, sdd, _ = r.contour.time_law.sigma(np.array([0.0, r.cycle_time_s]))
     np.testing.assert_allclose(sd, 0.0, atol=1e-12)
+
+
+def test_p3_window_progress_line(capsys):
+    """The CLI's progress line for a finished P3 window (as for a P2 window)."""
+    from lap_planner.optimizer.time_optimal.windowed import P3WindowResult
+    from lap_planner.optimizer.window_types import ProgramProgress
+    from lap_planner.plan_command import _window_progress
+    for ok, word in ((True, 'ok'), (False, 'FAILED')):
+        w = P3WindowResult(index=3, stage='core', t0=10.0, t1=20.0, success=ok)
+        _window_progress(ProgramProgress(stage='core', done=4, total=8, elapsed_s=1.0,
+                                         eta_s=1.0, window=w))
+        assert f'window 3 [10.0, 20.0] s {word}' in capsys.readouterr().err
