@@ -24,7 +24,7 @@ def corners(robots):
 @pytest.fixture(scope='module')
 def windowed(corners):
     robot, contour = corners
-    return plan_job(robot, contour, PlanOptions(problem='p3', force=FORCE, segments=60,
+    return plan_job(robot, contour, PlanOptions(problem='p3', force=FORCE, segments=20,
                                                 window=1.0, workers=1))
 
 
@@ -35,6 +35,7 @@ def _verified(r):
 
 def test_p3_windowed_matches_one_piece(corners, windowed):
     robot, contour = corners
+    # the same grid: 20 path steps per core, 3 cores
     one = plan(robot, contour, PlanOptions(problem='p3', force=FORCE, segments=60))
     _verified(one)
     _verified(windowed)
@@ -81,6 +82,8 @@ def test_p3_long_program_planned_in_windows(robots, tmp_path):
                                              workers=1))
     _verified(r)
     assert len(r.joints_sigma) >= 1
+    # the resolution of a one-piece plan per core, not over the whole program
+    assert len(r.t) >= 20 * (len(r.joints_sigma) + 1)
     assert r.cycle_time_s <= contour.duration
     s, sd, sdd, _ = r.contour.time_law.sigma(np.array([0.0, r.cycle_time_s]))
     np.testing.assert_allclose(sd, 0.0, atol=1e-12)

@@ -53,6 +53,7 @@ class P3WindowSpec:
     start: np.ndarray = None       # the core pass: the overlapping window's grid vector
     start_s: np.ndarray = None     # ... and its points
     fixed_phi: bool = False        # phi held at the reference (the bench's peer)
+    segments: int = 200            # path steps of the whole program's grid
     core: tuple = None             # the overlapping pass: its core's (s0, s1, t0, t1)
 
 
@@ -93,7 +94,7 @@ def solve_window(spec):
     out = P3WindowResult(index=spec.index, stage=spec.stage, t0=spec.t0, t1=spec.t1)
     start = time.perf_counter()
     try:
-        grid = PathGrid(robot, contour, options.segments, options.force, (spec.s0, spec.s1))
+        grid = PathGrid(robot, contour, spec.segments, options.force, (spec.s0, spec.s1))
         it, converged = _solve(grid, contour, options, spec, cancel)
     except LapPlannerError as exc:
         out.error, out.solve_time_s = str(exc), time.perf_counter() - start
@@ -193,18 +194,21 @@ def _failed(result, windows, runner, start):
 
 def _overlap_specs(contour, options, fixed_phi):
     """The overlapping pass's windows: the layout's cores (equal shares of the time law's
-    duration) and overlap, as spans of the program's P3 grid points."""
+    duration) and overlap, as spans of the program's P3 grid points. The grid has
+    ``options.segments`` path steps per core (a one-piece plan has them over the whole
+    path: a long program's would be too coarse to accelerate in)."""
     from .grid import _points
     law, T = contour.time_law, contour.duration
     cores, _, overlap, h = layout(T, options)
-    points = _points(law, options.segments)
+    segments = cores * options.segments
+    points = _points(law, segments)
     snap = lambda t: points[np.argmin(np.abs(points - law.sigma(
         np.clip(t, 0.0, T), order=0)[0][:, None]), axis=1)]
     c = np.linspace(0.0, T, cores + 1)
     lo, hi = np.maximum(c[:-1] - overlap * h, 0.0), np.minimum(c[1:] + overlap * h, T)
     s_lo, s_hi, s_core = snap(lo), snap(hi), snap(c)
-    specs = [P3WindowSpec(k, 'overlap', s_lo[k], s_hi[k], lo[k], hi[k], fixed_phi=fixed_phi)
-             for k in range(cores)]
+    specs = [P3WindowSpec(k, 'overlap', s_lo[k], s_hi[k], lo[k], hi[k], fixed_phi=fixed_phi,
+                          segments=segments) for k in range(cores)]
     for k, spec in enumerate(specs):
         spec.core = (s_core[k], s_core[k + 1], c[k], c[k + 1])
     return specs
@@ -236,6 +240,7 @@ def _core_specs(windows, specs, joints, contour, robot):
         out.append(P3WindowSpec(
             k, 'core', s0, s1, t0, t1, phi0=phi0 if k == 0 else None,
             phi_end=phi_end if k == K - 1 else None, fixed_phi=spec.fixed_phi,
+            segments=spec.segments,
             ends=(joints[k - 1] if k > 0 else None, joints[k] if k < K - 1 else None),
             start=windows[k].x, start_s=windows[k].s))
     return out
