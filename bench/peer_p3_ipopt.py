@@ -16,7 +16,10 @@ The same problem as P3 (docs/method.md, "P3"), written as one nonlinear program:
   linearises and iterates;
 - the path-speed jerk exact: ``|a_k+1 - a_k| sqrt(b_j) <= J ds`` at both ends ``j`` of every
   segment, ``|a| sqrt(b) <= 3 J ds`` on the end segments;
-- the objective P3's ``T(b)``.
+- the objective P3's: the cycle time ``T(b)`` with its smoothness price on ``r`` (``T (1 +
+  SMOOTH mean(r^2))``, whose stationary points are P3's up to a factor ``1 + SMOOTH mean(r^2)``
+  on the time's gradient); with ``--no-price`` the time alone, and P3 is run with its price
+  off too (``problem.SMOOTH`` set to 0 here, for the run only): the price's cost in time.
 
 IPOPT (MUMPS, exact Hessian by CasADi's automatic differentiation, variables scaled by their
 magnitudes at the start) runs from two starts: a feasible slow profile made without P3 (the
@@ -46,7 +49,8 @@ from lap_planner.optimizer.results import PlanResult  # noqa: E402
 from lap_planner.optimizer.time_optimal.grid import PathGrid  # noqa: E402
 from lap_planner.optimizer.time_optimal.plan import _finish, solve_on_grid  # noqa: E402
 from lap_planner.optimizer.time_optimal.problem import (  # noqa: E402
-    B_MIN, G_MAX, _feed, cycle_time, equalities, path_jerk, score, split)
+    B_MIN, G_MAX, SMOOTH, _feed, cycle_time, equalities, path_jerk, score, split)
+from lap_planner.optimizer.time_optimal import problem  # noqa: E402
 from lap_planner.paths import config_dir  # noqa: E402
 from lap_planner.robots import load_robot  # noqa: E402
 from support.casadi_model import DATA, point_function  # noqa: E402
@@ -89,7 +93,7 @@ def unit_data(grid):
 class Peer:
     """P3's discretised problem as one CasADi NLP over the scaled grid vector ``x / scale``."""
 
-    def __init__(self, grid, jerk, phi0, phi_end, scale):
+    def __init__(self, grid, jerk, phi0, phi_end, scale, price=SMOOTH):
         n, ds = grid.n, grid.ds
         self.grid, self.jerk, self.n, self.scale = grid, jerk, n, np.asarray(scale, float)
         Z = ca.MX.sym('z', 5 * n)
@@ -114,8 +118,9 @@ class Peer:
         for c in (3 * n, 4 * n - 1, 4 * n, 5 * n - 1):      # at rest at both ends
             lbx[c] = ubx[c] = 0.0
         self.lbz, self.ubz = lbx / self.scale, ubx / self.scale
-        self.T = self._time(b)
-        self.nlp = {'x': Z, 'f': self.T, 'g': ca.vertcat(*[c for c, _, _ in cons])}
+        r = X[2 * n:3 * n]
+        J = self._time(b) * (1.0 + price * ca.sumsqr(r) / n)
+        self.nlp = {'x': Z, 'f': J, 'g': ca.vertcat(*[c for c, _, _ in cons])}
         self.nx, self.ng = 5 * n, len(self.lbg)
 
     def _jerk(self, b, a):
@@ -151,7 +156,8 @@ class Peer:
         seconds = time.perf_counter() - start
         stats = solver.stats()
         x = np.asarray(out['x']).ravel() * self.scale
-        return dict(x=x, T=float(out['f']), status=stats['return_status'],
+        T = cycle_time(self.grid.ds, split(x, self.n)['b'])[0]
+        return dict(x=x, T=T, objective=float(out['f']), status=stats['return_status'],
                     iterations=int(stats['iter_count']), seconds=seconds)
 
 
@@ -213,38 +219,56 @@ def verified(grid, x, options):
     return result.cycle_time_s, result.verification.passed, result.verification.dense.fraction
 
 
-def compare(job, force, segments, starts=('slow', 'p3'), max_iter=3000, robot_file=None):
-    """P3 and IPOPT on one grid; returns a dict of the case and both answers."""
+def p3_answer(grid, contour, opts, price):
+    """P3's own answer on ``grid`` (``solve_on_grid``, the plan's path), with its smoothness
+    price ``price`` (``problem.SMOOTH`` for the run): ``(iterate, dict)``."""
+    saved, problem.SMOOTH = problem.SMOOTH, price
+    try:
+        t0 = time.process_time()
+        ours, converged, fixed = solve_on_grid(grid, contour, opts, False, None, None)
+        cpu = time.process_time() - t0
+    finally:
+        problem.SMOOTH = saved
+    return ours, {'T': ours.time, 'converged': bool(converged), 'phi_fixed': bool(fixed),
+                  'cpu_s': cpu, 'price': price}
+
+
+def checked(grid, x, opts, phi0, phi_end):
+    """The rows and lap_planner's verdict on a grid vector, for the report."""
+    jerk = grid.contour.settings.max_jerk
+    cycle, passed, excess = verified(grid, x, opts)
+    r = split(x, grid.n)['r']
+    return {'violation': row_violation(grid, x, jerk, phi0, phi_end), 'cycle_s': cycle,
+            'verified': bool(passed), 'excess': float(excess),
+            'max_r': float(np.abs(r).max()), 'mean_r2': float(np.mean(r * r))}
+
+
+def compare(job, force, segments, starts=('slow', 'p3'), max_iter=3000, price=True,
+            robot_file=None):
+    """P3 and IPOPT on one grid; returns a dict of the case and the answers. ``price``:
+    both with P3's smoothness price on ``r`` (else both without it)."""
     robot = load_robot(str(robot_file or config_dir() / 'stewart.yaml'))
     contour = load_contour(job, robot=robot)
     opts = PlanOptions(problem='p3', force=force, segments=segments)
     grid = PathGrid(robot, contour, segments, force)
-    jerk = contour.settings.max_jerk
-    t0 = time.process_time()
-    ours, converged, fixed = solve_on_grid(grid, contour, opts, False, None, None)
-    ours_cpu = time.process_time() - t0
+    jerk, weight = contour.settings.max_jerk, SMOOTH if price else 0.0
+    ours, p3 = p3_answer(grid, contour, opts, weight)
     phi0 = grid.reference[0]
     closed = contour.is_closed(robot.config.tool_length)
     phi_end = phi0 + grid.reference[-1] - grid.reference[0] if closed else None
+    p3.update(checked(grid, ours.x, opts, phi0, phi_end))
     out = {'job': str(job), 'force': force, 'segments': segments, 'points': grid.n,
-           'rows': len(grid.row_s),
-           'p3': {'T': ours.time, 'converged': bool(converged), 'phi_fixed': bool(fixed),
-                  'cpu_s': ours_cpu, 'violation': row_violation(grid, ours.x, jerk, phi0,
-                                                                phi_end)},
-           'ipopt': {}}
-    out['p3']['cycle_s'], out['p3']['verified'], out['p3']['excess'] = verified(
-        grid, ours.x, opts)
+           'rows': len(grid.row_s), 'price': weight, 'p3': p3, 'ipopt': {}}
     x_slow, lam = slow_start(grid, contour, jerk, phi0, phi_end)
     starts_x = {'slow': (x_slow, False), 'p3': (ours.x, True)}
     for name in starts:
         x0, warm = starts_x[name]
-        peer = Peer(grid, jerk, phi0, phi_end, variable_scale(grid, x0))
+        peer = Peer(grid, jerk, phi0, phi_end, variable_scale(grid, x0), weight)
         t0 = time.process_time()
         res = peer.solve(x0, max_iter, warm)
         res['cpu_s'] = time.process_time() - t0
         res['T_start'] = cycle_time(grid.ds, split(x0, grid.n)['b'])[0]
-        res['violation'] = row_violation(grid, res['x'], jerk, phi0, phi_end)
-        res['cycle_s'], res['verified'], res['excess'] = verified(grid, res['x'], opts)
+        res.update(checked(grid, res['x'], opts, phi0, phi_end))
         if name == 'slow':
             res['lam'] = lam
         out['ipopt'][name] = res
@@ -264,17 +288,19 @@ def machine():
 def report(out):
     p3 = out['p3']
     print(f"{out['job']}, {out['force']:g} N, {out['segments']} steps: {out['points']} points, "
-          f"{out['rows']} rows; machine {machine()}")
+          f"{out['rows']} rows; smoothness price {out['price']:g}; machine {machine()}")
     print(f"P3: T(b) = {p3['T']:.6f} s (converged {p3['converged']}, phi "
           f"{'reference' if p3['phi_fixed'] else 'planned'}, {p3['cpu_s']:.1f} CPU s), "
           f"executed {p3['cycle_s']:.6f} s, verified {p3['verified']} "
-          f"({100 * p3['excess']:.3f} %), worst row {p3['violation']:+.2e}")
+          f"({100 * p3['excess']:.3f} %), worst row {p3['violation']:+.2e}, "
+          f"max |r| {p3['max_r']:.3g} rad/m^2")
     for name, r in out['ipopt'].items():
         gap = 100.0 * (p3['T'] - r['T']) / r['T']
         print(f"IPOPT from {name} (T {r['T_start']:.4f} s): {r['status']}, {r['iterations']} "
               f"iterations, {r['cpu_s']:.1f} CPU s, T(b) = {r['T']:.6f} s, executed "
               f"{r['cycle_s']:.6f} s, verified {r['verified']} ({100 * r['excess']:.3f} %), "
-              f"worst row {r['violation']:+.2e}; P3 - IPOPT = {gap:+.3f} %")
+              f"worst row {r['violation']:+.2e}, max |r| {r['max_r']:.3g} rad/m^2; "
+              f"P3 - IPOPT = {gap:+.3f} %")
 
 
 def main():
@@ -287,6 +313,8 @@ def main():
                         'the job as it is)')
     p.add_argument('--starts', default='slow,p3', help='IPOPT starts: slow and/or p3')
     p.add_argument('--max-iter', type=int, default=3000, help="IPOPT's iteration limit")
+    p.add_argument('--no-price', action='store_true',
+                   help="both without P3's smoothness price on r (the time alone)")
     p.add_argument('--json', default='', help='write the result as JSON here too')
     args = p.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
@@ -294,7 +322,8 @@ def main():
         if args.dynamic:
             from bench_p3 import dynamic_job
             job = dynamic_job(job, args.dynamic, tmp)
-        out = compare(job, args.force, args.segments, args.starts.split(','), args.max_iter)
+        out = compare(job, args.force, args.segments, args.starts.split(','), args.max_iter,
+                      not args.no_price)
     report(out)
     if args.json:
         for r in out['ipopt'].values():
