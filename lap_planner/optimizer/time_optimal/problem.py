@@ -117,7 +117,7 @@ class _QP:
     def solvers(self):
         return self._solvers
 
-    def load_solution(self, x, status, value, seconds):
+    def load_solution(self, x, status, value, seconds, iterations=0):
         self.x, self.status, self.value = x, status, value
 
 
