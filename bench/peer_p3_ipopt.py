@@ -47,7 +47,7 @@ from lap_planner.contours.loading import load_contour  # noqa: E402
 from lap_planner.optimizer.options import PlanOptions  # noqa: E402
 from lap_planner.optimizer.results import PlanResult  # noqa: E402
 from lap_planner.optimizer.time_optimal.grid import PathGrid  # noqa: E402
-from lap_planner.optimizer.time_optimal.plan import _finish, solve_on_grid  # noqa: E402
+from lap_planner.optimizer.time_optimal.plan import finish, solve_on_grid  # noqa: E402
 from lap_planner.optimizer.time_optimal.problem import (  # noqa: E402
     B_MIN, G_MAX, SMOOTH, _feed, cycle_time, equalities, path_jerk, score, split)
 from lap_planner.optimizer.time_optimal import problem  # noqa: E402
@@ -95,6 +95,7 @@ class Peer:
 
     def __init__(self, grid, jerk, phi0, phi_end, scale, price=SMOOTH):
         n, ds = grid.n, grid.ds
+        assert grid.rest == (True, True), 'a whole program: at rest at both ends'
         self.grid, self.jerk, self.n, self.scale = grid, jerk, n, np.asarray(scale, float)
         Z = ca.MX.sym('z', 5 * n)
         X = Z * ca.DM(self.scale)
@@ -156,7 +157,7 @@ class Peer:
         seconds = time.perf_counter() - start
         stats = solver.stats()
         x = np.asarray(out['x']).ravel() * self.scale
-        T = cycle_time(self.grid.ds, split(x, self.n)['b'])[0]
+        T = cycle_time(self.grid.ds, split(x, self.n)['b'], self.grid.rest)[0]
         return dict(x=x, T=T, objective=float(out['f']), status=stats['return_status'],
                     iterations=int(stats['iter_count']), seconds=seconds)
 
@@ -215,7 +216,7 @@ def verified(grid, x, options):
     (the plan built from ``x`` as P3 builds its own, checked at ``verify_rate``)."""
     result = PlanResult(options=options, robot=grid.robot.config.name, iterations=[])
     it = score(grid, x, None, grid.contour.settings.max_jerk)
-    result = _finish(grid.robot, grid, it, result, False, time.perf_counter(), None)
+    result = finish(grid.robot, grid, it, result, False, time.perf_counter(), None)
     return result.cycle_time_s, result.verification.passed, result.verification.dense.fraction
 
 
@@ -267,7 +268,7 @@ def compare(job, force, segments, starts=('slow', 'p3'), max_iter=3000, price=Tr
         t0 = time.process_time()
         res = peer.solve(x0, max_iter, warm)
         res['cpu_s'] = time.process_time() - t0
-        res['T_start'] = cycle_time(grid.ds, split(x0, grid.n)['b'])[0]
+        res['T_start'] = cycle_time(grid.ds, split(x0, grid.n)['b'], grid.rest)[0]
         res.update(checked(grid, res['x'], opts, phi0, phi_end))
         if name == 'slow':
             res['lam'] = lam
