@@ -34,8 +34,10 @@ def cutting_wrench(config, samples, f, R=None):
     """Wrench of the cutting force on the platform about ``P`` (Eq. 12, 14, 14a), ``(N, 6)``.
 
     ``f_vec = f (u_t + k_r u_n)``, ``u_n = w x u_t``, applied at the tool tip ``P + l_t w``;
-    the tool radius ``r_t`` adds the cutting torque ``f r_t w`` about the spindle axis. For
-    a feed with an axial share, or a counter-clockwise spindle, :func:`cutting_weights`.
+    the tool radius ``r_t`` adds the cutting torque ``-f r_t w`` about the spindle axis: the
+    chip resists the M3 spin, right-handed about ``w`` (docs/method.md, "The sign of the
+    cutting torque"). For a feed with an axial share, or a counter-clockwise spindle,
+    :func:`cutting_weights`.
     """
     w, u_t = samples.w, samples.u_t
     u_n = np.cross(w, u_t)
@@ -43,16 +45,16 @@ def cutting_wrench(config, samples, f, R=None):
     f = np.asarray(f)[..., None]
     weights = cutting_weights(config, samples)
     if weights is None:
-        return f * np.concatenate([u_t + k * u_n, lt * (u_n - k * u_t) + rt * w], axis=-1)
+        return f * np.concatenate([u_t + k * u_n, lt * (u_n - k * u_t) - rt * w], axis=-1)
     g, h, turn = (x[:, None] for x in weights)
     force = g * (u_t + turn * k * u_n) - h * config.k_a * w
-    return f * np.concatenate([force, g * lt * (u_n - turn * k * u_t) + turn * rt * w],
+    return f * np.concatenate([force, g * lt * (u_n - turn * k * u_t) - turn * rt * w],
                               axis=-1)
 
 
 def cutting_weights(config, samples):
     r"""Eq. 14a: ``(g, h, s)`` (N,) of the cutting wrench
-    ``f [g (u_t + s k_r u_n) - h k_a w ; g l_t (u_n - s k_r u_t) + s r_t w]``, or None
+    ``f [g (u_t + s k_r u_n) - h k_a w ; g l_t (u_n - s k_r u_t) - s r_t w]``, or None
     where it is Eq. 14 (``g = s = 1``, ``h = 0`` everywhere).
 
     ``g = min(1, sqrt(1 - a^2) / cos(plunge_angle))`` with ``a = d . w`` the feed's axial
@@ -104,11 +106,11 @@ def cutting_wrench_c(config, samples, f):
     u_n -= k * u_t
     u_n *= lt
     if weights is None:
-        u_n += rt * w                                   # l_t (u_n - k u_t) + r_t w
+        u_n -= rt * w                                   # l_t (u_n - k u_t) - r_t w
     else:
         out *= g
         out[:3] -= (h * config.k_a) * w
-        out[3:] += (turn * rt) * w
+        out[3:] -= (turn * rt) * w
     out *= f
     return out
 

@@ -50,7 +50,8 @@ def test_a_plunge_pushes_along_the_axis_against_the_feed(stewart):
     np.testing.assert_allclose(wrench[:, :3], 257.0 * cfg.k_a * np.array([[0, 0, 1],
                                                                           [0, 0, -1]]),
                                atol=1e-5)
-    np.testing.assert_allclose(wrench[:, 3:], 257.0 * cfg.tool_radius * w, atol=1e-5)
+    # the cutting torque resists the (M3) spin about w
+    np.testing.assert_allclose(wrench[:, 3:], -257.0 * cfg.tool_radius * w, atol=1e-5)
 
 
 def test_the_wrench_is_continuous_through_the_axis(stewart):
@@ -81,7 +82,7 @@ def test_m4_mirrors_the_radial_part_and_the_torque(stewart):
         g = cutting_weights(cfg, replace(s, spin=np.full(3, sign)))
         g = np.ones(3) if g is None else g[0]
         np.testing.assert_allclose(np.einsum('ni,ni->n', wr[:, :3], u_n), sign * cfg.k_r * g)
-        np.testing.assert_allclose(wr[:, 5], sign * cfg.tool_radius)
+        np.testing.assert_allclose(wr[:, 5], -sign * cfg.tool_radius)     # against the spin
 
 
 def test_sideways_contours_keep_eq_14(stewart, circle):

@@ -140,3 +140,21 @@ def test_static_equilibrium_balances_the_weight(robot, circle):
     weight = np.concatenate([np.broadcast_to((mass_p + mass_s) * GRAVITY, (len(s), 3)),
                              np.cross(arm, mass_s * GRAVITY)], axis=1)
     np.testing.assert_allclose(jt_tau + weight, 0.0, atol=1e-9)
+
+
+def test_cutting_torque_resists_the_spin(robot, circle):
+    """The chip resists the tool's rotation: about the spindle axis the cutting wrench's
+    moment is ``-s r_t f`` (``s`` the spin's sign about ``w``, +1 for M3), so the torque's
+    power on the spinning rotor is negative (docs/method.md, "The sign of the cutting
+    torque"); for M3 and M4, the row-major and the component-first forms alike."""
+    from dataclasses import replace
+    from lap_planner.dynamics import cutting_wrench_c
+    cfg, f = robot.config, 150.0
+    t = np.linspace(0.1, circle.duration - 0.1, 9)
+    s = circle.sample(t, cfg.tool_length)
+    for sign in (1.0, -1.0):
+        spun = replace(s, spin=np.full(len(t), sign * cfg.spindle_speed))
+        for wrench in (cutting_wrench(cfg, spun, f), cutting_wrench_c(cfg, spun, f).T):
+            axial = np.sum(wrench[:, 3:] * s.w, axis=1)
+            np.testing.assert_allclose(axial, -sign * cfg.tool_radius * f, rtol=1e-9)
+            assert np.all(axial * sign * cfg.spindle_speed < 0.0)

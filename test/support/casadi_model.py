@@ -93,7 +93,7 @@ def _cutting(cfg, pt, f):
     """Eq. 12, 14: the cutting force at the tool tip and the cutting torque, about ``P``."""
     u_n = ca.cross(pt.w, pt.u_t)
     k, lt, rt = cfg.k_r, cfg.tool_length, cfg.tool_radius
-    return f * ca.vertcat(pt.u_t + k * u_n, lt * (u_n - k * pt.u_t) + rt * pt.w)
+    return f * ca.vertcat(pt.u_t + k * u_n, lt * (u_n - k * pt.u_t) - rt * pt.w)
 
 
 def _stewart_legs(cfg, pt, arms, joints, p_dot, p_ddot):
