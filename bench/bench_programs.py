@@ -11,7 +11,7 @@ process and its largest worker, and their sum as an upper bound of what was resi
 once) and the verdict.
 
     .venv/bin/python bench/bench_programs.py [--minutes 1,2,5,10,20] [--workers 1,2]
-        [--robot stewart] [--segments 100] [--window 20] [--ocl] [--json]
+        [--robot stewart] [--window-segments 100] [--window 20] [--ocl] [--json]
 
 Prints a Markdown table. The machine is shared (say so when quoting numbers).
 """
@@ -43,7 +43,7 @@ def one(minutes, workers, robot_name, segments, window, use_ocl):
     program = make_program(minutes=minutes, use_ocl=use_ocl)
     contour = program_contour(program)
     built = time.perf_counter() - start
-    opts = PlanOptions(problem='p2', segments=segments, window=window)
+    opts = PlanOptions(problem='p2', window_segments=segments, window=window)
     before = _cpu()
     res = plan_program(robot, contour, opts, workers=workers)
     plan_cpu = _cpu() - before
@@ -77,18 +77,20 @@ def _cpu():
 
 
 def main(argv=None):
+    from lap_planner.optimizer import PlanOptions
     p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     p.add_argument('--minutes', default='1,2,5,10,20')
     p.add_argument('--workers', default='1,2')
     p.add_argument('--robot', default='stewart')
-    p.add_argument('--segments', type=int, default=100, help='grid segments per window')
+    p.add_argument('--window-segments', type=int, default=PlanOptions().window_segments,
+                   help='grid segments per window (PlanOptions.window_segments)')
     p.add_argument('--window', type=float, default=None, help='core length, s (auto)')
     p.add_argument('--ocl', action='store_true', help="path by opencamlib's drop-cutter")
     p.add_argument('--json', action='store_true', help='one JSON object per line')
     p.add_argument('--one', nargs=2, metavar=('MINUTES', 'WORKERS'), help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.one:
-        out = one(float(args.one[0]), int(args.one[1]), args.robot, args.segments,
+        out = one(float(args.one[0]), int(args.one[1]), args.robot, args.window_segments,
                   args.window, args.ocl)
         print(json.dumps(out))
         return 0
@@ -96,7 +98,7 @@ def main(argv=None):
     for minutes in [float(m) for m in args.minutes.split(',')]:
         for workers in [int(w) for w in args.workers.split(',')]:
             cmd = [sys.executable, __file__, '--one', str(minutes), str(workers), '--robot',
-                   args.robot, '--segments', str(args.segments)]
+                   args.robot, '--window-segments', str(args.window_segments)]
             if args.window:
                 cmd += ['--window', str(args.window)]
             if args.ocl:

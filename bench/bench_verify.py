@@ -7,9 +7,9 @@ package's) against the plain evaluation of every limit at every pose, in one pro
 For each robot: a P2 plan of ``--segments``; then, best of ``--repeats``:
 
 - ``kinematics``: every kinematic limit at the 10 001 instants of the plan's dense grid,
-  ``phi_bounds.kinematically_feasible`` (given the motion's leg geometry and blocks of
+  ``kinematic_limits.kinematically_feasible`` (given the motion's leg geometry and blocks of
   ``DENSE_STEP``, as ``verification.dense_check`` calls it) against
-  ``phi_bounds.plain_feasible``;
+  ``kinematic_limits.plain_feasible``;
 - ``dense_check``: the whole 1 kHz verification (Eq. 16 model included), against the same
   loop with the plain check (the code before the bounded check);
 - ``band``: ``check_workspace`` + ``phi_bounds`` on the plan's grid, against the same scan
@@ -50,6 +50,7 @@ os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 import numpy as np  # noqa: E402
 
 from lap_planner import verification  # noqa: E402
+from lap_planner.constraints import kinematic_limits as kl  # noqa: E402
 from lap_planner.constraints import phi_bounds as pb  # noqa: E402
 from lap_planner.contours.loading import load_contour  # noqa: E402
 from lap_planner.optimizer import PlanOptions, plan  # noqa: E402
@@ -63,7 +64,7 @@ from timing import best, interleaved  # noqa: E402  (bench/ is the script's path
 def plain_dense_check(robot, contour, rate, trajectory, force):
     """``verification.dense_check`` as it was: the plain check on recomputed geometry."""
     saved = verification.kinematically_feasible
-    verification.kinematically_feasible = lambda r, s, phi, **kw: pb.plain_feasible(r, s, phi)
+    verification.kinematically_feasible = lambda r, s, phi, **kw: kl.plain_feasible(r, s, phi)
     try:
         return verification.dense_check(robot, contour, rate, trajectory, force)
     finally:
@@ -73,7 +74,7 @@ def plain_dense_check(robot, contour, rate, trajectory, force):
 def band(robot, samples, reference, plain=False):
     saved = pb._poses_feasible
     if plain:
-        pb._poses_feasible = pb.plain_poses_feasible
+        pb._poses_feasible = kl.plain_poses_feasible
     try:
         ref = pb.check_workspace(robot, samples, reference)
         return pb.phi_bounds(robot, samples, ref)
@@ -86,7 +87,7 @@ class Counting:
 
     def __init__(self):
         self.rows = {'link_distance': 0, 'singularity': 0}
-        self.saved = (pb.segment_distances, pb.segment_distances_c, pb.condition_number)
+        self.saved = (kl.segment_distances, kl.segment_distances_c, kl.condition_number)
 
     def __enter__(self):
         seg, seg_c, cond = self.saved
@@ -103,12 +104,12 @@ class Counting:
             self.rows['singularity'] += jac.shape[0]
             return cond(jac)
 
-        pb.segment_distances, pb.segment_distances_c = segment_distances, segment_distances_c
-        pb.condition_number = condition_number
+        kl.segment_distances, kl.segment_distances_c = segment_distances, segment_distances_c
+        kl.condition_number = condition_number
         return self
 
     def __exit__(self, *exc):
-        pb.segment_distances, pb.segment_distances_c, pb.condition_number = self.saved
+        kl.segment_distances, kl.segment_distances_c, kl.condition_number = self.saved
 
 
 def baseline_module(ref):
@@ -116,7 +117,8 @@ def baseline_module(ref):
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     src = subprocess.run(['git', 'show', f'{ref}:lap_planner/constraints/phi_bounds.py'],
                          cwd=root, capture_output=True, text=True, check=True).stdout
-    src = src.replace('from ..', 'from lap_planner.')
+    src = src.replace('from ..', 'from lap_planner.').replace('from .',
+                                                              'from lap_planner.constraints.')
     with tempfile.NamedTemporaryFile('w', suffix='.py', delete=False) as f:
         f.write(src)
     spec = importlib.util.spec_from_file_location('phi_bounds_baseline', f.name)
@@ -297,13 +299,13 @@ def main(argv=None):
         ev = verification.evaluate_dense(robot, contour, t, traj(t, 0), traj(t, 1), traj(t, 2),
                                          force(t))
         geo, R = ev.motion.geometry, ev.motion.R
-        a = pb.plain_feasible(robot, ev.samples, ev.phi)
-        b = pb.kinematically_feasible(robot, ev.samples, ev.phi, R=R, geo=geo,
-                                      step=pb.DENSE_STEP)
+        a = kl.plain_feasible(robot, ev.samples, ev.phi)
+        b = kl.kinematically_feasible(robot, ev.samples, ev.phi, R=R, geo=geo,
+                                      step=kl.DENSE_STEP)
         assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
-        tp = best(lambda: pb.plain_feasible(robot, ev.samples, ev.phi), args.repeats)
-        tb = best(lambda: pb.kinematically_feasible(robot, ev.samples, ev.phi, R=R, geo=geo,
-                                                    step=pb.DENSE_STEP), args.repeats)
+        tp = best(lambda: kl.plain_feasible(robot, ev.samples, ev.phi), args.repeats)
+        tb = best(lambda: kl.kinematically_feasible(robot, ev.samples, ev.phi, R=R, geo=geo,
+                                                    step=kl.DENSE_STEP), args.repeats)
         print(f'| {name} | kinematics | {len(t)} | {tp:.4f} | {tb:.4f} | {tp / tb:.1f} |')
 
         c0 = plain_dense_check(robot, contour, 1000.0, traj, force)
@@ -329,8 +331,8 @@ def main(argv=None):
         def before():
             saved = verification.kinematically_feasible, pb._poses_feasible
             verification.kinematically_feasible = (
-                lambda r, s, phi, **kw: pb.plain_feasible(r, s, phi))
-            pb._poses_feasible = pb.plain_poses_feasible
+                lambda r, s, phi, **kw: kl.plain_feasible(r, s, phi))
+            pb._poses_feasible = kl.plain_poses_feasible
             SETUP_CACHE.enabled = False
             try:
                 return plan(robot, contour, opts)
@@ -346,18 +348,18 @@ def main(argv=None):
               f'{tp / tb:.2f} |')
 
         for step in (int(x) for x in args.steps.split(',')):
-            saved = pb.ANCHOR_STEP
-            pb.ANCHOR_STEP = step
+            saved = kl.ANCHOR_STEP
+            kl.ANCHOR_STEP = step
             try:
                 with Counting() as dense:
-                    pb.kinematic_check(robot, ev.samples.P, R, geo, step)
+                    kl.kinematic_check(robot, ev.samples.P, R, geo, step)
                 with Counting() as scan:
                     band(robot, s, ref)
-                tk = best(lambda: pb.kinematic_check(robot, ev.samples.P, R, geo, step),
+                tk = best(lambda: kl.kinematic_check(robot, ev.samples.P, R, geo, step),
                           args.repeats)
                 tband = best(lambda: band(robot, s, ref), max(1, args.repeats // 2))
             finally:
-                pb.ANCHOR_STEP = saved
+                kl.ANCHOR_STEP = saved
             shares.append((name, step, dense.rows, len(t), scan.rows, tk, tband))
     print('\nExactly evaluated poses (link: anchors + undecided; cond: undecided, its anchors '
           'use eigvalsh) per anchor step:\n')

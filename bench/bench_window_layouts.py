@@ -27,18 +27,20 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     p.add_argument('--minutes', type=float, default=1.0)
     p.add_argument('--windows', default='13.7,6.9,5', help='core lengths, s')
-    p.add_argument('--segments', type=int, default=100, help='grid segments per core')
+    p.add_argument('--window-segments', type=int, default=PlanOptions().window_segments,
+                   help='grid segments per core (PlanOptions.window_segments)')
     p.add_argument('--workers', type=int, default=1)
     p.add_argument('--robot', default='stewart')
     args = p.parse_args(argv)
     robot = load_robot(paths.config_dir() / f'{args.robot}.yaml')
     contour = program_contour(make_program(minutes=args.minutes))
-    print(f'program {contour.duration:.1f} s, {args.segments} segments per core, '
+    print(f'program {contour.duration:.1f} s, {args.window_segments} segments per core, '
           f'{args.workers} workers')
     first, ok = None, True
     for window in (float(w) for w in args.windows.split(',')):
         t0 = time.perf_counter()
-        r = plan_program(robot, contour, PlanOptions(problem='p2', segments=args.segments,
+        r = plan_program(robot, contour, PlanOptions(problem='p2',
+                                                     window_segments=args.window_segments,
                                                      window=window), workers=args.workers)
         f = r.f_const
         first = f if first is None else first

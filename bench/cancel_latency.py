@@ -110,7 +110,7 @@ def program_latency(args):
         with open(path) as f:
             job = job_from_text(f.read(), format='apt', placement='auto', source=path)
     contour = job_contour(job, robot=robot)
-    opts = PlanOptions(problem=args.problem, segments=50, window=args.window,
+    opts = PlanOptions(problem=args.problem, window_segments=50, window=args.window,
                        workers=args.workers)
     print(f'program {contour.duration:.1f} s, window {args.window} s, {args.workers} '
           'workers\n\n| delay s | phase at cancel | latency s |\n|---|---|---|')

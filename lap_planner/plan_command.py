@@ -89,22 +89,28 @@ def output_directory(path, flag):
     return p
 
 
-def check_plan_request(options, contour, closure=()):
+def check_plan_request(options, contour, closure=(), given=()):
     """Bounds the CLI adds to PlanOptions' own (which already refuse non-finite tolerances,
     more than 10 000 iterations and forces beyond 1e6 N), so that no request runs for ever:
     an optimisation grid no finer than GRID_PER_VERIFICATION samples of the verification
     grid per segment (a finer grid only costs time: m = 3000 plans in ~27 s, m = 20000 in
     > 300 s), for the paper's condensed method at most PAPER_MAX_SEGMENTS (its P2 took
     284 s at m = 100), and no option set that the plan would not use
-    (``PlanOptions.unused``)."""
+    (``PlanOptions.unused``; of the grids, ``segments`` on a windowed plan and
+    ``window_segments`` on a one-piece one, among the options ``given``)."""
     for name, why in options.unused().items():
         raise ConfigError(name, why)
-    finest = max(4, int(contour.duration * options.verify_rate / GRID_PER_VERIFICATION))
-    for m in (options.segments, *closure):
+    name, other, plans = _grids(options, contour, closure)
+    if other in given:
+        raise ConfigError(other, f'this {contour.duration:g} s contour is planned '
+                          f'{"in windows" if other == "segments" else "in one piece"}: its '
+                          f'grid is {name}')
+    for field, m, length, what in plans:
+        finest = max(4, int(length * options.verify_rate / GRID_PER_VERIFICATION))
         if m > finest:
-            raise ConfigError('segments', f'{m} segments are finer than the '
+            raise ConfigError(field, f'{m} segments are finer than the '
                               f'{options.verify_rate:g} Hz verification grid allows on this '
-                              f'{contour.duration:g} s contour (at most {finest})')
+                              f'{length:g} s {what} (at most {finest})')
     if options.method == 'paper':
         for m in (options.segments, *closure):
             if m > PAPER_MAX_SEGMENTS:
@@ -113,6 +119,22 @@ def check_plan_request(options, contour, closure=()):
                                   f'most {PAPER_MAX_SEGMENTS} segments, got {m}')
     if len(closure) > MAX_CLOSURE_PLANS:
         raise ConfigError('closure', f'at most {MAX_CLOSURE_PLANS} segment counts')
+
+
+def _grids(options, contour, closure):
+    """``(grid option, the other grid option, plans)``: the plan's grid option
+    (``window_segments`` of each window's core, or ``segments`` of the contour in one piece)
+    and, per plan it makes, ``(option, segments, seconds, what)`` (the energy closure's
+    plans are one piece)."""
+    from .optimizer.planning import windowed
+    from .optimizer.windows import layout
+    plans = [('segments', m, contour.duration, 'contour') for m in closure]
+    if windowed(contour, options):
+        cores, segments, _, _ = layout(contour.duration, options)
+        return 'window_segments', 'segments', [
+            ('window_segments', segments, contour.duration / cores, 'window')] + plans
+    return 'segments', 'window_segments', [
+        ('segments', options.segments, contour.duration, 'contour')] + plans
 
 
 def _iteration_progress(it):
@@ -231,13 +253,14 @@ def _executor(options, count):
 
 def run(args):
     """The ``plan`` command (module docstring); exit 0 if every plan verified, else 1."""
-    from .optimizer.options import from_arguments
+    from .optimizer.options import from_arguments, specs
     options = from_arguments(args)
+    given = {name for name in specs() if getattr(args, name, None) is not None}
     sources = _sources(args)
     batch = len(sources) > 1 or bool(args.programs)
     loaded = [load(args, s) for s in sources]           # every refusal before any plan
     for _, contour in loaded:
-        check_plan_request(options, contour, args.closure or ())
+        check_plan_request(options, contour, args.closure or (), given)
     for flag in ('out', 'bag'):
         if getattr(args, flag) is not None:
             output_directory(getattr(args, flag), f'--{flag}')

@@ -12,7 +12,7 @@ from functools import cached_property
 import numpy as np
 
 from .constraints.actuator_forces import bound_excess, force_bounds
-from .constraints.phi_bounds import DENSE_STEP, kinematically_feasible
+from .constraints.kinematic_limits import DENSE_STEP, kinematically_feasible
 from .dynamics import actuator_forces
 from .geometry import row_max
 

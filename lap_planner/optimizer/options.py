@@ -121,8 +121,9 @@ class PlanOptions:
                                    'of a part program)', choices=PROBLEMS))
     method: str = _opt('default', Spec(str, "default or paper (the paper's Algorithms 1 and "
                                        "2)", choices=METHODS))
-    segments: int = _opt(200, Spec(int, 'time segments m of the optimisation grid', lo=4,
-                                   hi=MAX_SEGMENTS))
+    segments: int = _opt(200, Spec(int, 'time segments m of the optimisation grid of a '
+                                   'one-piece plan (a windowed plan: window_segments)',
+                                   lo=4, hi=MAX_SEGMENTS))
     tolerance: float = _opt(1e-4, Spec(float, "convergence tolerance on max |delta phi_ddot| "
                                        "(the paper's epsilon)", 'rad/s^2', lo=1e-12, hi=1.0))
     max_iterations: int = _opt(50, Spec(int, 'iterations per MAP loop', lo=1,
@@ -161,6 +162,10 @@ class PlanOptions:
     window: float = _opt(None, Spec(float, 'planning window of a long program; unset: '
                                     'automatic', 's', lo=0.0, hi=14400.0, lo_open=True,
                                     optional=True))
+    window_segments: int = _opt(100, Spec(int, 'time segments of one window (core) of a '
+                                          'windowed plan: its grid', lo=4, hi=MAX_SEGMENTS))
+    window_threshold: float = _opt(60.0, Spec(float, 'contours longer than this are planned '
+                                              'in windows', 's', lo=0.0, hi=1e6))
     scheduler: str = _opt(None, Spec(str, 'Dask scheduler the windows of a long program '
                                      'are sent to, e.g. tcp://HOST:8786; unset: worker '
                                      'processes on this machine', pattern=SCHEDULER,

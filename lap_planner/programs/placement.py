@@ -202,7 +202,7 @@ def reachable_poses(robot, tip, w, phi_scan=PHI_SCAN):
     reached, so points inside the workspace cost about one evaluation each. Returns
     ``(ok (N,) bool, limit (N,) str)``: where a point fails, the limit violated at the
     ``phi`` that came closest."""
-    from ..constraints.phi_bounds import LIMITS, kinematic_margins
+    from ..constraints.kinematic_limits import LIMITS, kinematic_margins
     w = np.asarray(w, dtype=float)
     P = np.asarray(tip, dtype=float) - robot.config.tool_length * w
     k = np.arange(phi_scan)

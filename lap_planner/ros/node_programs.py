@@ -15,10 +15,10 @@ the long-program outputs.
   It is read (``programs.reader``), placed, given the time law (``programs.contour.
   ProgramContour``) and becomes the contour the next ``~/plan`` plans (the last
   ``~/contour`` or ``~/program`` to arrive wins, by reception time: ``contour_intake``).
-- Part programs longer than 60 s (``windows.THRESHOLD``), and any contour when the ``window``
-  parameter is set, are planned by ``windows.plan_program`` (``plan_workflow``) over
-  ``workers`` processes (a ``~/contour`` Path without ``window`` is planned in one piece:
-  its ``segments`` count the whole contour); ``~/status`` gets a progress message per
+- Contours longer than the ``window_threshold`` parameter (60 s), and any contour when the
+  ``window`` parameter is set, are planned by ``windows.plan_program`` (``plan_workflow``)
+  over ``workers`` processes on a grid of ``window_segments`` per window (shorter ones in
+  one piece, on ``segments``); ``~/status`` gets a progress message per
   finished window with the estimated time left; ``~/cancel`` stops it. ``~/execute``
   publishes the plan as consecutive chunks with absolute ``header.stamp`` on
   ``~/joint_trajectory_chunks`` and ``~/phi_trajectory_chunks`` (reliable, volatile, deep

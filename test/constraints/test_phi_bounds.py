@@ -1,7 +1,8 @@
 """phi bounds (Eq. 27): the band exists along the paper's circle and is tight."""
 import numpy as np
 
-from lap_planner.constraints.phi_bounds import kinematically_feasible, phi_bounds
+from lap_planner.constraints.kinematic_limits import kinematically_feasible
+from lap_planner.constraints.phi_bounds import phi_bounds
 
 
 def test_band_exists_along_the_circle_and_holds_minus_theta(robot, circle):

@@ -34,12 +34,12 @@ SEGMENTS = int(round(WINDOW / STEP)) // 2
 
 @pytest.fixture(scope='module')
 def pool_plan(robots):
-    opts = PlanOptions(problem='p2', segments=SEGMENTS, window=WINDOW)
+    opts = PlanOptions(problem='p2', window_segments=SEGMENTS, window=WINDOW)
     return plan_program(robots['stewart'], smooth_contour(), opts, workers=2)
 
 
 def test_windows_on_a_dask_cluster_give_the_process_pools_plan(robots, cluster, pool_plan):
-    opts = PlanOptions(problem='p2', segments=SEGMENTS, window=WINDOW)
+    opts = PlanOptions(problem='p2', window_segments=SEGMENTS, window=WINDOW)
     with distributed.Client(cluster, set_as_default=False) as client:
         remote = plan_program(robots['stewart'], smooth_contour(), opts,
                               executor=client.get_executor(pure=False))
@@ -64,7 +64,7 @@ def test_cli_batch_on_a_scheduler_gives_the_same_plans(cluster, pool_plan, tmp_p
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
         code = cli.main(['plan', *files, '--scheduler', cluster.scheduler_address,
-                         '--window', str(WINDOW), '--segments', str(SEGMENTS), '--json',
+                         '--window', str(WINDOW), '--window-segments', str(SEGMENTS), '--json',
                          '--quiet'])
     assert code == 0
     programs = json.loads(buf.getvalue())['programs']
@@ -75,7 +75,7 @@ def test_cli_batch_on_a_scheduler_gives_the_same_plans(cluster, pool_plan, tmp_p
 
 
 def test_an_unreachable_scheduler_is_one_clear_refusal(robots):
-    opts = PlanOptions(problem='p2', segments=20, window=WINDOW,
+    opts = PlanOptions(problem='p2', window_segments=20, window=WINDOW,
                        scheduler='tcp://127.0.0.1:9')
     with pytest.raises(ConfigError) as err:
         plan_program(robots['stewart'], smooth_contour(), opts)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from lap_planner.constraints.actuator_forces import force_bounds
-from lap_planner.constraints.phi_bounds import kinematically_feasible
+from lap_planner.constraints.kinematic_limits import kinematically_feasible
 from lap_planner.dynamics import actuator_forces
 from lap_planner.optimizer import PlanOptions, plan
 from lap_planner.optimizer.map import energy_closure

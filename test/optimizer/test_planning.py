@@ -12,12 +12,13 @@ from lap_planner.optimizer.memory import memory_estimate
 from lap_planner.optimizer.options import PlanOptions
 from lap_planner.optimizer.planning import memory_needed, plan_job, windowed
 from lap_planner.optimizer.settings import OptimizerSettings
-from lap_planner.optimizer.windows import THRESHOLD, memory_estimate_program
+from lap_planner.optimizer.windows import memory_estimate_program
 from lap_planner.ros.plan_workflow import plan_memory_mb
 
 
-def long_contour(duration=THRESHOLD + 10.0, n=400):
-    """Cutter-location data of a slow circle, longer than the windows' threshold."""
+def long_contour(duration=70.0, n=400):
+    """Cutter-location data of a slow circle, longer than the windows' default threshold
+    (60 s)."""
     t = np.linspace(0.0, duration, n)
     s = 2 * np.pi * t / duration
     pos = np.c_[0.02 * np.cos(s), 0.02 * np.sin(s), 0.25 + 0 * t]
@@ -30,6 +31,9 @@ def test_one_rule_decides_windows():
     assert not windowed(long, PlanOptions(problem='p3', force=100.0))   # P3: one piece
     assert not windowed(short, PlanOptions(problem='p2'))
     assert windowed(short, PlanOptions(problem='p2', window=1.0))
+    # the threshold is an option: a plan with another one decides by it
+    assert not windowed(long, PlanOptions(problem='p2', window_threshold=80.0))
+    assert windowed(short, PlanOptions(problem='p2', window_threshold=0.5 * short.duration))
 
 
 def test_the_node_estimates_the_plan_the_cli_makes():

@@ -17,7 +17,7 @@ pytestmark = pytest.mark.slow
 def test_the_core_pass_takes_its_band_from_the_overlapping_pass(robots):
     robot = robots['stewart']
     contour = smooth_contour()
-    opts = PlanOptions(problem='p2', segments=int(round(WINDOW / STEP)), window=WINDOW)
+    opts = PlanOptions(problem='p2', window_segments=int(round(WINDOW / STEP)), window=WINDOW)
     SETUP_CACHE.clear()
     try:
         result = plan_program(robot, contour, opts, workers=1)

@@ -23,7 +23,7 @@ def test_two_window_layouts_give_the_same_p2_force():
     robot, contour = load_robot(load_job(SLOT).robot), load_program(SLOT)
     forces = []
     for window in (10.0, 5.0):
-        result = plan_program(robot, contour, PlanOptions(problem='p2', segments=30,
+        result = plan_program(robot, contour, PlanOptions(problem='p2', window_segments=30,
                                                           window=window), workers=1)
         assert result.success, result.error
         assert len(result.windows) == round(contour.duration / window)
@@ -37,3 +37,24 @@ def test_the_automatic_layout_does_not_follow_the_workers(duration):
     one = layout(duration, options, 1)
     assert all(layout(duration, options, w) == one for w in (2, 3, 8, 64))
     assert 0.9 * WINDOW_MIN <= one[1] * one[3] <= 1.1 * WINDOW_MAX     # equal cores
+
+
+def test_the_window_grid_is_its_own_option():
+    """A windowed plan's grid is ``window_segments`` (segments of one core), whatever the
+    one-piece grid ``segments`` says: no default of one option read as another's."""
+    base = layout(300.0, PlanOptions())
+    assert base[1] == PlanOptions().window_segments == 100
+    assert layout(300.0, PlanOptions(segments=300)) == base
+    assert layout(300.0, PlanOptions(window_segments=50))[1] == 50
+
+
+@pytest.mark.parametrize('flags, field', [
+    (['--window', '10', '--segments', '40'], 'segments'),       # windowed: window_segments
+    (['--window-segments', '40'], 'window_segments'),           # one piece: segments
+    (['--window', '10', '--window-segments', '20000'], 'window_segments'),  # finer than 1 kHz
+])
+def test_the_cli_refuses_a_grid_the_plan_does_not_use(capsys, flags, field):
+    from lap_planner import cli
+    code = cli.main(['plan', '--contour', str(SLOT), '--quiet', *flags])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and field in err[0], err

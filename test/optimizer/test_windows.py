@@ -11,7 +11,7 @@ import pytest
 from lap_planner.contours.cutter_location import CutterLocationContour
 from lap_planner.errors import ConfigError
 from lap_planner.optimizer import PlanOptions, plan
-from lap_planner.optimizer.windows import plan_program, wants_windows, THRESHOLD
+from lap_planner.optimizer.windows import plan_program, wants_windows
 
 pytestmark = pytest.mark.slow
 
@@ -58,7 +58,7 @@ def stewart(robots):
 
 @pytest.fixture(scope='module')
 def windowed(stewart, contour):
-    opts = PlanOptions(problem='p2', segments=int(round(WINDOW / STEP)), window=WINDOW)
+    opts = PlanOptions(problem='p2', window_segments=int(round(WINDOW / STEP)), window=WINDOW)
     return plan_program(stewart, contour, opts, workers=1)
 
 
@@ -99,7 +99,7 @@ def test_windowed_plan_equals_the_monolithic_plan_and_is_continuous(stewart, con
 
 
 def test_one_and_two_workers_give_the_same_plan(stewart, contour, windowed):
-    opts = PlanOptions(problem='p2', segments=int(round(WINDOW / STEP)), window=WINDOW)
+    opts = PlanOptions(problem='p2', window_segments=int(round(WINDOW / STEP)), window=WINDOW)
     seen = []
     two = plan_program(stewart, contour, opts, workers=2, progress=seen.append)
     assert two.success, two.error
@@ -124,7 +124,7 @@ def _read_bag(path):
 
 def test_a_cancelled_plan_is_reported_and_leaves_a_readable_bag(stewart, contour, tmp_path):
     from lap_planner.ros.program_output import record_offline_program
-    opts = PlanOptions(problem='p2', segments=int(round(WINDOW / STEP)), window=WINDOW)
+    opts = PlanOptions(problem='p2', window_segments=int(round(WINDOW / STEP)), window=WINDOW)
     seen = []
     start = time.perf_counter()
     res = plan_program(stewart, contour, opts, workers=2, progress=seen.append,
@@ -153,7 +153,7 @@ def _force_beyond_reach_6_to_8_s(t):
 def test_a_failed_window_is_reported_with_its_time_range_and_reason(stewart, tmp_path):
     from lap_planner.ros.program_output import record_offline_program
     contour = smooth_contour(force=_force_beyond_reach_6_to_8_s)
-    opts = PlanOptions(problem='margin', segments=int(round(WINDOW / STEP)), window=WINDOW)
+    opts = PlanOptions(problem='margin', window_segments=int(round(WINDOW / STEP)), window=WINDOW)
     res = plan_program(stewart, contour, opts, workers=2)
     assert not res.success
     failed = res.summary()['failed_windows']
@@ -168,7 +168,10 @@ def test_a_failed_window_is_reported_with_its_time_range_and_reason(stewart, tmp
 
 def test_long_contours_go_to_windows_and_bad_window_settings_are_refused(stewart, contour):
     assert not wants_windows(contour, PlanOptions())
-    assert wants_windows(smooth_contour(THRESHOLD + 1.0, rate=5.0, ramp=5.0), PlanOptions())
+    assert wants_windows(smooth_contour(61.0, rate=5.0, ramp=5.0), PlanOptions())
+    assert not wants_windows(smooth_contour(61.0, rate=5.0, ramp=5.0),
+                             PlanOptions(window_threshold=70.0))
+    assert wants_windows(contour, PlanOptions(window_threshold=DURATION - 1.0))
     opts = PlanOptions(problem='p2')
     for bad in (0.0, -1.0, float('nan'), float('inf')):
         opts.window = bad
@@ -182,17 +185,16 @@ def test_long_contours_go_to_windows_and_bad_window_settings_are_refused(stewart
 
 
 def test_the_cli_plans_long_contours_in_windows_and_bags_the_whole_plan(
-        tmp_path, monkeypatch, capsys):
+        tmp_path, capsys):
     from lap_planner import cli
-    from lap_planner.optimizer import windows
     from lap_planner.ros.messages import stamp_seconds
     t, tip, axes = smooth_table(12.0)
     csv = tmp_path / 'long.csv'
     np.savetxt(csv, np.column_stack([t, tip, axes]), delimiter=',', comments='',
                header='t,x,y,z,wx,wy,wz')
-    monkeypatch.setattr(windows, 'THRESHOLD', 10.0)     # a 12 s contour counts as long
     code = cli.main(['plan', '--contour', str(csv), '--json', '--quiet', '--bag',
-                     str(tmp_path / 'bags'), '--segments', '60'])
+                     str(tmp_path / 'bags'), '--window-segments', '60',
+                     '--window-threshold', '10'])     # a 12 s contour counts as long
     data = json.loads(capsys.readouterr().out)
     assert code == 0, data['error']
     assert data['windowed'] and data['windows'] == 2 and data['success']
@@ -240,7 +242,7 @@ def test_a_program_from_opencamlib_drop_cutter_plans_end_to_end(stewart, tmp_pat
     assert 8.0 < contour.duration < 15.0
     cutting = contour.cutting_mask(np.linspace(0.0, contour.duration, 1001))
     assert 0.2 < cutting.mean() < 0.8          # passes cut, retract/rapid/plunge do not
-    opts = PlanOptions(problem='p2', segments=50, window=5.0)
+    opts = PlanOptions(problem='p2', window_segments=50, window=5.0)
     res = plan_program(stewart, contour, opts, workers=2)
     assert res.success, res.error
     cutting = contour.cutting_mask(res.t)

@@ -15,7 +15,7 @@ def test_window_errors_are_in_program_time_and_name_the_program_line(robots):
     robot = robots['stewart']
     contour = load_contour(CONFIG / 'jobs' / 'slot_3axis.yaml', robot=robot)
     # a force no trajectory carries: every window fails, each naming its worst instant
-    opts = PlanOptions(problem='margin', force=2000.0, segments=40, window=10.0)
+    opts = PlanOptions(problem='margin', force=2000.0, window_segments=40, window=10.0)
     res = plan_program(robot, contour, opts, workers=1)
     assert not res.success
     later = [w for w in res.first_pass if w.index > 0 and w.error]

@@ -44,7 +44,7 @@ def test_a_window_without_cutting_plans(job, workers):
     # 2 s windows: the spindle-off stretch (2.6 s to 8.6 s) fills whole windows
     out = subprocess.run([sys.executable, '-m', 'lap_planner.cli', 'plan', '--contour',
                           str(job), '--window', '2', '--workers', str(workers),
-                          '--segments', '60', '--json', '--quiet'],
+                          '--window-segments', '60', '--json', '--quiet'],
                          capture_output=True, text=True, cwd=ROOT)
     assert out.returncode == 0, out.stderr
     result = json.loads(out.stdout)

@@ -30,10 +30,11 @@ def _report(capsys, bag, out):
     return text.out
 
 
-@pytest.mark.parametrize('extra', [(), ('--window', '10')], ids=['one piece', 'windowed'])
-def test_cli_bag_of_a_program_plan_reports_its_program_plots(tmp_path, capsys, extra):
-    status = main(['plan', '--contour', str(SLOT), '--segments', '40', '--json', '--quiet',
-                   '--bag', str(tmp_path / 'bags'), *extra])
+@pytest.mark.parametrize('grid', [('--segments', '40'), ('--window', '10', '--window-segments',
+                                                         '40')], ids=['one piece', 'windowed'])
+def test_cli_bag_of_a_program_plan_reports_its_program_plots(tmp_path, capsys, grid):
+    status = main(['plan', '--contour', str(SLOT), *grid, '--json', '--quiet',
+                   '--bag', str(tmp_path / 'bags')])
     data = json.loads(capsys.readouterr().out)
     assert status == 0 and data['success'], data.get('error')
     recorded = bag_program_report(scan_bag(data['bag']))

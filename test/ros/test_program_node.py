@@ -36,7 +36,7 @@ def test_the_node_plans_a_program_sent_over_dds_and_publishes_chunks(tmp_path):
     from std_msgs.msg import String
     from trajectory_msgs.msg import JointTrajectory
     text = 'format: apt\nplacement: auto\n---\n' + _apt_program(tmp_path)
-    node = NodeProcess(tmp_path, problem='p2', segments=50, window=2.5, workers=2)
+    node = NodeProcess(tmp_path, problem='p2', window_segments=50, window=2.5, workers=2)
     sup = Supervisor(node.domain)
     try:
         chunks = []

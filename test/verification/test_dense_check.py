@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from lap_planner import verification
-from lap_planner.constraints import phi_bounds as pb
+from lap_planner.constraints import anchor_bounds as ab
+from lap_planner.constraints import kinematic_limits as kl
 from lap_planner.contours.base import MotionSamples, cutting_direction
 from lap_planner.geometry import row_max, row_min
 from lap_planner.robots.base import platform_orientation
@@ -17,7 +18,7 @@ from test_verification_bounds import extremes, force, plain_dense_check, traject
 
 
 def _plain_bounded(x, step):
-    """:func:`pb._bounded` on a scalar limit ``x > 0`` along a sequence (exact value at
+    """:func:`ab.bounded` on a scalar limit ``x > 0`` along a sequence (exact value at
     anchors, moved by at most the spread of ``x``)."""
     calls = {'exact': 0}
 
@@ -26,9 +27,9 @@ def _plain_bounded(x, step):
         return x[pos] > 0
 
     def moved(starts, size, anchors):
-        return pb._spread(x, starts, size, anchors)
+        return ab.spread(x, starts, size, anchors)
 
-    ok = pb._bounded(len(x), step, lambda pos: x[pos], moved,
+    ok = ab.bounded(len(x), step, lambda pos: x[pos], moved,
                      lambda pos, anchors: np.abs(x[pos] - x[anchors]),
                      lambda v, move: v - move > 0, exact)
     return ok, calls['exact']
@@ -58,8 +59,8 @@ def test_the_spread_is_the_same_in_either_layout_and_gathered():
     grid_last = np.moveaxis(np.ascontiguousarray(np.moveaxis(x, 0, -1)), -1, 0)
     # (3, 6, N) in memory, as the model's leg vectors: components in another order
     legs_last = np.ascontiguousarray(x.transpose(2, 1, 0)).transpose(2, 1, 0)
-    assert pb._grid_last_order(grid_last) == (0, 1) and pb._grid_last_order(legs_last) == (1, 0)
-    assert pb._grid_last_order(x) is None
+    assert ab.grid_last_order(grid_last) == (0, 1) and ab.grid_last_order(legs_last) == (1, 0)
+    assert ab.grid_last_order(x) is None
     for size in (1, 7, 32, 1001, 2000):
         starts = np.arange(0, len(x), size)
         for pick in (slice(None), slice(1, None, 3)):
@@ -68,13 +69,13 @@ def test_the_spread_is_the_same_in_either_layout_and_gathered():
             expect = np.array([np.abs(x[a:a + size] - x[c]).max(axis=0)
                                for a, c in zip(st, anchors)]).reshape((len(st), 6, 3))
             for arr in (x, grid_last, legs_last):
-                assert np.array_equal(pb._spread(arr, st, size, anchors), expect), size
+                assert np.array_equal(ab.spread(arr, st, size, anchors), expect), size
     # as many blocks as a tiling has, but not the tiling: gathered, not reduced as a view
     st = np.append(np.arange(0, 900, 100), 950)
     anchors = st + 3
     expect = np.array([np.abs(x[a:a + 100] - x[c]).max(axis=0) for a, c in zip(st, anchors)])
     for arr in (x, grid_last, legs_last):
-        assert np.array_equal(pb._spread(arr[:1000], st, 100, anchors), expect)
+        assert np.array_equal(ab.spread(arr[:1000], st, 100, anchors), expect)
 
 
 def test_row_min_and_row_max_equal_numpy_with_nan():
@@ -100,8 +101,8 @@ def test_a_joint_exactly_at_its_limit_gives_the_plain_verdict(robots, circle):
             worst = float(angles.max())
             for limit in (worst, np.nextafter(worst, 4.0), np.nextafter(worst, 0.0)):
                 tight = type(robot)(dataclasses.replace(robot.config, **{key: limit}))
-                ok, why = pb.kinematically_feasible(tight, samples, phi)
-                ok0, why0 = pb.plain_feasible(tight, samples, phi)
+                ok, why = kl.kinematically_feasible(tight, samples, phi)
+                ok0, why0 = kl.plain_feasible(tight, samples, phi)
                 assert np.array_equal(ok, ok0) and np.array_equal(why, why0), (name, key)
                 assert ok.all() == (limit > worst), (name, key, limit)
 
@@ -132,15 +133,15 @@ def test_a_limit_crossed_between_anchors_at_1khz_is_caught(robots, circle, limit
         for crossed in (1e-7, 0.02, -1e-7):
             tight = _tight(robot, limit, worst, crossed)
             motion = tight.motion(samples, phi, traj(t, 1), traj(t, 2))
-            ok0, why0 = pb.plain_feasible(tight, samples, phi)
-            for step in (pb.DENSE_STEP, 4 * pb.DENSE_STEP, 1000):
-                ok, why = pb.kinematically_feasible(tight, samples, phi, R=motion.R,
+            ok0, why0 = kl.plain_feasible(tight, samples, phi)
+            for step in (kl.DENSE_STEP, 4 * kl.DENSE_STEP, 1000):
+                ok, why = kl.kinematically_feasible(tight, samples, phi, R=motion.R,
                                                     geo=motion.geometry, step=step)
                 assert np.array_equal(ok, ok0) and np.array_equal(why, why0), (name, step)
             if crossed > 0:
                 bad = np.flatnonzero(~ok0)
                 assert 0 < len(bad) < len(t) and set(why0[bad]) == {limit}, name
-                assert np.any(bad % pb.DENSE_STEP != pb.DENSE_STEP // 2 - 1), name
+                assert np.any(bad % kl.DENSE_STEP != kl.DENSE_STEP // 2 - 1), name
             else:
                 assert ok0.all()
         tight = _tight(robot, limit, worst, 1e-7)

@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 from lap_planner import verification
+from lap_planner.constraints import kinematic_limits as kl
 from lap_planner.constraints import phi_bounds as pb
-from lap_planner.constraints.phi_bounds import (_PAIRS, kinematic_margins,
-                                                kinematically_feasible, plain_feasible)
+from lap_planner.constraints.kinematic_limits import (_PAIRS, kinematic_margins,
+                                                      kinematically_feasible, plain_feasible)
 from lap_planner.geometry import condition_number, segment_distances
 from lap_planner.robots.base import platform_orientation
 
@@ -152,7 +153,7 @@ def test_random_poses_near_and_beyond_every_limit_match_the_plain_margins(robots
         assert len(set(why0)) >= 4, set(why0)
         # and the margins' own sign agrees with the mask
         margins = kinematic_margins(robot, samples.P, platform_orientation(samples.R0, phi))
-        assert np.array_equal(ok0, np.all([margins[k] > 0 for k in pb.LIMITS], axis=0))
+        assert np.array_equal(ok0, np.all([margins[k] > 0 for k in kl.LIMITS], axis=0))
 
 
 @pytest.mark.parametrize('step', [1, 3, 8, 50])
@@ -162,14 +163,14 @@ def test_every_anchor_step_gives_the_same_answer(robots, circle, dense, step):
     tight = tightened(robot, 'link_distance', worst['link_distance'], -1)
     R = platform_orientation(samples.R0, phi)
     geo = tight.geometry(samples.P, R)
-    ok, why = pb.kinematic_check(tight, samples.P, R, geo, step=step)
+    ok, why = kl.kinematic_check(tight, samples.P, R, geo, step=step)
     ok0, why0 = plain_feasible(tight, samples, phi)
     assert np.array_equal(ok, ok0) and np.array_equal(why, why0)
 
 
 def _plain_band(monkeypatch, robot, samples, ref):
     with monkeypatch.context() as m:
-        m.setattr(pb, '_poses_feasible', pb.plain_poses_feasible)
+        m.setattr(pb, '_poses_feasible', kl.plain_poses_feasible)
         moved = pb.check_workspace(robot, samples, ref)
         return moved, pb.phi_bounds(robot, samples, moved)
 
