@@ -5,9 +5,11 @@ A :class:`PlanContext` is complete once made (band, ``phi0``, ``phi_end`` includ
 changes only through its own methods (:meth:`add_subpoints`, :meth:`record`, ...).
 """
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
+from ..constraints.phi_bounds import PhiBounds
 from ..contours.base import MotionSamples
 from ..errors import ConfigError
 from .boundary import DEFAULT_MODES, Boundary
@@ -23,13 +25,26 @@ BAND_MARGIN = 0.005   # rad kept from the edges of the phi band
 # segment: the LP/QP sees the force on both sides of the step (the motion is the same there)
 SWITCH_OFFSET = 1e-4
 SWITCH_BISECTIONS = 48   # locating a switch between two grid points of a contour's mask
+# rad: a seed's band is used where its reference and the plan's agree this well
+SEED_REFERENCE_TOL = 1e-12
+
+
+@dataclass(frozen=True)
+class Seed:
+    """Set-up a plan is given instead of making it (a windowed plan's, from its band pass).
+    ``band``: ``(reference, moved, bounds)`` on the plan's grid, as
+    :func:`.setup_cache.workspace_band` gives them (the scan is pointwise: a program's grid
+    points are scanned once), used where the plan's own reference is that reference to
+    ``SEED_REFERENCE_TOL`` (else the plan scans its own)."""
+
+    band: tuple = None
 
 
 class PlanContext:
     """The fixed data of a plan and its mutable progress (problems, sub-points, log)."""
 
     def __init__(self, robot, contour, options, progress=None, cancel=None, boundary=None,
-                 settings=None):
+                 settings=None, seed=None):
         self.problems = {}
         self.settings = DEFAULT if settings is None else settings
         if not isinstance(self.settings, OptimizerSettings):
@@ -42,6 +57,7 @@ class PlanContext:
         self.robot, self.contour, self.options = robot, contour, options
         self.progress, self.cancel = progress or (lambda it: None), cancel or (lambda: False)
         self.cancel_given = cancel is not None      # else no solver callbacks
+        self.seed = Seed() if seed is None else seed
         self.boundary = Boundary() if boundary is None else boundary
         if not isinstance(self.boundary, Boundary):
             raise ConfigError('boundary', f'must be a Boundary, got {type(boundary).__name__}')
@@ -70,10 +86,8 @@ class PlanContext:
         reference: a closed contour returns the platform to its start pose, so phi winds like
         the reference)."""
         robot, samples, bc = self.robot, self.samples, self.boundary
-        # the workspace check and band scan are kept across plans (SETUP_CACHE)
-        reference, self.bounds = workspace_band(
-            robot, samples, self.contour.reference_phi(samples.t, robot.home_rotation())[0],
-            check=self.check_cancel)
+        reference, self.bounds = self._workspace_band(
+            self.contour.reference_phi(samples.t, robot.home_rotation())[0])
         self.reference = reference
         if bc.phi0 is not None:
             self.phi0 = bc.phi0
@@ -88,6 +102,17 @@ class PlanContext:
         self._check_in_band('boundary.phi0' if bc.phi0 is not None else 'phi0', self.phi0, 0)
         if bc.phi_end is not None:
             self._check_in_band('boundary.phi_end', bc.phi_end, -1)
+
+    def _workspace_band(self, reference):
+        """The seed's band where it was scanned around ``reference``, else the workspace
+        check and band scan (kept across plans: SETUP_CACHE)."""
+        band = self.seed.band
+        if band is not None and band[0].shape == reference.shape and np.max(
+                np.abs(band[0] - reference)) <= SEED_REFERENCE_TOL:
+            b = band[2]
+            return band[1].copy(), PhiBounds(b.lower.copy(), b.upper.copy(),
+                                             b.lower_limit.copy(), b.upper_limit.copy())
+        return workspace_band(self.robot, self.samples, reference, check=self.check_cancel)
 
     def _check_in_band(self, field, value, index):
         lo, hi = self.bounds.lower[index], self.bounds.upper[index]

@@ -27,7 +27,7 @@ from .results import PlanResult, State
 
 
 def plan(robot, contour, options=None, progress=None, cancel=None, boundary=None,
-         settings=None):
+         settings=None, seed=None):
     """Plan ``phi(t)`` and the feed-forward forces for ``contour`` on ``robot``.
 
     ``progress(iteration)`` is called after every iteration; ``cancel()`` is polled (at
@@ -36,7 +36,8 @@ def plan(robot, contour, options=None, progress=None, cancel=None, boundary=None
     and end state of ``phi``; the default is the paper's (and a closed contour's).
     ``settings`` (:class:`.settings.OptimizerSettings`): how the optimizer works (screening,
     solver settings, rules, experiments; default :data:`.settings.DEFAULT`). The result's
-    ``solves`` and ``screens`` say what its LP/QP solves did.
+    ``solves`` and ``screens`` say what its LP/QP solves did. ``seed``
+    (:class:`.context.Seed`): set-up made elsewhere (a windowed plan's band).
 
     Invalid input raises :class:`ConfigError`; a plan that cannot be made (infeasible, not
     converged, failed verification) comes back with ``success = False`` and ``error`` (and
@@ -49,7 +50,7 @@ def plan(robot, contour, options=None, progress=None, cancel=None, boundary=None
     start = time.perf_counter()
     ctx = None
     try:
-        ctx = PlanContext(robot, contour, options, progress, cancel, boundary, settings)
+        ctx = PlanContext(robot, contour, options, progress, cancel, boundary, settings, seed)
         return _plan(ctx)
     except PlanCancelled as exc:      # before the iterations or in the verification
         return PlanResult(options=options, robot=robot.config.name,

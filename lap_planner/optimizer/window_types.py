@@ -1,12 +1,14 @@
 """Types of windowed planning: the windows, their results, the program result, and the
 contour a window sees (a time slice of the program on the program's own phi branch)."""
+import hashlib
 import math
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..constraints.phi_bounds import PhiBounds
-from ..contours.base import Contour
+from ..contours.base import Contour, MotionSamples
 from ..verification import Verification
 from .results import PlanResult
 from .results import GridSeries
@@ -18,7 +20,7 @@ class WindowSpec:
     the core pass, its boundary states."""
 
     index: int
-    stage: str              # 'overlap' | 'core'
+    stage: str              # 'band' (the band pass: its grid's phi band) | 'overlap' | 'core'
     start: int              # first grid point (program grid index)
     stop: int               # last grid point
     h: float
@@ -28,7 +30,7 @@ class WindowSpec:
     #                         dense check between grid points is planned again finer)
     counted: tuple = None   # (first, last) program grid points where P2's force counts in
     #                         the overlapping pass (None: the whole window)
-    band: 'WindowBand' = None   # the core's phi band, scanned by its overlapping window
+    band: 'WindowBand' = None   # the window's phi band, from the band pass
 
     @property
     def t0(self):
@@ -63,7 +65,7 @@ class WindowResult(GridSeries):
     solve_time_s: float = 0.0
     explanation: dict = None
     lines: tuple = None     # (first, last) program lines in the window (part programs)
-    band: 'WindowBand' = None   # the overlapping pass: the phi band its plan scanned
+    band: 'WindowBand' = None   # the band pass: the phi band of the window's grid
 
     def describe(self):
         """``window 3 (core pass) [20.00, 34.00] s, lines 120-245``: how failures name a
@@ -100,12 +102,22 @@ class WindowBand:
     reference it scanned around, that reference moved into the workspace, and the band.
 
     The scan is pointwise (each grid point's interval depends only on its pose and its
-    reference), and a core's grid points are its overlapping window's, so the core pass
-    takes its band from the overlapping pass instead of scanning it again."""
+    reference), so a program's grid points are scanned once, core by core (the band pass),
+    and every window of both passes takes its part instead of scanning it again."""
 
     reference: np.ndarray
     moved: np.ndarray
     bounds: PhiBounds
+
+    @staticmethod
+    def join(parts):
+        """One band of consecutive windows' bands, each part's first point the previous
+        one's last (taken from the later part)."""
+        def cat(get):
+            return np.concatenate([get(p)[:-1] for p in parts[:-1]] + [get(parts[-1])])
+        return WindowBand(cat(lambda p: p.reference), cat(lambda p: p.moved), PhiBounds(
+            *(cat(lambda p, k=k: getattr(p.bounds, k)) for k in
+              ('lower', 'upper', 'lower_limit', 'upper_limit'))))
 
     def part(self, first, last):
         """The band on grid points ``first .. last`` (inclusive) of this window."""
@@ -191,11 +203,21 @@ class WindowContour(Contour):
     """The part ``[t0, t0 + duration]`` of ``parent``, in its own time (0 at ``t0``).
 
     The reference ``phi`` is the parent's, on the program's continuous branch: ``branch`` is
-    the parent's unwrapped reference at ``t0`` (adjacent windows agree on it to 2 pi)."""
+    the parent's unwrapped reference at ``t0`` (adjacent windows agree on it to 2 pi).
+
+    A window's plan samples the same instants again and again (its grid for the set-up and
+    the reference, the dense check's instants in every refinement round and the final
+    verification), and a program's samples are spline evaluations over the whole program:
+    :meth:`sample` keeps its last ``SAMPLE_MEMO`` answers (at most ``SAMPLE_MEMO_BYTES``)
+    and answers a repeated request with a copy."""
+
+    SAMPLE_MEMO = 16
+    SAMPLE_MEMO_BYTES = 32 * 2**20
 
     def __init__(self, parent, t0, duration, branch=None):
         self.parent, self.t0, self.duration = parent, float(t0), float(duration)
         self.branch = branch
+        self._memo = OrderedDict()      # (tool length, instants' digest) -> (samples, bytes)
         if parent.force_profile is not None:
             self.force_profile = lambda t: parent.force_profile(np.asarray(t) + self.t0)
         if hasattr(parent, 'cutting_mask'):
@@ -205,8 +227,22 @@ class WindowContour(Contour):
 
     def sample(self, t, tool_length):
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        s = self.parent.sample(t + self.t0, tool_length)
-        return s.shifted(t)
+        key = (float(tool_length), t.shape,
+               hashlib.blake2b(np.ascontiguousarray(t).tobytes(), digest_size=16).digest())
+        found = self._memo.get(key)
+        if found is None:
+            s = self.parent.sample(t + self.t0, tool_length)
+            found = (s, sum(getattr(s, k).nbytes for k in s.__dataclass_fields__
+                            if getattr(s, k) is not None))
+            self._memo[key] = found
+            while len(self._memo) > self.SAMPLE_MEMO or sum(
+                    b for _, b in self._memo.values()) > self.SAMPLE_MEMO_BYTES:
+                self._memo.popitem(last=False)
+        else:
+            self._memo.move_to_end(key)
+        s = found[0]
+        return MotionSamples(t.copy(), *(None if getattr(s, k) is None else getattr(s, k).copy()
+                                         for k in list(s.__dataclass_fields__)[1:]))
 
     def reference_phi(self, t, home=None):
         t = np.atleast_1d(np.asarray(t, dtype=float))

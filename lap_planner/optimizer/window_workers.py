@@ -10,16 +10,16 @@ from dataclasses import replace
 import numpy as np
 
 from ..errors import LapPlannerError
-from .map import plan
 from .boundary import Boundary
-from .setup_cache import SCAN, SETUP_CACHE, band_key
+from .cancellation import PlanCancelled
+from .context import Seed
+from .map import plan
+from .setup_cache import workspace_band
 from .window_types import WindowBand, WindowContour, WindowResult, ProgramProgress, _cuts
 
 # Hz: the overlapping pass only proposes joint states and P2's force (the cores are verified
 # at options.verify_rate); its dense check was a third of a window's time at 1 kHz
 OVERLAP_VERIFY_RATE = 100.0
-# rad: a core takes its overlapping window's band where their references agree this well
-BAND_REFERENCE_TOL = 1e-12
 POLL = 0.1              # s, how often the caller's cancel() is polled while windows run
 
 
@@ -42,11 +42,14 @@ def _solve_task(task, spec):
 
 
 def _solve_window(spec):
-    """Plan one window in this process (a worker, or the caller when ``workers == 1``)."""
+    """Plan one window in this process (a worker, or the caller when ``workers == 1``); a
+    ``band`` spec only scans the phi band of its grid (:func:`_scan_band`)."""
     w = _WORKER
     robot, parent, options = w['robot'], w['contour'], w['options']
     branch = float(np.interp(spec.t0, w['branch_t'], w['branch_phi']))
     contour = WindowContour(parent, spec.t0, spec.t1 - spec.t0, branch)
+    if spec.stage == 'band':
+        return _scan_band(spec, contour)
     if spec.counted is not None and options.problem == 'p2' and spec.force is None:
         _count_force_within(contour, spec)
     opts = replace(options, segments=(spec.stop - spec.start) * spec.refine)
@@ -60,52 +63,55 @@ def _solve_window(spec):
         opts = replace(opts, problem='margin', force=0.0)    # nothing to cut: no P2 force
     if spec.boundary and spec.boundary.get('phi0') is not None:
         opts = replace(opts, phi0=spec.boundary['phi0'])
-    if spec.band is not None and spec.refine == 1:
-        _seed_band(robot, contour, opts.segments, spec.band)
-    event = w['cancel']
-    cancel = (lambda: event.is_set()) if event is not None else None
     out = WindowResult(index=spec.index, stage=spec.stage, t0=spec.t0, t1=spec.t1,
                        lines=program_lines(parent, spec.t0, spec.t1))
     start = time.perf_counter()
     try:
-        res = plan(robot, contour, opts, cancel=cancel,
+        res = plan(robot, contour, opts, cancel=_cancel_check(), seed=_seed(spec),
                    boundary=Boundary(**(spec.boundary or {})))
     except LapPlannerError as exc:
         out.error = program_time_text(str(exc), spec.t0, parent)
         out.solve_time_s = time.perf_counter() - start
         return out
-    if spec.stage == 'overlap' and res.t is not None:
-        out.band = _scanned_band(robot, contour, opts.segments)
     return _window_result(out, res, spec, parent)
 
 
-def _band_key(robot, contour, segments):
-    """``(key, reference)``: the set-up cache's key of the band scan a plan of ``contour``
-    on ``segments`` makes (its grid and reference, as :class:`.context.PlanContext` has them)
-    and that reference."""
-    samples = contour.grid(segments, robot.config.tool_length)
+def _cancel_check():
+    """``cancel()`` of a plan in this process: this worker's cancel event, or None."""
+    event = _WORKER['cancel']
+    return (lambda: event.is_set()) if event is not None else None
+
+
+def _seed(spec):
+    """What a window's plan is given (:class:`.context.Seed`): its band from the band pass
+    (on a refined grid, ``refine > 1``, it does not fit: the plan scans its own)."""
+    band = spec.band
+    if spec.refine != 1 or band is None:
+        return None
+    return Seed(band=(band.reference, band.moved, band.bounds))
+
+
+def _scan_band(spec, contour):
+    """The band pass: the workspace check and phi band scan of ``contour``'s grid of
+    ``spec.stop - spec.start`` segments around its reference, exactly as a plan of that
+    window makes them (:class:`.context.PlanContext`), as a :class:`WindowResult` with
+    ``band`` (or the error, in program time)."""
+    robot = _WORKER['robot']
+    out = WindowResult(index=spec.index, stage=spec.stage, t0=spec.t0, t1=spec.t1)
+    samples = contour.grid(spec.stop - spec.start, robot.config.tool_length)
     reference = contour.reference_phi(samples.t, robot.home_rotation())[0]
-    return band_key(robot, samples, reference, **SCAN), reference
+    cancel = _cancel_check()
 
-
-def _scanned_band(robot, contour, segments):
-    """The :class:`WindowBand` the plan of ``contour`` just scanned (from this process's
-    set-up cache), or None (caching off, or not kept)."""
-    key, reference = _band_key(robot, contour, segments)
-    found = SETUP_CACHE.get(key)
-    return None if found is None else WindowBand(reference, found[0], found[1])
-
-
-def _seed_band(robot, contour, segments, band):
-    """Put ``band`` (the core's band from its overlapping window) in this process's set-up
-    cache under the key of the core's own scan, so its plan does not scan again; only where
-    the core's reference is the one the overlapping window scanned around (else the core
-    scans its own)."""
-    key, reference = _band_key(robot, contour, segments)
-    if key is None or reference.shape != band.reference.shape or np.max(
-            np.abs(reference - band.reference)) > BAND_REFERENCE_TOL:
-        return
-    SETUP_CACHE.put(key, band.moved, band.bounds)
+    def check():
+        if cancel is not None and cancel():
+            raise PlanCancelled('planning cancelled')
+    try:
+        moved, bounds = workspace_band(robot, samples, reference, check=check)
+    except LapPlannerError as exc:
+        out.error = program_time_text(str(exc), spec.t0, _WORKER['contour'])
+        return out
+    out.success, out.band = True, WindowBand(reference, moved, bounds)
+    return out
 
 
 class _CountedMask:
@@ -329,6 +335,8 @@ class _Runner:
         return self.cancelled
 
     def _finished(self, res):
+        if res.stage == 'band':         # the band pass is set-up, not a window's plan
+            return res
         self.done += 1
         if self.progress is not None:
             elapsed = time.perf_counter() - self.start

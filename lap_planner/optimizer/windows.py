@@ -47,8 +47,8 @@ import numpy as np
 from ..errors import ConfigError
 from .options import PlanOptions
 from .window_stitch import stitch
-from .window_types import ProgramResult, WindowContour, WindowResult, WindowSpec, _cuts, \
-    reference_branch
+from .window_types import ProgramResult, WindowBand, WindowContour, WindowResult, \
+    WindowSpec, _cuts, reference_branch
 from .window_workers import OVERLAP_VERIFY_RATE, _Runner
 
 
@@ -183,10 +183,16 @@ def _plan_one_window(result, runner, grid, contour):
 
 
 def _plan_two_passes(result, runner, grid, contour):
-    """The overlapping pass, the agreement on joint states (and P2's force), the core pass
-    with its retries, and the stitched program (module docstring)."""
+    """The band pass (every program grid point's phi band, scanned once, core by core: each
+    window takes its part; a core whose scan failed leaves its windows to scan their own and
+    fail as they would), the overlapping pass, the agreement on joint states (and P2's force),
+    the core pass with its retries, and the stitched program (module docstring)."""
     runner.total = 2 * grid.cores
-    result.first_pass = runner.run([_overlap_spec(k, grid) for k in range(grid.cores)])
+    bands = [w.band for w in runner.run([WindowSpec(k, 'band', k * grid.S, (k + 1) * grid.S,
+                                                    grid.h) for k in range(grid.cores)])]
+    program = None if any(b is None for b in bands) else WindowBand.join(bands)
+    result.first_pass = runner.run([_overlap_spec(k, grid, program)
+                                    for k in range(grid.cores)])
     # an overlapping window only has to propose: one that converged but failed its
     # (coarser) dense check still gives its force and states; the cores are verified
     if _failed(result, result.first_pass, runner, usable=WindowResult.proposes):
@@ -197,7 +203,8 @@ def _plan_two_passes(result, runner, grid, contour):
                      f'{result.options.verify_rate:g} Hz')
     force = _agreed_force(result.options, result.first_pass, contour, grid.h)
     joints = _joints(result.first_pass, grid)
-    specs = [_core_spec(k, grid, joints, force, result.first_pass[k])
+    specs = [WindowSpec(k, 'core', k * grid.S, (k + 1) * grid.S, grid.h, force=force,
+                        band=bands[k], boundary=_core_boundary(k, grid, joints))
              for k in range(grid.cores)]
     result.windows = runner.run(specs)
     force = _retry_cores(result, runner, specs, force)
@@ -254,21 +261,15 @@ def _lowered_force(result, runner, specs, failed, force):
     return min([force] + found) * (1.0 - RETRY_BACKOFF)
 
 
-def _overlap_spec(k, grid):
+def _overlap_spec(k, grid, band):
     """Window ``k`` of the overlapping pass: core ``k`` and ``overlap`` beyond (clipped to
-    the program), P2's force counted on the core and half the overlap."""
+    the program), P2's force counted on the core and half the overlap, its part of the
+    program's ``band`` (None: it scans its own)."""
     S, o = grid.S, grid.overlap
-    return WindowSpec(k, 'overlap', max(0, k * S - o), min(grid.n, (k + 1) * S + o), grid.h,
-                      boundary=_overlap_boundary(k, grid),
-                      counted=(max(0, k * S - o // 2), min(grid.n, (k + 1) * S + o // 2)))
-
-
-def _core_spec(k, grid, joints, force, first):
-    """Core ``k``'s spec, with the part of its overlapping window's (``first``) phi band."""
-    S, h = grid.S, grid.h
-    i = int(round((k * S * h - first.t0) / h))
-    return WindowSpec(k, 'core', k * S, (k + 1) * S, h, force=force, band=first.band and
-                      first.band.part(i, i + S), boundary=_core_boundary(k, grid, joints))
+    start, stop = max(0, k * S - o), min(grid.n, (k + 1) * S + o)
+    return WindowSpec(k, 'overlap', start, stop, grid.h, boundary=_overlap_boundary(k, grid),
+                      counted=(max(0, k * S - o // 2), min(grid.n, (k + 1) * S + o // 2)),
+                      band=None if band is None else band.part(start, stop))
 
 
 def _overlap_boundary(k, grid):

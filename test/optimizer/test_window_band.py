@@ -1,6 +1,6 @@
-"""The core pass of a windowed plan takes its phi band from the overlapping pass (the scan is
-pointwise and a core's grid points are its overlapping window's): no second scan, the same
-band as a scan of its own."""
+"""A windowed plan scans the phi band of every program grid point once (the band pass, core by
+core: the scan is pointwise), and every window of both passes takes its part: the same band
+as a scan of its own (a core's exactly, an overlapping window's to rounding)."""
 import numpy as np
 import pytest
 
@@ -14,25 +14,37 @@ from test_windows import STEP, WINDOW, smooth_contour
 pytestmark = pytest.mark.slow
 
 
-def test_the_core_pass_takes_its_band_from_the_overlapping_pass(robots):
+def own_band(robot, contour, w):
+    """The band a plan of window ``w`` would scan for itself."""
+    home = robot.home_rotation()
+    branch = float(reference_branch(contour, np.array([w.t0]), home)[0])
+    window = WindowContour(contour, w.t0, w.t1 - w.t0, branch)
+    samples = window.grid(len(w.t) - 1, robot.config.tool_length)
+    reference = window.reference_phi(samples.t, home)[0]
+    return workspace_band(robot, samples, reference, cache=None)[1]
+
+
+def test_every_program_grid_point_is_scanned_once(robots):
     robot = robots['stewart']
     contour = smooth_contour()
     opts = PlanOptions(problem='p2', window_segments=int(round(WINDOW / STEP)), window=WINDOW)
     SETUP_CACHE.clear()
     try:
         result = plan_program(robot, contour, opts, workers=1)
+        scanned = sum(len(entry[0]) for entry in SETUP_CACHE._entries.values())
         misses = SETUP_CACHE.misses
     finally:
         SETUP_CACHE.clear()
     assert result.success, result.error
-    # one scan per overlapping window, none for the cores
-    assert misses == len(result.first_pass) == len(result.windows) == 3
-    home = robot.home_rotation()
+    cores = len(result.windows)
+    assert misses == cores == 3
+    # the program's points, a joint of two cores in both (the overlapping windows alone had
+    # 1.5 times as many)
+    assert scanned == len(result.t) + cores - 1
     for w in result.windows:
-        branch = float(reference_branch(contour, np.array([w.t0]), home)[0])
-        core = WindowContour(contour, w.t0, w.t1 - w.t0, branch)
-        samples = core.grid(len(w.t) - 1, robot.config.tool_length)
-        reference = core.reference_phi(samples.t, home)[0]
-        _, own = workspace_band(robot, samples, reference, cache=None)
+        own = own_band(robot, contour, w)
+        assert np.array_equal(w.phi_lower, own.lower) and np.array_equal(w.phi_upper, own.upper)
+    for w in result.first_pass:
+        own = own_band(robot, contour, w)
         np.testing.assert_allclose(w.phi_lower, own.lower, rtol=0, atol=1e-12)
         np.testing.assert_allclose(w.phi_upper, own.upper, rtol=0, atol=1e-12)
