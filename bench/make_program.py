@@ -257,14 +257,16 @@ class ProgramCLContour(CutterLocationContour):
 
 class _Transport:
     """``u(t)`` of the rotation-minimising frame, linear between the integration steps
-    (a class, not a closure: the contour pickles, for spawned worker processes)."""
+    (a class, not a closure: the contour pickles, for spawned worker processes). The
+    components are kept as contiguous rows: ``np.interp`` copies a strided column, a
+    million steps each, on every call."""
 
     def __init__(self, grid, u):
-        self.grid, self.u = grid, u
+        self.grid, self.u = grid, np.ascontiguousarray(np.asarray(u).T)
 
     def __call__(self, t):
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        return np.stack([np.interp(t, self.grid, self.u[:, i]) for i in range(3)])
+        return np.stack([np.interp(t, self.grid, row) for row in self.u])
 
 
 def _prefix_products(m):
