@@ -125,10 +125,14 @@ def _grids(options, contour, closure):
     """``(grid option, the other grid option, plans)``: the plan's grid option
     (``window_segments`` of each window's core, or ``segments`` of the contour in one piece)
     and, per plan it makes, ``(option, segments, seconds, what)`` (the energy closure's
-    plans are one piece)."""
+    plans are one piece). P3 plans on ``segments`` in one piece or in windows (whose
+    overlap it rounds on the ``window_segments`` grid): neither is refused."""
     from .optimizer.planning import windowed
     from .optimizer.windows import layout
     plans = [('segments', m, contour.duration, 'contour') for m in closure]
+    if options.problem == 'p3':
+        return 'segments', None, [('segments', options.segments, contour.duration,
+                                   'contour')] + plans
     if windowed(contour, options):
         cores, segments, _, _ = layout(contour.duration, options)
         return 'window_segments', 'segments', [
