@@ -48,3 +48,32 @@ def test_every_program_grid_point_is_scanned_once(robots):
         own = own_band(robot, contour, w)
         np.testing.assert_allclose(w.phi_lower, own.lower, rtol=0, atol=1e-12)
         np.testing.assert_allclose(w.phi_upper, own.upper, rtol=0, atol=1e-12)
+
+
+class CountingContour(type(smooth_contour())):
+    """The test's CL contour, counting the instants it is asked to sample."""
+
+    asked = 0
+
+    def sample(self, t, tool_length):
+        self.asked += np.size(t)
+        return super().sample(t, tool_length)
+
+
+def test_a_window_samples_the_same_instants_once():
+    """A window's plan samples its grid, its reference's instants and the dense check's
+    again and again: the window answers a repeat from its memo, with copies."""
+    contour = smooth_contour()
+    parent = CountingContour.__new__(CountingContour)
+    parent.__dict__.update(contour.__dict__)
+    window = WindowContour(parent, 2.0, 5.0)
+    t = np.linspace(0.0, 5.0, 501)
+    first = window.sample(t, 0.1)
+    asked = parent.asked
+    again = window.sample(t, 0.1)
+    assert parent.asked == asked == len(t)
+    assert np.array_equal(first.P, again.P) and np.array_equal(first.R0, again.R0)
+    again.P[:] = 0.0                    # a copy: the next answer is the contour's
+    assert np.array_equal(window.sample(t, 0.1).P, first.P)
+    window.sample(t, 0.2)               # another tool length: sampled
+    assert parent.asked == 2 * len(t)
