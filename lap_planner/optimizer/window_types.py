@@ -212,7 +212,7 @@ class WindowContour(Contour):
     and answers a repeated request with a copy."""
 
     SAMPLE_MEMO = 16
-    SAMPLE_MEMO_BYTES = 32 * 2**20
+    SAMPLE_MEMO_BYTES = 16 * 2**20     # a 20 s core's 1 kHz check: about 5 MB
 
     def __init__(self, parent, t0, duration, branch=None):
         self.parent, self.t0, self.duration = parent, float(t0), float(duration)
