@@ -24,27 +24,30 @@ def collocation_maps(n, h, midpoints, p1, extra=None, cutting=None):
     cut, the grid force of its cutting ends at one that does, so a cut that ends inside a
     segment is seen at its full force up to its end (None: linear, as without a mask).
     """
-    eye = sp.identity(n, format='csr')
-    zero = sp.csr_matrix((n, n))
-    grid = [sp.hstack([eye, zero, zero]), sp.hstack([zero, eye, zero]),
-            sp.hstack([zero, zero, eye])]
     if not midpoints:
-        return (*grid, eye)
+        eye = sp.identity(n, format='csr')
+        zero = sp.csr_matrix((n, n))
+        return (sp.hstack([eye, zero, zero]), sp.hstack([zero, eye, zero]),
+                sp.hstack([zero, zero, eye]), eye)
     seg, frac = subpoints(n, extra)
     m = len(seg)
-    rows = np.arange(m)
-    left = sp.csr_matrix((np.ones(m), (rows, seg)), shape=(m, n))
-    right = sp.csr_matrix((np.ones(m), (rows, seg + 1)), shape=(m, n))
-    s = sp.diags(frac * h)
-    s2, s3 = sp.diags((frac * h) ** 2 / 2), sp.diags((frac * h) ** 3 / (6 * h))
-    z = sp.csr_matrix((m, n))
-    sub_p = sp.hstack([left, s @ left, s2 @ left + s3 @ (right - left)])
-    sub_v = sp.hstack([z, left, s @ left + sp.diags((frac * h) ** 2 / (2 * h)) @ (right - left)])
-    sub_a = sp.hstack([z, z, left + sp.diags(frac) @ (right - left)])
-    copies = 2 if p1 else 1
-    stack = (lambda g, mm: sp.vstack([g] + [mm] * copies, format='csr'))
+    fh = frac * h
+    one, copies = np.ones(m), 2 if p1 else 1
+    # a sub-point's row in each map: its columns and the cubic scheme's weights there (the
+    # right end's weight subtracted from the left end's: the sum the scheme is written as),
+    # in the entry order sparse sums of the left- and right-end maps give
+    sub_p = ([seg, n + seg, 2 * n + seg + 1, 2 * n + seg],
+             [one, fh, fh ** 3 / (6 * h), fh ** 2 / 2 + -(fh ** 3 / (6 * h))])
+    sub_v = ([n + seg, 2 * n + seg + 1, 2 * n + seg],
+             [one, fh ** 2 / (2 * h), fh + -(fh ** 2 / (2 * h))])
+    sub_a = ([2 * n + seg + 1, 2 * n + seg], [frac, one + -frac])
+    maps = [_stacked(n, offset, *sub, copies, 3 * n)
+            for offset, sub in ((0, sub_p), (n, sub_v), (2 * n, sub_a))]
     if cutting is None:
-        mf = [left, right] if p1 else [left + sp.diags(frac) @ (right - left)]
+        mf = ([[seg], [seg + 1]] if p1 else [[seg + 1, seg]],
+              [[one], [one]] if p1 else [[frac, one + -frac]])
+        Mf = sp.vstack([sp.identity(n, format='csr')]
+                       + [_rows(c, w, n) for c, w in zip(*mf)], format='csr')
     else:
         cutting = np.asarray(cutting, dtype=bool)
         if cutting.shape != (n + m,):
@@ -54,8 +57,25 @@ def collocation_maps(n, h, midpoints, p1, extra=None, cutting=None):
         mf = [_weights_matrix(*w, m, n) for w in
               (step_weights(seg, frac, grid_cut, here, side) for side in
                (('left', 'right') if p1 else ('linear',)))]
-    return (stack(grid[0], sub_p), stack(grid[1], sub_v), stack(grid[2], sub_a),
-            sp.vstack([eye] + mf, format='csr'))
+        Mf = sp.vstack([sp.identity(n, format='csr')] + mf, format='csr')
+    return (*maps, Mf)
+
+
+def _rows(columns, weights, width):
+    """A CSR matrix with one row per sub-point, ``len(columns)`` entries each, in that
+    order."""
+    k, m = len(columns), len(columns[0])
+    return sp.csr_matrix((np.stack(weights, axis=1).ravel(), np.stack(columns, axis=1).ravel(),
+                          np.arange(0, k * m + 1, k)), shape=(m, width))
+
+
+def _stacked(n, offset, columns, weights, copies, width):
+    """The grid's rows (the unit at column ``offset + j``) over ``copies`` of the
+    sub-points' rows."""
+    grid = sp.csr_matrix((np.ones(n), offset + np.arange(n), np.arange(n + 1)),
+                         shape=(n, width))
+    sub = _rows(columns, weights, width)
+    return sp.vstack([grid] + [sub] * copies, format='csr')
 
 
 def step_weights(seg, frac, grid_cut, here, side='linear'):

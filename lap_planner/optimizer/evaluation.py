@@ -71,11 +71,16 @@ def newtons(ex):
 
 class Evaluator:
     """Exact evaluation on a :class:`~.context.PlanContext`'s collocation points (read, not
-    changed); keeps the last dense evaluation."""
+    changed); keeps the last dense evaluation and the last ``KEPT_SPLITS`` trajectories'
+    force splits (a stage starts where the one before it ended, a result is scored where
+    the loop accepted it: the same trajectory, evaluated once)."""
+
+    KEPT_SPLITS = 2
 
     def __init__(self, ctx):
         self.ctx = ctx
         self._dense = None
+        self._splits = []       # [(points, (phi, phi_dot, phi_ddot), ForceSplit)], newest last
 
     def collocation(self, s):
         """``phi, phi_dot, phi_ddot, f`` at the collocation points (grid, then sub-points)."""
@@ -98,10 +103,9 @@ class Evaluator:
 
     def exact(self, s):
         """Exact evaluation of ``s`` at every collocation point (rows: grid, then midpoints)."""
-        self.ctx.evaluations['exact'] += 1
-        robot, samples = self.ctx.robot, self.ctx.points
+        robot = self.ctx.robot
         phi, phid, phidd, f = self.collocation(s)
-        split = force_split(robot, samples, phi, phid, phidd)    # one pose, one solve
+        split = self._split(phi, phid, phidd)
         tau0, a1 = split.tau0, split.a1
         lower, upper = force_bounds(robot.config, split.q_dot)
         tau = tau0 + a1 * f[:, None]
@@ -109,6 +113,18 @@ class Evaluator:
         return Exact(tau=tau, q=split.q, q_dot=split.q_dot, lower=lower, upper=upper,
                      f_max=pointwise_max_force(tau0, a1, lower, upper), violation=viol,
                      R=split.R, tau0=tau0, a1=a1)
+
+    def _split(self, phi, phi_dot, phi_ddot):
+        """:func:`.dynamics.force_split` (one pose, one solve) at these collocation values,
+        or the kept one of the same values at the same points (bit for bit the same)."""
+        samples, values = self.ctx.points, (phi, phi_dot, phi_ddot)
+        for points, kept, split in self._splits:
+            if points is samples and all(np.array_equal(a, b) for a, b in zip(kept, values)):
+                return split
+        self.ctx.evaluations['exact'] += 1
+        split = force_split(self.ctx.robot, samples, phi, phi_dot, phi_ddot)
+        self._splits = self._splits[1 - self.KEPT_SPLITS:] + [(samples, values, split)]
+        return split
 
     def merit(self, stage, s, project=True):
         """Score ``s`` exactly: ``(s, merit, objective, exact)``. With ``project``, a stage
