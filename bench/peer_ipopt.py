@@ -20,12 +20,13 @@ discretised problem as our default method:
   initial trajectory (``discretisation.initial_trajectory``, ``f = 0``).
 
 The peer's plan is verified like ours (``lap_planner.verification`` at 1 kHz). Our plans
-run in the same process, first and repeat; their time is split by wrapping the optimizer's
-functions with timers from here (the optimizer is not edited): setup (workspace check, phi
-band, initial guess), parameter update (the LP/QP's values from the linearisation: the
-direct sparse problems' or cvxpy's Parameters), LP/QP solves (the problem data handed to the
-solver, for cvxpy its problem-data round trip, and the solver's own time), model
-evaluations (linearisation, exact scoring) and verification. Absolute times on the shared
+run in the same process, first and repeat, untouched; their split comes from one more plan
+of each kind under cProfile (the cumulative time of the optimizer's functions; nothing is
+patched) and from the plan's solve log: setup (workspace check, phi band, initial guess),
+parameter update (the LP/QP's values from the linearisation: the direct sparse problems' or
+cvxpy's Parameters), LP/QP solves (the problem data handed to the solver, for cvxpy its
+problem-data round trip, and the solver's own time), model evaluations (linearisation,
+exact scoring) and verification, and the profiled plan's total. Absolute times on the shared
 2-core VM are noisy; compare the ratios of one run.
 """
 import argparse
@@ -35,7 +36,6 @@ import json
 import os
 import pstats
 import time
-from contextlib import contextmanager
 from pathlib import Path
 
 os.environ.setdefault('OMP_NUM_THREADS', '1')
@@ -47,8 +47,7 @@ import scipy.sparse as sp  # noqa: E402
 
 from lap_planner.contours.loading import load_contour  # noqa: E402
 from lap_planner.dynamics import actuator_forces  # noqa: E402
-from lap_planner.optimizer import (PlanOptions, context, evaluation, formulations,  # noqa
-                                   iteration, map as map_module, plan, sparse_problems)
+from lap_planner.optimizer import PlanOptions, plan  # noqa: E402
 from lap_planner.optimizer.context import PlanContext  # noqa: E402
 from lap_planner.optimizer.discretisation import initial_trajectory, interpolate  # noqa
 from lap_planner.optimizer.collocation import collocation_maps  # noqa: E402
@@ -204,79 +203,63 @@ class Peer:
         return float(np.mean(self.f)) if self.problem == 'p1' else float(self.f[0])
 
 
-class Timers:
-    """Wall time spent in the optimizer's functions, by category, while installed (the
-    functions are wrapped in the modules that call them, so nothing is edited)."""
+# the split of our plan time: (file, function[, calling file]) whose cumulative time in a
+# profiled plan goes to each category
+SPLIT = {
+    'setup': [('optimizer/setup_cache.py', 'workspace_band'),   # workspace + band, cached
+              ('optimizer/discretisation.py', 'initial_trajectory'),
+              ('optimizer/context.py', '_band')],
+    # the default method's direct problems; the paper's (cvxpy) ones
+    'parameter update': [('optimizer/sparse_problems.py', 'set'),
+                         ('optimizer/formulations.py', 'set')],
+    'solves': [('optimizer/solverwrapper.py', 'solve')],
+    'model': [('optimizer/evaluation.py', 'linearise'), ('optimizer/evaluation.py', 'exact')],
+    # the dense check (1 kHz model and kinematics, with its work integral), the verdict and
+    # the grid's work integral
+    'verification': [('optimizer/evaluation.py', 'dense'), ('lap_planner/verification.py',
+                                                            'verify', 'optimizer/map.py'),
+                     ('optimizer/evaluation.py', 'work_done', 'optimizer/map.py')],
+}
 
-    TARGETS = {
-        'setup': [(context, 'workspace_band'),     # check_workspace + phi_bounds, cached
-                  (map_module, 'initial_trajectory'), (PlanContext, '_band')],
-        # the default method's direct problems; the paper's (cvxpy) ones
-        'parameter update': [(sparse_problems.SparseProblem, 'set'),
-                             (formulations.LinearisedProblem, 'set')],
-        'solves': [(iteration, 'solve')],
-        'model': [(evaluation, 'linearise'), (evaluation.Evaluator, 'exact')],
-        # the dense check (1 kHz model and kinematics, with its work integral), the verdict
-        # and the grid's work integral
-        'verification': [(evaluation.Evaluator, 'dense'), (map_module, 'verify'),
-                         (map_module, 'work_done')],
-    }
 
-    def __init__(self):
-        self.seconds = {}
-        self.solver_own = 0.0
-        self.solves = 0
-
-    def _wrap(self, category, fn, is_solve):
-        def timed(*args, **kw):
-            start = time.perf_counter()
-            try:
-                return fn(*args, **kw)
-            finally:
-                self.seconds[category] = (self.seconds.get(category, 0.0)
-                                          + time.perf_counter() - start)
-                if is_solve:
-                    self.solves += 1
-                    stats = args[0].solver_stats
-                    self.solver_own += (stats.solve_time or 0.0) if stats else 0.0
-        return timed
-
-    @contextmanager
-    def installed(self):
-        saved = []
-        for category, targets in self.TARGETS.items():
-            for owner, name in targets:
-                fn = getattr(owner, name)
-                saved.append((owner, name, fn))
-                setattr(owner, name, self._wrap(category, fn, name == 'solve'))
-        try:
-            yield self
-        finally:
-            for owner, name, fn in reversed(saved):
-                setattr(owner, name, fn)
+def split_of(robot, contour, opts):
+    """Our plan's time by category (:data:`SPLIT`), from one plan under cProfile, with its
+    solve log's solver time and count: ``(seconds by category, LP/QPs)``."""
+    prof = cProfile.Profile()
+    start = time.perf_counter()
+    prof.enable()
+    res = plan(robot, contour, opts)
+    prof.disable()
+    total = time.perf_counter() - start
+    stats = pstats.Stats(prof).stats
+    sec = {}
+    for category, targets in SPLIT.items():
+        for target in targets:
+            path, name, caller = (target + (None,))[:3]
+            for (file, _, func), (_, _, _, cum, callers) in stats.items():
+                if func != name or not file.endswith(path):
+                    continue
+                if caller is not None:
+                    cum = sum(c[3] for (f, _, _), c in callers.items() if f.endswith(caller))
+                sec[category] = sec.get(category, 0.0) + cum
+    sec['solver own'] = sum(s['solver_s'] for s in res.solves)
+    sec['other'] = total - sum(v for k, v in sec.items() if k != 'solver own')
+    sec['profiled total'] = total
+    return sec, len(res.solves)
 
 
 def ours(robot, contour, m, problem, repeats):
     """Our plan: the first of this grid size in the process, then ``repeats`` repeats (the
-    compiled LP/QPs reused, what a running node sees); the fastest repeat is reported."""
+    compiled LP/QPs reused, what a running node sees); the fastest repeat is reported, and
+    the split of one more repeat (:func:`split_of`)."""
     opts = PlanOptions(problem=problem, segments=m)
     runs = []
     for _ in range(1 + repeats):
-        timers = Timers()
-        with timers.installed():
-            start = time.perf_counter()
-            res = plan(robot, contour, opts)
-            total = time.perf_counter() - start
-        runs.append((total, res, timers))
+        start = time.perf_counter()
+        res = plan(robot, contour, opts)
+        runs.append((time.perf_counter() - start, res))
     best = min(runs[1:], key=lambda r: r[0]) if repeats else runs[0]
-    return runs[0], best
-
-
-def _split(total, timers):
-    sec = dict(timers.seconds)
-    sec['solver own'] = timers.solver_own
-    sec['other'] = total - sum(v for k, v in timers.seconds.items())
-    return sec
+    return runs[0], best, split_of(robot, contour, opts)
 
 
 def profile_repeat(robot, contour, m, problem, top=25):
@@ -348,8 +331,8 @@ def main():
         robot = robots[name]
         exact, v_exact = peer_row(robot, contour, m, problem, 'exact', points[name])
         lbfgs, v_lbfgs = peer_row(robot, contour, m, problem, 'limited-memory', points[name])
-        first, repeat = ours(robot, contour, m, problem, args.repeats)
-        (t_first, _, tm_first), (t_rep, r_rep, tm_rep) = first, repeat
+        (t_first, _), (t_rep, r_rep), (split, lp_qps) = ours(robot, contour, m, problem,
+                                                             args.repeats)
         f_ours = float(np.mean(r_rep.f)) if problem == 'p1' else float(r_rep.f_const)
         gap = 100.0 * (f_ours - exact.objective()) / exact.objective()
         print(f'| {name} | {problem} | {m} | {exact.iterations} | {exact.build_s:.2f} | '
@@ -377,24 +360,21 @@ def main():
             'ours': {'first_s': t_first, 'repeat_s': t_rep, 'f': f_ours,
                      'iterations': len(r_rep.iterations), 'verified': r_rep.success,
                      'dense_violation_fraction': r_rep.verification.dense.fraction,
-                     'first_split': _split(t_first, tm_first),
-                     'repeat_split': _split(t_rep, tm_rep),
-                     'solves': tm_rep.solves},
+                     'repeat_split': split, 'solves': lp_qps},
         })
     print()
-    print('Our plan time split (s; "solves" includes handing the data to the solver, '
-          '"solver own" is the solver\'s reported time inside it):')
+    print('Our repeat plan\'s time split, from one more repeat under cProfile (s; "solves" '
+          'includes handing the data to the solver, "solver own" is the solver\'s reported '
+          'time inside it):')
     print()
     keys = ['setup', 'parameter update', 'solves', 'solver own', 'model', 'verification',
-            'other']
-    print('| robot | problem | m | plan | LP/QPs | ' + ' | '.join(keys) + ' | total |')
-    print('|' + '---|' * (len(keys) + 6))
+            'other', 'profiled total']
+    print('| robot | problem | m | LP/QPs | ' + ' | '.join(keys) + ' |')
+    print('|' + '---|' * (len(keys) + 4))
     for row in out:
         o = row['ours']
-        for label, split, total in (('first', o['first_split'], o['first_s']),
-                                    ('repeat', o['repeat_split'], o['repeat_s'])):
-            print(f'| {row["robot"]} | {row["problem"]} | {row["m"]} | {label} | {o["solves"]} | '
-                  + ' | '.join(f'{split.get(k, 0.0):.3f}' for k in keys) + f' | {total:.3f} |')
+        print(f'| {row["robot"]} | {row["problem"]} | {row["m"]} | {o["solves"]} | '
+              + ' | '.join(f'{o["repeat_split"].get(k, 0.0):.3f}' for k in keys) + ' |')
     print()
     print('IPOPT: share of the solve in CasADi function/derivative evaluations (exact Hessian '
           '/ limited-memory):', ', '.join(

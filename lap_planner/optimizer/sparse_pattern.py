@@ -31,28 +31,37 @@ class AffineRows:
                 i, c, w, k = product(*M)
                 rows = M[0].shape[0]
             else:
-                M = sp.coo_matrix(M)
-                i, c, w, k = M.row, M.col, M.data, M.row
-                rows = M.shape[0]
+                i, c, w = triplets(M)
+                k, rows = i, M.shape[0]
             self.a.append((i + self.count, c + col0, sign * w, name, k))
         for name, L in data:
             rows = L.shape[0]
         rows = rows if rows is not None else np.size(rhs)
         self.b0.append(np.broadcast_to(np.asarray(rhs, float), (rows,)))
         for name, L in data:
-            L = sp.coo_matrix(L)
-            self.b.append((name, L.row + self.count, L.col, L.data))
+            i, c, w = triplets(L)
+            self.b.append((name, i + self.count, c, w))
         self.count += rows
+
+
+def triplets(M):
+    """``(row, col, value)`` of the entries of ``M`` in its storage order (a CSR matrix's
+    read off its arrays: the entries and order of ``coo_matrix(M)`` without building one)."""
+    if sp.issparse(M) and M.format == 'csr':
+        return np.repeat(np.arange(M.shape[0]), np.diff(M.indptr)), M.indices, M.data
+    M = sp.coo_matrix(M)
+    return M.row, M.col, M.data
 
 
 def product(L, M):
     """Triplets of ``L diag(X) M``: ``(row, col, L_ir M_rc, r)`` for every pair of entries."""
-    L, M = sp.coo_matrix(L), sp.csr_matrix(M)
-    counts = np.diff(M.indptr)[L.col]
-    which = np.repeat(np.arange(L.nnz), counts)
-    first = np.repeat(M.indptr[L.col] - np.cumsum(counts) + counts, counts)
+    M = M if sp.issparse(M) and M.format == 'csr' else sp.csr_matrix(M)
+    row, col, data = triplets(L)
+    counts = np.diff(M.indptr)[col]
+    which = np.repeat(np.arange(len(data)), counts)
+    first = np.repeat(M.indptr[col] - np.cumsum(counts) + counts, counts)
     pos = first + np.arange(len(which))
-    return L.row[which], M.indices[pos], L.data[which] * M.data[pos], L.col[which]
+    return row[which], M.indices[pos], data[which] * M.data[pos], col[which]
 
 
 class AffinePattern:

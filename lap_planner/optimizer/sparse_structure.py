@@ -44,6 +44,7 @@ class Structure:
         self.maps = collocation_maps(n, h, midpoints, stage.force == PER_POINT, extra,
                                      cutting=cutting)
         R = self.rows = self.maps[0].shape[0]
+        self._tiles = None      # the maps tiled over the actuators, while building
         self.points = points = n + len(subpoints(n, extra)[0]) if midpoints else n
         self.row_points = np.concatenate([np.arange(points), np.arange(n, points)])[:R]
         self.trust_region, self.force_rate = trust_region, force_rate
@@ -74,6 +75,7 @@ class Structure:
             self._rate_rows(le)
         self.equalities = eq.count
         self.affine = AffinePattern([eq, le], self.columns, self.data_names)
+        self._tiles = None
         self._objective()
 
     def _layout(self, masked):
@@ -111,7 +113,7 @@ class Structure:
             cutting=n, idle=n, **{name: 1 for name in RATES})
 
     def _unit(self, j):
-        return sp.csr_matrix(([1.0], ([0], [j % self.n])), shape=(1, self.n))
+        return sp.csr_matrix(([1.0], [j % self.n], [0, 1]), shape=(1, self.n))
 
     def _trajectory_rows(self, eq, scheme):
         """The trajectory (Eq. 28-31 / the cubic scheme) and its boundary conditions."""
@@ -162,11 +164,18 @@ class Structure:
     def _g_terms(self, sign):
         """``g = B phi_ddot + C phi_dot + D phi + E f + K`` at every row (Eq. 32 in Eq. 26),
         ``K`` apart: the terms of :meth:`.AffineRows.add`."""
-        Mp, Mv, Ma, Mf = self.maps
-        terms = [(0, tile(Ma), 'B', sign), (0, tile(Mv), 'C', sign), (0, tile(Mp), 'D', sign)]
+        Mp, Mv, Ma, Mf = self._tiled()
+        terms = [(0, Ma, 'B', sign), (0, Mv, 'C', sign), (0, Mp, 'D', sign)]
         if self.stage.chooses_force:
-            terms.append((self.cols['f'], tile(Mf), 'E', sign))
+            terms.append((self.cols['f'], Mf, 'E', sign))
         return terms
+
+    def _tiled(self):
+        """The collocation maps tiled over the actuators (:func:`.collocation.tile`), made
+        once."""
+        if self._tiles is None:
+            self._tiles = tuple(tile(M) for M in self.maps)
+        return self._tiles
 
     def _force_rows(self, eq, le):
         """The force bounds ``|g| <= 1`` (Eq. 26) as the stage's objective has them, and the
@@ -180,7 +189,7 @@ class Structure:
             le.add([(cols['g'], eye_g, None, -1.0)], 1.0)
         elif stage.objective == 'margin':
             eq.add([(cols['s'], sp.eye(n - 1, n, 1) - sp.eye(n - 1, n), None, 1.0)])
-            s_r = 2.0 * tile(self.maps[3])
+            s_r = 2.0 * self._tiled()[3]
             le.add(g_terms(1.0) + [(cols['s'], s_r, None, 1.0)], 1.0, [('K', -eye_g)])
             le.add(g_terms(-1.0) + [(cols['s'], s_r, None, 1.0)], 1.0, [('K', eye_g)])
         elif stage.objective == 'excess':
@@ -199,10 +208,9 @@ class Structure:
 
     def _rate_rows(self, le):
         """The bound on the actuator forces' rate between grid points."""
-        Mp, Mv, Ma, _ = self.maps
+        Mp, Mv, Ma, _ = self._tiled()
         G = grid_differences(self.n, self.rows)
-        rate = [(0, (G, tile(Ma)), 'Bt', 1.0), (0, (G, tile(Mv)), 'Ct', 1.0),
-                (0, (G, tile(Mp)), 'Dt', 1.0)]
+        rate = [(0, (G, Ma), 'Bt', 1.0), (0, (G, Mv), 'Ct', 1.0), (0, (G, Mp), 'Dt', 1.0)]
         le.add(rate, self.force_rate * self.h, [('Kt', -G)])
         le.add([(c, M, name, -1.0) for c, M, name, _ in rate], self.force_rate * self.h,
                [('Kt', G)])

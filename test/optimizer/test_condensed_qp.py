@@ -9,11 +9,10 @@ import pytest
 import scipy.sparse as sp
 
 from lap_planner.optimizer import PlanOptions, plan
-from lap_planner.optimizer import pool as pool_module
-from lap_planner.optimizer import solverwrapper
 from lap_planner.optimizer.evaluation import Evaluator
 from lap_planner.optimizer.iteration import _load
 from lap_planner.optimizer.results import State
+from lap_planner.optimizer.settings import Formulation, OptimizerSettings, SolverSettings
 from lap_planner.optimizer.solverwrapper import solve
 from lap_planner.optimizer.sparse_problems import SparseProblem
 from test_sparse_problems import _context, initial
@@ -99,7 +98,7 @@ def test_the_condensed_objective_and_force_rows_are_the_uncondensed_ones(robots,
         # g from the equality rows g - (B phi_ddot + ... + K) = 0
         x[g0:] = b[g_rows] - rows[g_rows, :g0] @ x[:g0]
         assert np.allclose(rows[g_rows] @ x, b[g_rows], rtol=0, atol=1e-12)
-        uncondensed = 0.5 * x @ (full.P_full @ x)
+        uncondensed = 0.5 * x @ (full.structure.P_full @ x)
         xc = np.zeros(condensed.columns)
         for name, start in condensed.cols.items():
             size = condensed.sizes[name]
@@ -184,27 +183,22 @@ def test_highs_and_osqp_solve_the_condensed_qp(robots, circle, backend):
     assert values[1][1] == pytest.approx(values[0][1], rel=1e-6)
 
 
-def _plan(monkeypatch, robot, circle, options, g_variables):
-    acquire = pool_module.POOL.acquire
-    monkeypatch.setattr(pool_module.POOL, 'acquire', lambda *a, **k: acquire(
-        *a, **({**k, 'g_variables': g_variables} if k.get('direct') else k)))
-    try:
-        return plan(robot, circle, options)
-    finally:
-        monkeypatch.undo()
+def _plan(robot, circle, options, g_variables):
+    return plan(robot, circle, options, settings=OptimizerSettings(
+        formulation=Formulation(g_variables=g_variables)))
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize('robot_name', ['stewart', 'hexaglide'])
 def test_whole_plans_with_the_condensed_qp_give_the_uncondensed_forces(
-        monkeypatch, robots, circle, robot_name):
+        robots, circle, robot_name):
     """m = 100: the distribution QP is screened (its force rows exceed SCREEN_MIN_ROWS). The
     force stage is untouched (the same force); the distribution stage's objectives agree to
     1e-7 and its forces to 1e-5 of the largest: the QPs' phi_ddot is known to the solver's
     tolerance only (measured: 3e-6 here, 1e-7 at m = 40, 200, 400; the uncondensed plan is
     itself 1.8e-6 from the plan with exactly solved QPs at m = 40)."""
     options = PlanOptions(problem='p2', segments=100)
-    full, condensed = (_plan(monkeypatch, robots[robot_name], circle, options, g)
+    full, condensed = (_plan(robots[robot_name], circle, options, g)
                        for g in (True, False))
     assert full.success and condensed.success, (full.error, condensed.error)
     assert condensed.verification.passed
@@ -217,22 +211,16 @@ def test_whole_plans_with_the_condensed_qp_give_the_uncondensed_forces(
 
 
 @pytest.mark.slow
-def test_a_plan_with_highs_for_the_condensed_qp(monkeypatch, robots, circle):
+def test_a_plan_with_highs_for_the_condensed_qp(robots, circle):
     """HiGHS's QP solver on the condensed QPs of a whole plan (m = 20, with sub-points added
     by the verification): with the whole first iterate as the origin it cycled on one of them
     (11 million QP iterations, 90 s); each now takes at most a few hundred."""
-    counts, highs_solve = [], solverwrapper._highs
-
-    def counted(problem):
-        status = highs_solve(problem)
-        solver = problem.solvers().get('highs', (None, None))[0]
-        if problem.kind == KIND and solver is not None:
-            counts.append(solver.getInfo().qp_iteration_count)
-        return status
-    monkeypatch.setattr(solverwrapper, '_highs', counted)
+    events = []
+    heard = OptimizerSettings(solver=SolverSettings(listener=events.append))
     options = dict(problem='p2', segments=20)
-    highs = plan(robots['stewart'], circle, PlanOptions(qp_solver='highs', **options))
-    monkeypatch.undo()
+    highs = plan(robots['stewart'], circle, PlanOptions(qp_solver='highs', **options),
+                 settings=heard)
+    counts = [e.iterations for e in events if e.backend == 'highs' and e.kind == KIND]
     reference = plan(robots['stewart'], circle, PlanOptions(**options))
     assert highs.success and highs.verification.passed, highs.error
     assert len(counts) >= 5 and max(counts) < 2000, counts
