@@ -1,7 +1,8 @@
 """Peer benchmark (issue 11): the planner against CasADi + IPOPT on the same discretised problem.
 
     PYTHONPATH=test taskset -c 1 .venv/bin/python bench/peer_ipopt.py [--segments 50,100,200,400]
-        [--others 200] [--repeats 3] [--profile] [--json FILE]
+        [--others 200] [--cases stewart:p2:200,hexaglide:p2:200] [--repeats 3] [--profile]
+        [--json FILE]
 
 The peer is what a robotics engineer without ``lap_planner`` would write: a direct-collocation
 NLP of the paper's P2 (the largest constant cutting force; P1: the largest mean force) in
@@ -302,6 +303,8 @@ def main():
     ap.add_argument('--segments', default='50,100,200,400', help='Stewart P2 grid sizes')
     ap.add_argument('--others', default='200',
                     help='grid sizes for Hexaglide P2 and P1 of both robots')
+    ap.add_argument('--cases', default='',
+                    help='robot:problem:m, comma-separated, instead of --segments / --others')
     ap.add_argument('--repeats', type=int, default=3)
     ap.add_argument('--profile', action='store_true',
                     help='also print a cProfile of a Stewart P2 m = 200 repeat plan')
@@ -315,6 +318,8 @@ def main():
     cases = [('stewart', 'p2', int(m)) for m in args.segments.split(',') if m]
     for m in (int(x) for x in args.others.split(',') if x):
         cases += [('hexaglide', 'p2', m), ('stewart', 'p1', m), ('hexaglide', 'p1', m)]
+    if args.cases:
+        cases = [(r, p, int(m)) for r, p, m in (c.split(':') for c in args.cases.split(','))]
     used = {name for name, _, _ in cases}
     points, compile_s = compiled_models({k: v for k, v in robots.items() if k in used}, contour,
                                         jit=not args.vm)
