@@ -298,7 +298,7 @@ def compiled_models(robots, contour, jit):
     return out, seconds
 
 
-def main():
+def _arguments():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--segments', default='50,100,200,400', help='Stewart P2 grid sizes')
     ap.add_argument('--others', default='200',
@@ -313,60 +313,47 @@ def main():
                     help="run the CasADi model in CasADi's virtual machine instead of "
                          'compiling it to C (jit, gcc -O1; the default)')
     args = ap.parse_args()
-    contour = load_contour(config_dir() / 'contours' / 'paper_circle.yaml')
-    robots = {k: load_robot(config_dir() / f'{k}.yaml') for k in ('stewart', 'hexaglide')}
     cases = [('stewart', 'p2', int(m)) for m in args.segments.split(',') if m]
     for m in (int(x) for x in args.others.split(',') if x):
         cases += [('hexaglide', 'p2', m), ('stewart', 'p1', m), ('hexaglide', 'p1', m)]
     if args.cases:
         cases = [(r, p, int(m)) for r, p, m in (c.split(':') for c in args.cases.split(','))]
-    used = {name for name, _, _ in cases}
-    points, compile_s = compiled_models({k: v for k, v in robots.items() if k in used}, contour,
-                                        jit=not args.vm)
-    print('CasADi model ' + ('in the virtual machine' if args.vm else 'compiled to C (jit)')
-          + ', preparation per robot (s): '
-          + ', '.join(f'{k} {v:.1f}' for k, v in compile_s.items()), flush=True)
-    print()
-    out = []
-    print('| robot | problem | m | IPOPT it. | build s | solve s | f [N] | verified | '
-          'l-BFGS it. | l-BFGS s | l-BFGS f [N] | ours first s | ours repeat s | ours f [N] '
-          '| ours verified | default / repeat | l-BFGS / repeat | Δf % |')
-    print('|' + '---|' * 18)
-    for name, problem, m in cases:
-        robot = robots[name]
-        exact, v_exact = peer_row(robot, contour, m, problem, 'exact', points[name])
-        lbfgs, v_lbfgs = peer_row(robot, contour, m, problem, 'limited-memory', points[name])
-        (t_first, _), (t_rep, r_rep), (split, lp_qps) = ours(robot, contour, m, problem,
-                                                             args.repeats)
-        f_ours = float(np.mean(r_rep.f)) if problem == 'p1' else float(r_rep.f_const)
-        gap = 100.0 * (f_ours - exact.objective()) / exact.objective()
-        print(f'| {name} | {problem} | {m} | {exact.iterations} | {exact.build_s:.2f} | '
-              f'{exact.solve_s:.2f} | {exact.objective():.3f} | '
-              f'{"ok" if v_exact.passed else "FAILED"} {100 * v_exact.dense.fraction:.3f} % | '
-              f'{lbfgs.iterations} | {lbfgs.solve_s:.2f} | {lbfgs.objective():.3f} | '
-              f'{t_first:.2f} | {t_rep:.2f} | {f_ours:.3f} | '
-              f'{"ok" if r_rep.success else "FAILED"} '
-              f'{100 * r_rep.verification.dense.fraction:.3f} % | '
-              f'{exact.solve_s / t_rep:.1f} | {lbfgs.solve_s / t_rep:.1f} | {gap:+.3f} |',
-              flush=True)
-        out.append({
-            'jit': not args.vm, 'compile_s': compile_s[name],
-            'robot': name, 'problem': problem, 'm': m,
-            'ipopt': {'iterations': exact.iterations, 'build_s': exact.build_s,
-                      'solve_s': exact.solve_s, 'f': exact.objective(),
-                      'success': exact.success, 'model_share': exact.model_share(),
-                      'dense_violation_fraction': v_exact.dense.fraction,
-                      'verified': v_exact.passed, 'nx': exact.nx, 'ng': exact.ng},
-            'ipopt_lbfgs': {'iterations': lbfgs.iterations, 'build_s': lbfgs.build_s,
-                            'solve_s': lbfgs.solve_s, 'f': lbfgs.objective(),
-                            'success': lbfgs.success, 'model_share': lbfgs.model_share(),
-                            'dense_violation_fraction': v_lbfgs.dense.fraction,
-                            'verified': v_lbfgs.passed},
+    return args, cases
+
+
+def _peer_json(peer, check):
+    return {'iterations': peer.iterations, 'build_s': peer.build_s, 'solve_s': peer.solve_s,
+            'f': peer.objective(), 'success': peer.success, 'model_share': peer.model_share(),
+            'dense_violation_fraction': check.dense.fraction, 'verified': check.passed}
+
+
+def _row(robot, contour, name, problem, m, point, repeats):
+    """One table row (printed) and its JSON: the peer with the exact Hessian and l-BFGS, ours
+    first and repeat."""
+    exact, v_exact = peer_row(robot, contour, m, problem, 'exact', point)
+    lbfgs, v_lbfgs = peer_row(robot, contour, m, problem, 'limited-memory', point)
+    (t_first, _), (t_rep, r_rep), (split, lp_qps) = ours(robot, contour, m, problem, repeats)
+    f_ours = float(np.mean(r_rep.f)) if problem == 'p1' else float(r_rep.f_const)
+    gap = 100.0 * (f_ours - exact.objective()) / exact.objective()
+    print(f'| {name} | {problem} | {m} | {exact.iterations} | {exact.build_s:.2f} | '
+          f'{exact.solve_s:.2f} | {exact.objective():.3f} | '
+          f'{"ok" if v_exact.passed else "FAILED"} {100 * v_exact.dense.fraction:.3f} % | '
+          f'{lbfgs.iterations} | {lbfgs.solve_s:.2f} | {lbfgs.objective():.3f} | '
+          f'{t_first:.2f} | {t_rep:.2f} | {f_ours:.3f} | '
+          f'{"ok" if r_rep.success else "FAILED"} '
+          f'{100 * r_rep.verification.dense.fraction:.3f} % | '
+          f'{exact.solve_s / t_rep:.1f} | {lbfgs.solve_s / t_rep:.1f} | {gap:+.3f} |',
+          flush=True)
+    return {'robot': name, 'problem': problem, 'm': m,
+            'ipopt': _peer_json(exact, v_exact) | {'nx': exact.nx, 'ng': exact.ng},
+            'ipopt_lbfgs': _peer_json(lbfgs, v_lbfgs),
             'ours': {'first_s': t_first, 'repeat_s': t_rep, 'f': f_ours,
                      'iterations': len(r_rep.iterations), 'verified': r_rep.success,
                      'dense_violation_fraction': r_rep.verification.dense.fraction,
-                     'repeat_split': split, 'solves': lp_qps},
-        })
+                     'repeat_split': split, 'solves': lp_qps}}
+
+
+def _print_split(out):
     print()
     print('Our repeat plan\'s time split, from one more repeat under cProfile (s; "solves" '
           'includes handing the data to the solver, "solver own" is the solver\'s reported '
@@ -385,6 +372,27 @@ def main():
           '/ limited-memory):', ', '.join(
               f'{r["robot"]} {r["problem"]} m={r["m"]}: {100 * r["ipopt"]["model_share"]:.0f} '
               f'/ {100 * r["ipopt_lbfgs"]["model_share"]:.0f} %' for r in out))
+
+
+def main():
+    args, cases = _arguments()
+    contour = load_contour(config_dir() / 'contours' / 'paper_circle.yaml')
+    robots = {k: load_robot(config_dir() / f'{k}.yaml') for k in ('stewart', 'hexaglide')}
+    used = {name for name, _, _ in cases}
+    points, compile_s = compiled_models({k: v for k, v in robots.items() if k in used}, contour,
+                                        jit=not args.vm)
+    print('CasADi model ' + ('in the virtual machine' if args.vm else 'compiled to C (jit)')
+          + ', preparation per robot (s): '
+          + ', '.join(f'{k} {v:.1f}' for k, v in compile_s.items()), flush=True)
+    print()
+    print('| robot | problem | m | IPOPT it. | build s | solve s | f [N] | verified | '
+          'l-BFGS it. | l-BFGS s | l-BFGS f [N] | ours first s | ours repeat s | ours f [N] '
+          '| ours verified | default / repeat | l-BFGS / repeat | Δf % |')
+    print('|' + '---|' * 18)
+    out = [{'jit': not args.vm, 'compile_s': compile_s[name]}
+           | _row(robots[name], contour, name, problem, m, points[name], args.repeats)
+           for name, problem, m in cases]
+    _print_split(out)
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=1))
     if args.profile:
