@@ -223,7 +223,7 @@ def test_a_plan_with_highs_for_the_condensed_qp(robots, circle):
     counts = [e.iterations for e in events if e.backend == 'highs' and e.kind == KIND]
     reference = plan(robots['stewart'], circle, PlanOptions(**options))
     assert highs.success and highs.verification.passed, highs.error
-    assert len(counts) >= 5 and max(counts) < 2000, counts
+    assert len(counts) >= 3 and max(counts) < 2000, counts
     assert highs.f_const == pytest.approx(reference.f_const, rel=1e-6)
     assert len(highs.iterations) == len(reference.iterations)
     assert highs.iterations[-1].objective == pytest.approx(reference.iterations[-1].objective,

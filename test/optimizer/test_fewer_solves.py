@@ -1,7 +1,8 @@
 """Fewer LP/QPs per plan: the default MAP rules (``settings.FEWER``) against plain
 trust-region steps (``settings.LEGACY``, an experiment's baseline) on fixed plans of the
-paper circle, m = 200. Upper bounds on the LP/QP counts the default rules achieve (measured when written:
-Stewart P2 6 = 3 force LPs + 3 QPs, was 7; Hexaglide P2 13, was 15; P1 3 / 6, was 4 / 6),
+paper circle, m = 200. Upper bounds on the LP/QP counts the default rules achieve (measured with
+the cutting torque against the spin: Stewart P2 6 = 3 force LPs + 3 QPs, plain steps 7; Hexaglide
+P2 15, plain 17; P1 3 / 7, plain 4 / 7),
 the result within 0.05 % of the old rules' and the 1 kHz verification passing."""
 import numpy as np
 import pytest
@@ -15,8 +16,8 @@ pytestmark = pytest.mark.slow
 
 M = 200
 # (robot, problem): largest LP/QP count of the default rules, and the old rules' count
-BOUNDS = {('stewart', 'p2'): (6, 7), ('hexaglide', 'p2'): (13, 15),
-          ('stewart', 'p1'): (3, 4), ('hexaglide', 'p1'): (6, 6)}
+BOUNDS = {('stewart', 'p2'): (6, 7), ('hexaglide', 'p2'): (15, 17),
+          ('stewart', 'p1'): (3, 4), ('hexaglide', 'p1'): (7, 7)}
 
 
 @pytest.fixture(scope='module')

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from lap_planner.optimizer import Boundary, PlanOptions, plan
-from lap_planner.optimizer import pool as pool_module
 from lap_planner.optimizer.context import PlanContext
 from lap_planner.optimizer.discretisation import initial_trajectory
 from lap_planner.optimizer.evaluation import Evaluator
@@ -15,7 +14,8 @@ from lap_planner.optimizer.formulations import LinearisedProblem
 from lap_planner.optimizer.iteration import _load
 from lap_planner.optimizer.pool import ProblemPool, problem_nbytes
 from lap_planner.optimizer.results import State
-from lap_planner.optimizer.settings import OptimizerSettings, Screening, SolverSettings
+from lap_planner.optimizer.settings import (Formulation, OptimizerSettings, Screening,
+                                             SolverSettings)
 from lap_planner.optimizer.solverwrapper import solve
 from lap_planner.optimizer.sparse_problems import SparseProblem
 from lap_planner.optimizer.stages import STAGES
@@ -184,42 +184,40 @@ def test_an_infeasible_problem_is_a_status(robots, circle):
         assert not res.ok and 'infeasible' in res.status and np.isnan(res.value)
 
 
-def _plans(monkeypatch, robot, contour, options, boundary=None, whole=False):
-    """The plan through the direct problems, then through cvxpy's (the pool builds the
-    formulation the context asks for; here it is told which); ``whole``: unscreened."""
-    settings = OptimizerSettings(solver=SolverSettings(screening=Screening(enabled=False))) \
-        if whole else None
-    acquire = pool_module.POOL.acquire
-    out = []
-    for direct in (True, False):
-        monkeypatch.setattr(pool_module.POOL, 'acquire',
-                            lambda *a, _d=direct, **k: acquire(*a, **{**k, 'direct': _d}))
-        out.append(plan(robot, contour, options, boundary=boundary, settings=settings))
-        monkeypatch.undo()
-    return out
+def _plans(robot, contour, options, boundary=None, whole=False):
+    """The plan through the direct problems, then through cvxpy's
+    (``OptimizerSettings.formulation``); ``whole``: unscreened."""
+    solver = SolverSettings(screening=Screening(enabled=False)) if whole else SolverSettings()
+    return [plan(robot, contour, options, boundary=boundary,
+                 settings=OptimizerSettings(solver=solver, formulation=Formulation(direct=d)))
+            for d in (True, False)]
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize('robot_name,problem', [
     ('stewart', 'p2'), ('hexaglide', 'p2'), ('stewart', 'p1'), ('stewart', 'margin')])
-def test_whole_plans_give_the_forces_of_the_cvxpy_path(monkeypatch, robots, circle,
-                                                       robot_name, problem):
+def test_whole_plans_give_the_forces_of_the_cvxpy_path(robots, circle, robot_name, problem):
     options = PlanOptions(problem=problem, segments=40,
                           force=150.0 if problem == 'margin' else None)
     # whole problems (screened plans: test_screening)
-    direct, reference = _plans(monkeypatch, robots[robot_name], circle, options, whole=True)
+    direct, reference = _plans(robots[robot_name], circle, options, whole=True)
     assert direct.success and reference.success, (direct.error, reference.error)
     assert direct.verification.passed
     assert np.allclose(direct.f, reference.f, rtol=1e-6, atol=1e-6 * np.abs(reference.f).max())
-    assert np.allclose(direct.tau, reference.tau, rtol=0, atol=1e-6 * np.abs(reference.tau).max())
+    assert direct.iterations[-1].objective == pytest.approx(reference.iterations[-1].objective,
+                                                            rel=1e-6)
+    # the margin LP maximises the smallest margin: away from the binding instants its optimum
+    # is not unique, and the two formulations may stop at different points of the optimal set
+    # (Stewart at 150 N: the same margin to 2e-10, actuator forces 1.3e-5 of the range apart)
+    atol = (1e-4 if problem == 'margin' else 1e-6) * np.abs(reference.tau).max()
+    assert np.allclose(direct.tau, reference.tau, rtol=0, atol=atol)
     assert len(direct.iterations) == len(reference.iterations)
 
 
 @pytest.mark.slow
-def test_a_masked_program_contour_and_a_window_give_the_cvxpy_forces(
-        monkeypatch, robots, circle):
+def test_a_masked_program_contour_and_a_window_give_the_cvxpy_forces(robots, circle):
     robot = robots['stewart']
-    direct, reference = _plans(monkeypatch, robot, ProgramContour(two_arcs()),
+    direct, reference = _plans(robot, ProgramContour(two_arcs()),
                                PlanOptions(problem='p2', segments=60))
     assert direct.success and reference.success, (direct.error, reference.error)
     assert not direct.cutting.all() and np.all(direct.f[~direct.cutting] == 0.0)
@@ -229,7 +227,7 @@ def test_a_masked_program_contour_and_a_window_give_the_cvxpy_forces(
     start = [float(v[0]) for v in whole.sample(np.array([3.0]))]
     boundary = Boundary(phi0=start[0], phi_dot0=start[1], phi_ddot0=start[2],
                         phi_dot_end=None, phi_ddot_end=None)
-    direct, reference = _plans(monkeypatch, robot, Window(circle, 3.0, 4.0),
+    direct, reference = _plans(robot, Window(circle, 3.0, 4.0),
                                PlanOptions(problem='p1', segments=40), boundary=boundary)
     assert direct.success and reference.success, (direct.error, reference.error)
     assert direct.phi[0] == pytest.approx(boundary.phi0, abs=1e-9)
