@@ -1,7 +1,8 @@
 """Peer benchmark (issue 11): the planner against CasADi + IPOPT on the same discretised problem.
 
     PYTHONPATH=test taskset -c 1 .venv/bin/python bench/peer_ipopt.py [--segments 50,100,200,400]
-        [--others 200] [--repeats 3] [--profile] [--json FILE]
+        [--others 200] [--cases stewart:p2:200,hexaglide:p2:200] [--repeats 3] [--profile]
+        [--json FILE]
 
 The peer is what a robotics engineer without ``lap_planner`` would write: a direct-collocation
 NLP of the paper's P2 (the largest constant cutting force; P1: the largest mean force) in
@@ -20,12 +21,13 @@ discretised problem as our default method:
   initial trajectory (``discretisation.initial_trajectory``, ``f = 0``).
 
 The peer's plan is verified like ours (``lap_planner.verification`` at 1 kHz). Our plans
-run in the same process, first and repeat; their time is split by wrapping the optimizer's
-functions with timers from here (the optimizer is not edited): setup (workspace check, phi
-band, initial guess), parameter update (the LP/QP's values from the linearisation: the
-direct sparse problems' or cvxpy's Parameters), LP/QP solves (the problem data handed to the
-solver, for cvxpy its problem-data round trip, and the solver's own time), model
-evaluations (linearisation, exact scoring) and verification. Absolute times on the shared
+run in the same process, first and repeat, untouched; their split comes from one more plan
+of each kind under cProfile (the cumulative time of the optimizer's functions; nothing is
+patched) and from the plan's solve log: setup (workspace check, phi band, initial guess),
+parameter update (the LP/QP's values from the linearisation: the direct sparse problems' or
+cvxpy's Parameters), LP/QP solves (the problem data handed to the solver, for cvxpy its
+problem-data round trip, and the solver's own time), model evaluations (linearisation,
+exact scoring) and verification, and the profiled plan's total. Absolute times on the shared
 2-core VM are noisy; compare the ratios of one run.
 """
 import argparse
@@ -35,7 +37,6 @@ import json
 import os
 import pstats
 import time
-from contextlib import contextmanager
 from pathlib import Path
 
 os.environ.setdefault('OMP_NUM_THREADS', '1')
@@ -47,8 +48,7 @@ import scipy.sparse as sp  # noqa: E402
 
 from lap_planner.contours.loading import load_contour  # noqa: E402
 from lap_planner.dynamics import actuator_forces  # noqa: E402
-from lap_planner.optimizer import (PlanOptions, context, evaluation, formulations,  # noqa
-                                   iteration, map as map_module, plan, sparse_problems)
+from lap_planner.optimizer import PlanOptions, plan  # noqa: E402
 from lap_planner.optimizer.context import PlanContext  # noqa: E402
 from lap_planner.optimizer.discretisation import initial_trajectory, interpolate  # noqa
 from lap_planner.optimizer.collocation import collocation_maps  # noqa: E402
@@ -204,79 +204,63 @@ class Peer:
         return float(np.mean(self.f)) if self.problem == 'p1' else float(self.f[0])
 
 
-class Timers:
-    """Wall time spent in the optimizer's functions, by category, while installed (the
-    functions are wrapped in the modules that call them, so nothing is edited)."""
+# the split of our plan time: (file, function[, calling file]) whose cumulative time in a
+# profiled plan goes to each category
+SPLIT = {
+    'setup': [('optimizer/setup_cache.py', 'workspace_band'),   # workspace + band, cached
+              ('optimizer/discretisation.py', 'initial_trajectory'),
+              ('optimizer/context.py', '_band')],
+    # the default method's direct problems; the paper's (cvxpy) ones
+    'parameter update': [('optimizer/sparse_problems.py', 'set'),
+                         ('optimizer/formulations.py', 'set')],
+    'solves': [('optimizer/solverwrapper.py', 'solve')],
+    'model': [('optimizer/evaluation.py', 'linearise'), ('optimizer/evaluation.py', 'exact')],
+    # the dense check (1 kHz model and kinematics, with its work integral), the verdict and
+    # the grid's work integral
+    'verification': [('optimizer/evaluation.py', 'dense'), ('lap_planner/verification.py',
+                                                            'verify', 'optimizer/map.py'),
+                     ('optimizer/evaluation.py', 'work_done', 'optimizer/map.py')],
+}
 
-    TARGETS = {
-        'setup': [(context, 'workspace_band'),     # check_workspace + phi_bounds, cached
-                  (map_module, 'initial_trajectory'), (PlanContext, '_band')],
-        # the default method's direct problems; the paper's (cvxpy) ones
-        'parameter update': [(sparse_problems.SparseProblem, 'set'),
-                             (formulations.LinearisedProblem, 'set')],
-        'solves': [(iteration, 'solve')],
-        'model': [(evaluation, 'linearise'), (evaluation.Evaluator, 'exact')],
-        # the dense check (1 kHz model and kinematics, with its work integral), the verdict
-        # and the grid's work integral
-        'verification': [(evaluation.Evaluator, 'dense'), (map_module, 'verify'),
-                         (map_module, 'work_done')],
-    }
 
-    def __init__(self):
-        self.seconds = {}
-        self.solver_own = 0.0
-        self.solves = 0
-
-    def _wrap(self, category, fn, is_solve):
-        def timed(*args, **kw):
-            start = time.perf_counter()
-            try:
-                return fn(*args, **kw)
-            finally:
-                self.seconds[category] = (self.seconds.get(category, 0.0)
-                                          + time.perf_counter() - start)
-                if is_solve:
-                    self.solves += 1
-                    stats = args[0].solver_stats
-                    self.solver_own += (stats.solve_time or 0.0) if stats else 0.0
-        return timed
-
-    @contextmanager
-    def installed(self):
-        saved = []
-        for category, targets in self.TARGETS.items():
-            for owner, name in targets:
-                fn = getattr(owner, name)
-                saved.append((owner, name, fn))
-                setattr(owner, name, self._wrap(category, fn, name == 'solve'))
-        try:
-            yield self
-        finally:
-            for owner, name, fn in reversed(saved):
-                setattr(owner, name, fn)
+def split_of(robot, contour, opts):
+    """Our plan's time by category (:data:`SPLIT`), from one plan under cProfile, with its
+    solve log's solver time and count: ``(seconds by category, LP/QPs)``."""
+    prof = cProfile.Profile()
+    start = time.perf_counter()
+    prof.enable()
+    res = plan(robot, contour, opts)
+    prof.disable()
+    total = time.perf_counter() - start
+    stats = pstats.Stats(prof).stats
+    sec = {}
+    for category, targets in SPLIT.items():
+        for target in targets:
+            path, name, caller = (target + (None,))[:3]
+            for (file, _, func), (_, _, _, cum, callers) in stats.items():
+                if func != name or not file.endswith(path):
+                    continue
+                if caller is not None:
+                    cum = sum(c[3] for (f, _, _), c in callers.items() if f.endswith(caller))
+                sec[category] = sec.get(category, 0.0) + cum
+    sec['solver own'] = sum(s['solver_s'] for s in res.solves)
+    sec['other'] = total - sum(v for k, v in sec.items() if k != 'solver own')
+    sec['profiled total'] = total
+    return sec, len(res.solves)
 
 
 def ours(robot, contour, m, problem, repeats):
     """Our plan: the first of this grid size in the process, then ``repeats`` repeats (the
-    compiled LP/QPs reused, what a running node sees); the fastest repeat is reported."""
+    compiled LP/QPs reused, what a running node sees); the fastest repeat is reported, and
+    the split of one more repeat (:func:`split_of`)."""
     opts = PlanOptions(problem=problem, segments=m)
     runs = []
     for _ in range(1 + repeats):
-        timers = Timers()
-        with timers.installed():
-            start = time.perf_counter()
-            res = plan(robot, contour, opts)
-            total = time.perf_counter() - start
-        runs.append((total, res, timers))
+        start = time.perf_counter()
+        res = plan(robot, contour, opts)
+        runs.append((time.perf_counter() - start, res))
     best = min(runs[1:], key=lambda r: r[0]) if repeats else runs[0]
-    return runs[0], best
-
-
-def _split(total, timers):
-    sec = dict(timers.seconds)
-    sec['solver own'] = timers.solver_own
-    sec['other'] = total - sum(v for k, v in timers.seconds.items())
-    return sec
+    return runs[0], best, split_of(robot, contour, opts)
 
 
 def profile_repeat(robot, contour, m, problem, top=25):
@@ -314,11 +298,13 @@ def compiled_models(robots, contour, jit):
     return out, seconds
 
 
-def main():
+def _arguments():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--segments', default='50,100,200,400', help='Stewart P2 grid sizes')
     ap.add_argument('--others', default='200',
                     help='grid sizes for Hexaglide P2 and P1 of both robots')
+    ap.add_argument('--cases', default='',
+                    help='robot:problem:m, comma-separated, instead of --segments / --others')
     ap.add_argument('--repeats', type=int, default=3)
     ap.add_argument('--profile', action='store_true',
                     help='also print a cProfile of a Stewart P2 m = 200 repeat plan')
@@ -327,11 +313,71 @@ def main():
                     help="run the CasADi model in CasADi's virtual machine instead of "
                          'compiling it to C (jit, gcc -O1; the default)')
     args = ap.parse_args()
-    contour = load_contour(config_dir() / 'contours' / 'paper_circle.yaml')
-    robots = {k: load_robot(config_dir() / f'{k}.yaml') for k in ('stewart', 'hexaglide')}
     cases = [('stewart', 'p2', int(m)) for m in args.segments.split(',') if m]
     for m in (int(x) for x in args.others.split(',') if x):
         cases += [('hexaglide', 'p2', m), ('stewart', 'p1', m), ('hexaglide', 'p1', m)]
+    if args.cases:
+        cases = [(r, p, int(m)) for r, p, m in (c.split(':') for c in args.cases.split(','))]
+    return args, cases
+
+
+def _peer_json(peer, check):
+    return {'iterations': peer.iterations, 'build_s': peer.build_s, 'solve_s': peer.solve_s,
+            'f': peer.objective(), 'success': peer.success, 'model_share': peer.model_share(),
+            'dense_violation_fraction': check.dense.fraction, 'verified': check.passed}
+
+
+def _row(robot, contour, name, problem, m, point, repeats):
+    """One table row (printed) and its JSON: the peer with the exact Hessian and l-BFGS, ours
+    first and repeat."""
+    exact, v_exact = peer_row(robot, contour, m, problem, 'exact', point)
+    lbfgs, v_lbfgs = peer_row(robot, contour, m, problem, 'limited-memory', point)
+    (t_first, _), (t_rep, r_rep), (split, lp_qps) = ours(robot, contour, m, problem, repeats)
+    f_ours = float(np.mean(r_rep.f)) if problem == 'p1' else float(r_rep.f_const)
+    gap = 100.0 * (f_ours - exact.objective()) / exact.objective()
+    print(f'| {name} | {problem} | {m} | {exact.iterations} | {exact.build_s:.2f} | '
+          f'{exact.solve_s:.2f} | {exact.objective():.3f} | '
+          f'{"ok" if v_exact.passed else "FAILED"} {100 * v_exact.dense.fraction:.3f} % | '
+          f'{lbfgs.iterations} | {lbfgs.solve_s:.2f} | {lbfgs.objective():.3f} | '
+          f'{t_first:.2f} | {t_rep:.2f} | {f_ours:.3f} | '
+          f'{"ok" if r_rep.success else "FAILED"} '
+          f'{100 * r_rep.verification.dense.fraction:.3f} % | '
+          f'{exact.solve_s / t_rep:.1f} | {lbfgs.solve_s / t_rep:.1f} | {gap:+.3f} |',
+          flush=True)
+    return {'robot': name, 'problem': problem, 'm': m,
+            'ipopt': _peer_json(exact, v_exact) | {'nx': exact.nx, 'ng': exact.ng},
+            'ipopt_lbfgs': _peer_json(lbfgs, v_lbfgs),
+            'ours': {'first_s': t_first, 'repeat_s': t_rep, 'f': f_ours,
+                     'iterations': len(r_rep.iterations), 'verified': r_rep.success,
+                     'dense_violation_fraction': r_rep.verification.dense.fraction,
+                     'repeat_split': split, 'solves': lp_qps}}
+
+
+def _print_split(out):
+    print()
+    print('Our repeat plan\'s time split, from one more repeat under cProfile (s; "solves" '
+          'includes handing the data to the solver, "solver own" is the solver\'s reported '
+          'time inside it):')
+    print()
+    keys = ['setup', 'parameter update', 'solves', 'solver own', 'model', 'verification',
+            'other', 'profiled total']
+    print('| robot | problem | m | LP/QPs | ' + ' | '.join(keys) + ' |')
+    print('|' + '---|' * (len(keys) + 4))
+    for row in out:
+        o = row['ours']
+        print(f'| {row["robot"]} | {row["problem"]} | {row["m"]} | {o["solves"]} | '
+              + ' | '.join(f'{o["repeat_split"].get(k, 0.0):.3f}' for k in keys) + ' |')
+    print()
+    print('IPOPT: share of the solve in CasADi function/derivative evaluations (exact Hessian '
+          '/ limited-memory):', ', '.join(
+              f'{r["robot"]} {r["problem"]} m={r["m"]}: {100 * r["ipopt"]["model_share"]:.0f} '
+              f'/ {100 * r["ipopt_lbfgs"]["model_share"]:.0f} %' for r in out))
+
+
+def main():
+    args, cases = _arguments()
+    contour = load_contour(config_dir() / 'contours' / 'paper_circle.yaml')
+    robots = {k: load_robot(config_dir() / f'{k}.yaml') for k in ('stewart', 'hexaglide')}
     used = {name for name, _, _ in cases}
     points, compile_s = compiled_models({k: v for k, v in robots.items() if k in used}, contour,
                                         jit=not args.vm)
@@ -339,67 +385,14 @@ def main():
           + ', preparation per robot (s): '
           + ', '.join(f'{k} {v:.1f}' for k, v in compile_s.items()), flush=True)
     print()
-    out = []
     print('| robot | problem | m | IPOPT it. | build s | solve s | f [N] | verified | '
           'l-BFGS it. | l-BFGS s | l-BFGS f [N] | ours first s | ours repeat s | ours f [N] '
           '| ours verified | default / repeat | l-BFGS / repeat | Δf % |')
     print('|' + '---|' * 18)
-    for name, problem, m in cases:
-        robot = robots[name]
-        exact, v_exact = peer_row(robot, contour, m, problem, 'exact', points[name])
-        lbfgs, v_lbfgs = peer_row(robot, contour, m, problem, 'limited-memory', points[name])
-        first, repeat = ours(robot, contour, m, problem, args.repeats)
-        (t_first, _, tm_first), (t_rep, r_rep, tm_rep) = first, repeat
-        f_ours = float(np.mean(r_rep.f)) if problem == 'p1' else float(r_rep.f_const)
-        gap = 100.0 * (f_ours - exact.objective()) / exact.objective()
-        print(f'| {name} | {problem} | {m} | {exact.iterations} | {exact.build_s:.2f} | '
-              f'{exact.solve_s:.2f} | {exact.objective():.3f} | '
-              f'{"ok" if v_exact.passed else "FAILED"} {100 * v_exact.dense.fraction:.3f} % | '
-              f'{lbfgs.iterations} | {lbfgs.solve_s:.2f} | {lbfgs.objective():.3f} | '
-              f'{t_first:.2f} | {t_rep:.2f} | {f_ours:.3f} | '
-              f'{"ok" if r_rep.success else "FAILED"} '
-              f'{100 * r_rep.verification.dense.fraction:.3f} % | '
-              f'{exact.solve_s / t_rep:.1f} | {lbfgs.solve_s / t_rep:.1f} | {gap:+.3f} |',
-              flush=True)
-        out.append({
-            'jit': not args.vm, 'compile_s': compile_s[name],
-            'robot': name, 'problem': problem, 'm': m,
-            'ipopt': {'iterations': exact.iterations, 'build_s': exact.build_s,
-                      'solve_s': exact.solve_s, 'f': exact.objective(),
-                      'success': exact.success, 'model_share': exact.model_share(),
-                      'dense_violation_fraction': v_exact.dense.fraction,
-                      'verified': v_exact.passed, 'nx': exact.nx, 'ng': exact.ng},
-            'ipopt_lbfgs': {'iterations': lbfgs.iterations, 'build_s': lbfgs.build_s,
-                            'solve_s': lbfgs.solve_s, 'f': lbfgs.objective(),
-                            'success': lbfgs.success, 'model_share': lbfgs.model_share(),
-                            'dense_violation_fraction': v_lbfgs.dense.fraction,
-                            'verified': v_lbfgs.passed},
-            'ours': {'first_s': t_first, 'repeat_s': t_rep, 'f': f_ours,
-                     'iterations': len(r_rep.iterations), 'verified': r_rep.success,
-                     'dense_violation_fraction': r_rep.verification.dense.fraction,
-                     'first_split': _split(t_first, tm_first),
-                     'repeat_split': _split(t_rep, tm_rep),
-                     'solves': tm_rep.solves},
-        })
-    print()
-    print('Our plan time split (s; "solves" includes handing the data to the solver, '
-          '"solver own" is the solver\'s reported time inside it):')
-    print()
-    keys = ['setup', 'parameter update', 'solves', 'solver own', 'model', 'verification',
-            'other']
-    print('| robot | problem | m | plan | LP/QPs | ' + ' | '.join(keys) + ' | total |')
-    print('|' + '---|' * (len(keys) + 6))
-    for row in out:
-        o = row['ours']
-        for label, split, total in (('first', o['first_split'], o['first_s']),
-                                    ('repeat', o['repeat_split'], o['repeat_s'])):
-            print(f'| {row["robot"]} | {row["problem"]} | {row["m"]} | {label} | {o["solves"]} | '
-                  + ' | '.join(f'{split.get(k, 0.0):.3f}' for k in keys) + f' | {total:.3f} |')
-    print()
-    print('IPOPT: share of the solve in CasADi function/derivative evaluations (exact Hessian '
-          '/ limited-memory):', ', '.join(
-              f'{r["robot"]} {r["problem"]} m={r["m"]}: {100 * r["ipopt"]["model_share"]:.0f} '
-              f'/ {100 * r["ipopt_lbfgs"]["model_share"]:.0f} %' for r in out))
+    out = [{'jit': not args.vm, 'compile_s': compile_s[name]}
+           | _row(robots[name], contour, name, problem, m, points[name], args.repeats)
+           for name, problem, m in cases]
+    _print_split(out)
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=1))
     if args.profile:
