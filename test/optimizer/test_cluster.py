@@ -14,8 +14,6 @@ from lap_planner.optimizer import PlanOptions
 from lap_planner.optimizer.windows import plan_program
 from test_windows import STEP, WINDOW, smooth_contour, smooth_table
 
-import distributed  # noqa: E402 - in the test install, so a missing one fails
-
 pytestmark = pytest.mark.slow
 
 SERIES = ('t', 'phi', 'phi_dot', 'phi_ddot', 'f', 'tau', 'q', 'q_dot', 'tau_lower',
@@ -24,6 +22,9 @@ SERIES = ('t', 'phi', 'phi_dot', 'phi_ddot', 'f', 'tau', 'q', 'q_dot', 'tau_lowe
 
 @pytest.fixture(scope='module')
 def cluster():
+    # imported here, not at collection (dask and distributed take ~1 s to import); it is in
+    # the test install, so a missing one fails
+    import distributed
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   host='127.0.0.1', dashboard_address=None) as cl:
         yield cl
@@ -39,6 +40,7 @@ def pool_plan(robots):
 
 
 def test_windows_on_a_dask_cluster_give_the_process_pools_plan(robots, cluster, pool_plan):
+    import distributed
     opts = PlanOptions(problem='p2', segments=SEGMENTS, window=WINDOW)
     with distributed.Client(cluster, set_as_default=False) as client:
         remote = plan_program(robots['stewart'], smooth_contour(), opts,

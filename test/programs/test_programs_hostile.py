@@ -63,9 +63,12 @@ def test_dwells_at_one_point_are_kept_whole():
     assert contour.duration == pytest.approx(6000.0 + 2.0, abs=0.5)
 
 
-def _big_program(blocks):
-    x = np.round(np.linspace(0, 50, blocks), 3)
-    return G + 'G1 F600\n' + ''.join(f'X{v:.3f} Y1.5 Z0.25\n' for v in x) + 'M30\n'
+def _big_program(blocks, stroke=1000):
+    """``blocks`` linear moves: one stroke of ``stroke`` blocks along X, repeated (formatting
+    a million numbers one by one took longer than the refusal being tested)."""
+    x = np.round(np.linspace(0, 50, stroke), 3)
+    return G + 'G1 F600\n' + ''.join(f'X{v:.3f} Y1.5 Z0.25\n' for v in x) * (blocks // stroke) \
+        + 'M30\n'
 
 
 def test_a_program_over_the_memory_budget_is_refused_before_parsing():

@@ -10,6 +10,8 @@ from support.paths import ROOT
 from lap_planner.contours.loading import load_contour
 from lap_planner.robots import load_robot
 
+pytestmark = [pytest.mark.dds, pytest.mark.slow]
+
 
 def _seconds(duration):
     return duration.sec + 1e-9 * duration.nanosec
