@@ -172,17 +172,21 @@ def circles(graph):
     return out
 
 
-def test_the_import_graph_has_no_circle():
+@pytest.fixture(scope='module')
+def graph():
+    """The package's import graph, parsed once for the tests that read it."""
+    return import_graph()
+
+
+def test_the_import_graph_has_no_circle(graph):
     """No two modules import each other, directly or through others, not even inside a
     function (an import there hides a circle, it does not remove it)."""
-    graph = import_graph()
     assert len(graph) > 50 and 'lap_planner.contours.base' in graph['lap_planner.dynamics']
     assert circles(graph) == []
 
 
-def test_nothing_in_the_optimizer_reads_files():
+def test_nothing_in_the_optimizer_reads_files(graph):
     """Contour files (and the part programs behind them) are read outside the optimizer."""
-    graph = import_graph()
     users = sorted(m for m, deps in graph.items()
                    if m.startswith('lap_planner.optimizer') and
                    deps & {'lap_planner.contours.loading', 'lap_planner.inputs'})

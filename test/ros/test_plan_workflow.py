@@ -234,9 +234,9 @@ def test_kept_problems_make_room_for_a_plan_within_the_memory_budget(hexaglide, 
     from lap_planner.ros.plan_workflow import plan_memory_mb
     flow, _, _ = _workflow()
     assert flow.request(lambda: _request(hexaglide, tmp_path, record=False,
-                                         segments=600))['success']
+                                         segments=150))['success']
     kept = POOL.nbytes()
-    assert kept > 2 ** 20
+    assert kept > 2 ** 21
     small = _request(hexaglide, tmp_path, record=False)
     need = plan_memory_mb(small.contour, small.options)
     room = 0.5                                      # MB left for kept problems
