@@ -2,14 +2,15 @@
 (an import gone, an option renamed, a changed result type) fails here, not in a later
 measurement. Each runs as a user runs it (``python bench/NAME.py ...`` from the repository,
 ``PYTHONPATH=test`` for the ones that use the test support) and must exit 0 without a
-traceback. What they print is not checked: the numbers are the benchmarks' business."""
+traceback; the process is a fork of one that has imported the heavy libraries already
+(:mod:`support.preloaded`), so each script pays its own work, not the imports. What they
+print is not checked: the numbers are the benchmarks' business."""
 import os
-import subprocess
-import sys
 
 import pytest
 
 from support.paths import ROOT
+from support.preloaded import Preloaded
 
 BENCH = ROOT / 'bench'
 # script -> arguments of a tiny case ('{tmp}' is the test's temporary directory)
@@ -59,26 +60,35 @@ def test_every_bench_script_has_a_tiny_case():
     assert scripts == set(TINY) | set(DDS) | MODULES, scripts ^ (set(TINY) | set(DDS) | MODULES)
 
 
-def run(script, args, tmp_path, **env):
-    env = dict(os.environ, PYTHONPATH=str(ROOT / 'test'), OMP_NUM_THREADS='1',
-               OPENBLAS_NUM_THREADS='1', MPLBACKEND='Agg', **env)
+ENV = dict(PYTHONPATH=str(ROOT / 'test'), OMP_NUM_THREADS='1', OPENBLAS_NUM_THREADS='1',
+           MPLBACKEND='Agg')
+
+
+@pytest.fixture(scope='module')
+def preloaded():
+    server = Preloaded(dict(os.environ, **ENV))
+    yield server
+    server.close()
+
+
+def run(preloaded, script, args, tmp_path, **env):
     argv = [a.format(tmp=tmp_path) for a in args]
-    done = subprocess.run([sys.executable, str(BENCH / script), *argv], cwd=ROOT, env=env,
-                          capture_output=True, text=True, timeout=600)
-    assert done.returncode == 0 and 'Traceback' not in done.stderr, \
-        f'{script} {" ".join(argv)}: exit {done.returncode}\n{done.stderr[-3000:]}'
+    code, _, stderr = preloaded.run(BENCH / script, argv, cwd=ROOT, out_dir=tmp_path,
+                                    env=dict(os.environ, **ENV, **env), timeout=600)
+    assert code == 0 and 'Traceback' not in stderr, \
+        f'{script} {" ".join(argv)}: exit {code}\n{stderr[-3000:]}'
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize('script', sorted(TINY))
-def test_bench_script_runs_on_a_tiny_case(script, tmp_path):
-    run(script, TINY[script], tmp_path)
+def test_bench_script_runs_on_a_tiny_case(preloaded, script, tmp_path):
+    run(preloaded, script, TINY[script], tmp_path)
 
 
 @pytest.mark.slow
 @pytest.mark.dds
 @pytest.mark.parametrize('script', sorted(DDS))
-def test_bench_script_over_dds_runs_on_a_tiny_case(script, tmp_path):
+def test_bench_script_over_dds_runs_on_a_tiny_case(preloaded, script, tmp_path):
     from support.node import new_domain          # imports rclpy: only where DDS is used
-    run(script, DDS[script], tmp_path, ROS_DOMAIN_ID=str(new_domain()),
+    run(preloaded, script, DDS[script], tmp_path, ROS_DOMAIN_ID=str(new_domain()),
         ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
