@@ -41,7 +41,7 @@ TINY = {
     'memory.py': ['--cases', 'default:p2:30', '--durations', '4'],
     'peer_ipopt.py': ['--segments', '10', '--others', '', '--repeats', '1', '--vm'],
     'peer_p3_ipopt.py': ['--segments', '20', '--max-iter', '5'],
-    'replay_mujoco.py': ['--segments', '40', '--rate', '200', '--dt', '1e-4'],
+    'replay_mujoco.py': ['--segments', '40', '--rate', '200', '--dt', '1e-3'],
 }
 # imported by the scripts, not run: no case of their own
 MODULES = {'timing.py', 'peer_toppra.py'}
