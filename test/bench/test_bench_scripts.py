@@ -92,3 +92,29 @@ def test_bench_script_over_dds_runs_on_a_tiny_case(preloaded, script, tmp_path):
     from support.node import new_domain          # imports rclpy: only where DDS is used
     run(preloaded, script, DDS[script], tmp_path, ROS_DOMAIN_ID=str(new_domain()),
         ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+
+
+SCRIPT = '''import os, sys
+print(os.getcwd(), os.environ['PROBE'], sys.argv[1:], __name__, flush=True)
+if sys.argv[1] == 'raise':
+    raise ValueError('a bug')
+sys.exit(int(sys.argv[1]))
+'''
+
+
+def test_a_preloaded_run_is_the_scripts_own_process(tmp_path):
+    """What the smoke runs rely on: the script's exit status, traceback, working directory,
+    environment and arguments are its own, as under ``python SCRIPT``."""
+    script = tmp_path / 'probe.py'
+    script.write_text(SCRIPT)
+    server = Preloaded(dict(os.environ), modules=('json',))
+    try:
+        runs = {arg: server.run(script, [arg], cwd=tmp_path, out_dir=tmp_path, timeout=60,
+                                env=dict(os.environ, PROBE=arg)) for arg in ('0', '3', 'raise')}
+    finally:
+        server.close()
+    assert runs['0'] == (0, f"{tmp_path} 0 ['0'] __main__\n", '')
+    assert runs['3'][0] == 3
+    code, out, err = runs['raise']
+    assert code == 1 and out.startswith(str(tmp_path))
+    assert 'Traceback' in err and 'ValueError: a bug' in err
