@@ -99,7 +99,7 @@ def test_the_condensed_objective_and_force_rows_are_the_uncondensed_ones(robots,
         # g from the equality rows g - (B phi_ddot + ... + K) = 0
         x[g0:] = b[g_rows] - rows[g_rows, :g0] @ x[:g0]
         assert np.allclose(rows[g_rows] @ x, b[g_rows], rtol=0, atol=1e-12)
-        uncondensed = 0.5 * x @ (full.P_full @ x)
+        uncondensed = 0.5 * x @ (full.structure.P_full @ x)
         xc = np.zeros(condensed.columns)
         for name, start in condensed.cols.items():
             size = condensed.sizes[name]

@@ -9,7 +9,7 @@ import replay_mujoco
 
 pytestmark = pytest.mark.slow
 
-TINY = ['--segments', '60', '--rate', '500', '--dt', '5e-5']
+TINY = ['--segments', '60', '--rate', '500', '--dt', '1e-4']
 TARGET = 1e-3          # PD effort over feed-forward effort, rms
 
 
