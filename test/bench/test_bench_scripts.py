@@ -40,7 +40,7 @@ TINY = {
     'make_program.py': ['--minutes', '0.1', '--apt', '{tmp}/part.apt'],
     'memory.py': ['--cases', 'default:p2:30', '--durations', '4'],
     'peer_ipopt.py': ['--segments', '10', '--others', '', '--repeats', '1', '--vm'],
-    'peer_p3_ipopt.py': ['--segments', '20', '--max-iter', '5'],
+    'peer_p3_ipopt.py': ['--segments', '10', '--starts', 'p3', '--max-iter', '50'],
     'replay_mujoco.py': ['--segments', '40', '--rate', '200', '--dt', '1e-3'],
 }
 # imported by the scripts, not run: no case of their own
