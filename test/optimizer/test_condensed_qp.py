@@ -223,8 +223,8 @@ def test_a_plan_with_highs_for_the_condensed_qp(monkeypatch, robots, circle):
     (11 million QP iterations, 90 s); each now takes at most a few hundred."""
     counts, highs_solve = [], solverwrapper._highs
 
-    def counted(problem):
-        status = highs_solve(problem)
+    def counted(problem, *args):
+        status = highs_solve(problem, *args)
         solver = problem.solvers().get('highs', (None, None))[0]
         if problem.kind == KIND and solver is not None:
             counts.append(solver.getInfo().qp_iteration_count)
