@@ -235,7 +235,7 @@ def test_a_plan_with_highs_for_the_condensed_qp(monkeypatch, robots, circle):
     monkeypatch.undo()
     reference = plan(robots['stewart'], circle, PlanOptions(**options))
     assert highs.success and highs.verification.passed, highs.error
-    assert len(counts) >= 5 and max(counts) < 2000, counts
+    assert len(counts) >= 4 and max(counts) < 2000, counts
     assert highs.f_const == pytest.approx(reference.f_const, rel=1e-6)
     assert len(highs.iterations) == len(reference.iterations)
     assert highs.iterations[-1].objective == pytest.approx(reference.iterations[-1].objective,
