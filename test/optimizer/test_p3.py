@@ -52,6 +52,7 @@ def test_p3_plan_verifies_at_1khz(planned):
     np.testing.assert_allclose(r.interpolant(r.t, 0), r.phi, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_p3_no_slower_than_the_time_law(short, planned):
     _, contour = short
     assert planned.cycle_time_s <= contour.duration

@@ -10,6 +10,8 @@ from lap_planner.optimizer.options import PlanOptions
 from lap_planner.optimizer.planning import plan_job
 from lap_planner.optimizer.time_optimal.plan import MAX_DURATION
 
+pytestmark = pytest.mark.slow     # whole programs planned in windows
+
 ROOT = __import__('pathlib').Path(__file__).resolve().parents[2]
 CORNERS = ROOT / 'config' / 'jobs' / 'corners_fast.yaml'
 FORCE = 200.0
