@@ -7,21 +7,18 @@ joint_trajectory_controller model.
 Plans the flowline program of ``bench/make_program.py`` (``--minutes``) in windows, then
 for each trajectory form: the time from "execute" (making the
 :func:`lap_planner.ros.program_stream.plan_stream`, which builds the first chunk) to the
-first chunk's arrival in a subscriber process (reliable, volatile, keep last 1: JTC's QoS),
+first chunk's arrival in a subscriber process (``dds_pair``: JTC's QoS),
 and the time to build each later chunk (mean and max; the stream needs one per 10 s).
 ``--model`` also runs the whole stream (replace scheme) through the controller model of
 ``test/support/jtc_model.py`` at 100 Hz and prints the largest deviation from the plan.
 """
 import argparse
 import os
-import subprocess
-import sys
 import time
 
 import numpy as np
 
-
-from bench_jtc_delivery import SUBSCRIBER  # noqa: E402  (bench/ is the script's path)
+from dds_pair import DdsPair  # noqa: E402  (bench/ is the script's path)
 
 
 def planned(minutes, workers):
@@ -40,13 +37,13 @@ def planned(minutes, workers):
     return robot, contour, result
 
 
-def first_chunk(pub, sub, robot, contour, result, form):
+def first_chunk(pair, robot, contour, result, form):
     from lap_planner.ros.program_stream import chunk_messages, plan_stream
     asked = time.time()
     st = plan_stream(robot, contour, result, asked, form=form)
     (slot, msgs), = st.due(time.time())
-    pub.publish(msgs['joint_trajectory'])
-    arrived = float(sub.stdout.readline().split()[0])
+    pair.publish(msgs['joint_trajectory'])
+    arrived, _ = pair.receive()
     builds = []
     for slot in st.slots[1:]:
         t0 = time.perf_counter()
@@ -85,31 +82,12 @@ def main(argv=None):
     ap.add_argument('--model', action='store_true')
     a = ap.parse_args(argv)
     robot, contour, result = planned(a.minutes, a.workers)
-    import rclpy
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-    from trajectory_msgs.msg import JointTrajectory
-    sub = subprocess.Popen([sys.executable, '-c', SUBSCRIBER], stdout=subprocess.PIPE,
-                           stderr=subprocess.DEVNULL, text=True)
-    try:
-        assert sub.stdout.readline().strip() == 'ready'
-        rclpy.init()
-        node = rclpy.create_node('bench_first_chunk')
-        pub = node.create_publisher(JointTrajectory, 'bench_jtc_trajectory', QoSProfile(
-            depth=1, reliability=ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.VOLATILE))
-        while pub.get_subscription_count() == 0:
-            time.sleep(0.05)
-        time.sleep(0.5)
+    with DdsPair('bench_first_chunk') as pair:
         print(f'load average {os.getloadavg()[0]:.1f}')
         for form in ('combined', 'split'):
-            first, mean, worst, n = first_chunk(pub, sub, robot, contour, result, form)
+            first, mean, worst, n = first_chunk(pair, robot, contour, result, form)
             print(f'{form}: execute to first chunk received {first:.2f} s; {n} chunks, '
                   f'each built in {mean:.2f} s (max {worst:.2f} s)')
-        node.destroy_node()
-        rclpy.shutdown()
-    finally:
-        sub.terminate()
-        sub.wait()
     if a.model:
         through_model(robot, contour, result)
 

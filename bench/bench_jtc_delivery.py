@@ -8,36 +8,17 @@ one 10 s chunk, in both trajectory forms (``combined``: positions, velocities, a
 efforts; ``split``: no efforts), it measures: the time to build the message in Python
 (:func:`lap_planner.ros.messages.joint_trajectory` on sampled arrays), its CDR size
 (``rclpy.serialization``), and the time from ``publish()`` to the subscriber's callback in a
-second process (reliable, volatile, keep last 1: the QoS of joint_trajectory_controller's
-``~/joint_trajectory`` subscription, ``rclcpp::SystemDefaultsQoS``). Both processes read the
-same wall clock. Wall times depend on the load: the load average is printed.
+second process (``dds_pair``: reliable, volatile, keep last 1, the QoS of
+joint_trajectory_controller's ``~/joint_trajectory`` subscription). Wall times depend on the
+load: the load average is printed.
 """
 import argparse
 import os
-import subprocess
-import sys
 import time
 
 import numpy as np
 
-SUBSCRIBER = r'''
-import sys, time, rclpy
-from rclpy.executors import ExternalShutdownException
-from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy, HistoryPolicy
-from trajectory_msgs.msg import JointTrajectory
-rclpy.init()
-node = rclpy.create_node('bench_jtc_subscriber')
-qos = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
-                 durability=DurabilityPolicy.VOLATILE)
-def cb(msg):
-    print(f'{time.time():.6f} {len(msg.points)}', flush=True)
-node.create_subscription(JointTrajectory, 'bench_jtc_trajectory', cb, qos)
-print('ready', flush=True)
-try:
-    rclpy.spin(node)
-except (KeyboardInterrupt, ExternalShutdownException):    # the benchmark stops it: no traceback
-    pass
-'''
+from dds_pair import DdsPair  # noqa: E402  (bench/ is the script's path)
 
 
 def samples(seconds, rate):
@@ -46,7 +27,7 @@ def samples(seconds, rate):
     return {'t': t, 'q': q, 'q_dot': np.cos(q), 'q_ddot': -q, 'tau': 100 * q}
 
 
-def measure(pub, sub, samples_, effort, repeats):
+def measure(pair, samples_, effort, repeats):
     from rclpy.serialization import serialize_message
     from lap_planner.ros.messages import joint_trajectory
     build, delivery = [], []
@@ -56,10 +37,10 @@ def measure(pub, sub, samples_, effort, repeats):
         build.append(time.perf_counter() - t0)
         size = len(serialize_message(msg))
         sent = time.time()
-        pub.publish(msg)
-        line = sub.stdout.readline().split()
-        delivery.append(float(line[0]) - sent)
-        assert int(line[1]) == len(msg.points)
+        pair.publish(msg)
+        arrived, points = pair.receive()
+        delivery.append(arrived - sent)
+        assert points == len(msg.points)
     return len(msg.points), size, min(build), min(delivery), max(delivery)
 
 
@@ -69,21 +50,7 @@ def main(argv=None):
     ap.add_argument('--rate', type=float, default=100.0)
     ap.add_argument('--repeats', type=int, default=3)
     a = ap.parse_args(argv)
-    import rclpy
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-    from trajectory_msgs.msg import JointTrajectory
-    sub = subprocess.Popen([sys.executable, '-c', SUBSCRIBER], stdout=subprocess.PIPE, text=True)
-    try:
-        assert sub.stdout.readline().strip() == 'ready'
-        rclpy.init()
-        node = rclpy.create_node('bench_jtc_publisher')
-        pub = node.create_publisher(JointTrajectory, 'bench_jtc_trajectory', QoSProfile(
-            depth=1, reliability=ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.VOLATILE))
-        deadline = time.time() + 20
-        while pub.get_subscription_count() == 0 and time.time() < deadline:
-            time.sleep(0.05)
-        time.sleep(0.5)
+    with DdsPair('bench_jtc_publisher') as pair:
         print(f'load average {os.getloadavg()[0]:.1f}; rate {a.rate:g} Hz')
         print(f'{"message":26s} {"points":>8s} {"MB":>7s} {"build s":>8s} '
               f'{"delivery s (min/max)":>21s}')
@@ -91,15 +58,9 @@ def main(argv=None):
                                ('10 s chunk', 10.0)):
             s = samples(seconds, a.rate)
             for form in ('combined', 'split'):
-                n, size, b, d0, d1 = measure(pub, sub, s, form == 'combined', a.repeats)
+                n, size, b, d0, d1 = measure(pair, s, form == 'combined', a.repeats)
                 print(f'{label + ", " + form:26s} {n:8d} {size / 1e6:7.2f} {b:8.2f} '
                       f'{d0:10.3f} / {d1:.3f}')
-        node.destroy_node()
-        rclpy.shutdown()
-    finally:
-        sub.terminate()
-        sub.wait()
-
 
 if __name__ == '__main__':
     main()

@@ -79,6 +79,7 @@ endif()
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "action/PlanProgram.action"
+  "srv/Execute.srv"
   DEPENDENCIES action_msgs builtin_interfaces nav_msgs)
 
 ament_export_dependencies(rosidl_default_runtime)

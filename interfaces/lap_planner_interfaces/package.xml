@@ -4,7 +4,8 @@
   <name>lap_planner_interfaces</name>
   <version>0.1.0</version>
   <description>Interfaces of the lap_planner node: the PlanProgram action (plan a contour or a
-    part program, with progress, cancel and the plan's identity in the result).</description>
+    part program, with progress, cancel and the plan's identity in the result) and the
+    Execute service (run a plan by its id at a start time).</description>
   <maintainer email="lap_planner@example.com">lap_planner maintainers</maintainer>
   <license>Apache-2.0</license>
 

@@ -8,7 +8,8 @@ program's chunks at the start plus their program time, streamed as they fall due
 ``program_stream``), and an :func:`execution_record`
 (plan id, contour digest, every stamp) is published latched on ``~/execution`` so each
 trajectory on a command topic can be tied to its plan by its stamp. ROS-free: the node's
-``~/execute`` service parses its request into :func:`start_time`'s arguments.
+``~/execute`` service (``lap_planner_interfaces/srv/Execute``) turns its request into
+:func:`start_time`'s arguments with :func:`execute_arguments`.
 """
 from dataclasses import dataclass
 
@@ -20,7 +21,7 @@ from .program_stream import CHUNK_SECONDS, ChunkStream, chunk_messages, chunk_sl
 DEFAULT_DELAY_S = 1.0         # s from ~/execute to the start when no start is given
 MAX_DELAY_S = 3600.0          # s: a start further ahead is refused
 MIN_LEAD_S = 0.05             # s: a start closer than this (or past) is refused
-EXECUTE_FIELDS = ('plan_id', 'start_time', 'delay')
+MAX_PLAN_ID = 64              # characters of a plan id (they have 22)
 
 
 def start_time(now_s, start=None, delay=None):
@@ -41,6 +42,20 @@ def start_time(now_s, start=None, delay=None):
         raise ConfigError('execute.start_time', f'must be between {MIN_LEAD_S} s and '
                           f'{MAX_DELAY_S:.0f} s from now ({now_s:.3f} s), got {start!r}')
     return float(start)
+
+
+def execute_arguments(plan_id, start_sec, start_nanosec, delay):
+    """``(plan_id, start, delay)`` for :meth:`~.plan_workflow.PlanWorkflow.execute` from the
+    fields of an ``Execute`` request: ``start_time`` as ``sec``/``nanosec``, zero for "not
+    given", as is a zero ``delay``. A malformed field is refused, never mended."""
+    if not isinstance(plan_id, str) or not 0 < len(plan_id) <= MAX_PLAN_ID:
+        raise ConfigError('execute.plan_id', f'required: the plan id of a ~/plan reply (at '
+                          f'most {MAX_PLAN_ID} characters), got {str(plan_id)[:40]!r}')
+    if not 0 <= start_nanosec < 1_000_000_000:
+        raise ConfigError('execute.start_time.nanosec', f'must be in [0, 1e9), got '
+                          f'{start_nanosec}')
+    start = None if start_sec == 0 and start_nanosec == 0 else start_sec + 1e-9 * start_nanosec
+    return plan_id, start, (None if delay == 0.0 else float(delay))
 
 
 @dataclass

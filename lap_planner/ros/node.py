@@ -14,7 +14,6 @@ bounded (Path size and span, a plan's memory against ``memory_budget_mb``) and f
 read and written only inside directories fixed at start-up; SIGTERM/SIGINT cancel a running
 plan, answer its caller and close its bag before the process exits 0.
 """
-import importlib.util
 import json
 import os
 import signal
@@ -26,14 +25,12 @@ import rclpy
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
-from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
-from rcl_interfaces.msg import SetParametersResult
-from rcl_interfaces.srv import SetParameters
+from builtin_interfaces.msg import Time
 from std_srvs.srv import Trigger
 
 from ..errors import LapPlannerError
-from .execution import EXECUTE_FIELDS
+from .execution import execute_arguments
 from .node_outputs import CHUNKS, INSPECTION, TRAJECTORIES, VIEW, TopicOutputs
 from .node_lifecycle import PlannerLifecycle
 from .node_status import StatusReporter
@@ -68,9 +65,10 @@ class PlannerNode(LifecycleNode):
         planning = ReentrantCallbackGroup()
         self.create_service(Trigger, '~/plan', self._on_plan, callback_group=planning)
         self.create_service(Trigger, '~/cancel', self._on_cancel, callback_group=planning)
-        self.create_service(SetParameters, '~/execute', self._on_execute,
+        self.create_service(_execute_service(), '~/execute', self._on_execute,
                             callback_group=planning)
-        self.action = _action_server(self)
+        from .action_server import PlanActionServer   # after the package check above
+        self.action = PlanActionServer(self)
 
     def _status(self, what, level, message, values):
         self.status(what, level, message, values)
@@ -129,26 +127,24 @@ class PlannerNode(LifecycleNode):
         return response
 
     def _on_execute(self, request, response):
-        """``~/execute`` (``rcl_interfaces/srv/SetParameters`` as a typed request):
-        ``plan_id`` (string), and ``start_time`` (double, s on the node's clock) or
-        ``delay`` (double, s); every result says the same: ``successful`` and, in
-        ``reason``, the JSON report (docs/ros.md)."""
+        """``~/execute`` (``lap_planner_interfaces/srv/Execute``): run the plan
+        ``plan_id`` at ``start_time`` or after ``delay``; ``accepted`` and ``reason``, and
+        for an accepted request the plan id, its contour digest, the start stamp and the
+        execution record (docs/ros.md)."""
         try:
-            args = {}
-            for msg in request.parameters:
-                if msg.name not in EXECUTE_FIELDS or msg.name in args:
-                    raise ValueError(f'{msg.name[:40]!r}: expected each of '
-                                     f'{", ".join(EXECUTE_FIELDS)} at most once')
-                args[msg.name] = Parameter.from_parameter_msg(msg).value
-            report = self.workflow.execute(args.get('plan_id'), args.get('start_time'),
-                                           args.get('delay'), self.topics)
+            args = execute_arguments(request.plan_id, request.start_time.sec,
+                                     request.start_time.nanosec, request.delay)
+            report = self.workflow.execute(*args, self.topics)
         except Exception as exc:    # noqa: BLE001 - a refused request, never a crash
-            report = {'success': False, 'error': f'execute: {type(exc).__name__}: '
-                                                 f'{str(exc)[:200]}'}
-        text = json.dumps(json_safe(report))
-        response.results = [SetParametersResult(successful=bool(report['success']),
-                                                reason=text)
-                            for _ in request.parameters or [None]]
+            report = {'success': False, 'error': f'{str(exc)[:300]}'}
+        response.accepted = bool(report['success'])
+        response.reason = report.get('error', '')
+        if response.accepted:
+            record = {k: v for k, v in report.items() if k not in ('success', 'error')}
+            response.plan_id = record['plan_id']
+            response.contour_digest = record['contour_sha256']
+            response.start = Time(**record['start'])
+            response.execution = json.dumps(json_safe(record))
         return response
 
     def close_recording(self, reason):
@@ -158,15 +154,16 @@ class PlannerNode(LifecycleNode):
             rec.close(reason=reason or 'failed')
 
 
-def _action_server(node):
-    """The ``~/plan_program`` action server (``action_server``), or None, said in the log,
-    where the ``lap_planner_interfaces`` package is not installed."""
-    if importlib.util.find_spec('lap_planner_interfaces') is None:
-        node.get_logger().warning('~/plan_program is not offered: the lap_planner_interfaces '
-                                  'package is not installed (see the README set-up)')
-        return None
-    from .action_server import PlanActionServer
-    return PlanActionServer(node)
+def _execute_service():
+    """``~/execute``'s type, ``lap_planner_interfaces/srv/Execute`` (the package also has
+    the action), or a start-up error saying how to install the package."""
+    try:
+        from lap_planner_interfaces.srv import Execute
+    except ImportError as exc:
+        raise LapPlannerError(f'the lap_planner_interfaces package (with srv/Execute) is not '
+                              f'installed: pip install ./interfaces/lap_planner_interfaces, '
+                              f'or colcon build it ({exc})') from exc
+    return Execute
 
 
 class _Signals:

@@ -43,7 +43,7 @@ TINY = {
     'replay_mujoco.py': ['--segments', '40', '--rate', '200', '--dt', '1e-4'],
 }
 # imported by the scripts, not run: no case of their own
-MODULES = {'timing.py', 'peer_toppra.py'}
+MODULES = {'timing.py', 'peer_toppra.py', 'dds_pair.py'}
 # these talk DDS, in a domain of LAP_TEST_DOMAINS as the node tests do
 DDS = {'soak_node.py': ['--plans', '2', '--max-segments', '30'],
        'bench_jtc_delivery.py': ['--minutes', '0.2', '--repeats', '1'],

@@ -13,7 +13,9 @@ from trajectory_msgs.msg import JointTrajectory
 from support.node import COMMAND, LATCHED, NODE, small_circle
 from test_node import own_node  # noqa: F401 - fixture
 
+from lap_planner.errors import ConfigError
 from lap_planner.ros import messages as rm
+from lap_planner.ros.execution import execute_arguments
 
 pytestmark = pytest.mark.dds
 DEEP_LATCHED = QoSProfile(depth=1500, reliability=ReliabilityPolicy.RELIABLE,
@@ -64,6 +66,11 @@ def test_a_late_controller_gets_no_plan_until_that_plan_is_executed(own_node):
     assert {'sec': traj.header.stamp.sec, 'nanosec': traj.header.stamp.nanosec} == \
         record['start']
     assert rm.stamp_seconds(traj.header.stamp) > now
+    # the typed reply names the plan, its contour and the start stamp it runs
+    reply = record['response']
+    assert reply.plan_id == report['plan_id'] and reply.reason == ''
+    assert reply.contour_digest == rm.path_digest(path)
+    assert reply.start == traj.header.stamp
     # the stamp ties the trajectory to its plan and contour, on the latched ~/execution
     got = _late(sup, 'execution', String, LATCHED)
     assert sup.wait_for(lambda: got, 30)
@@ -97,3 +104,41 @@ def test_a_failed_plan_withdraws_the_plan_before_it(own_node):
     assert not result['executable'] and 'memory_budget_mb' in result['error']
     assert not sup.execute(good['plan_id'])[0]
     assert not sup.received['joint']
+
+
+def test_execute_is_a_typed_service_and_refuses_malformed_requests(own_node):
+    """``~/execute`` is ``lap_planner_interfaces/srv/Execute`` (no other form); a bad field is
+    refused with its name, nothing is published, and the node then runs the plan."""
+    _, sup = own_node()
+    sup.contour_pub.publish(rm.contour_to_path(*small_circle(), start=50.0))
+    ok, report = sup.plan()
+    assert ok, report
+    assert sup.wait_for(lambda: dict(sup.node.get_service_names_and_types()).get(
+        f'{NODE}/execute'), 30)
+    types = dict(sup.node.get_service_names_and_types())[f'{NODE}/execute']
+    assert types == ['lap_planner_interfaces/srv/Execute'], types
+    now = sup.node.get_clock().now().nanoseconds * 1e-9
+    for when, field in (({'delay': -1.0}, 'execute.delay'),
+                        ({'delay': float('nan')}, 'execute.delay'),
+                        ({'start_time': now - 5.0}, 'execute.start_time'),
+                        ({'start_time': now + 5.0, 'delay': 2.0}, 'not both')):
+        accepted, why = sup.execute(report['plan_id'], **when)
+        assert not accepted and field in why['error'], (when, why['error'])
+        assert why['response'].plan_id == '' and why['response'].execution == ''
+    accepted, why = sup.execute('')
+    assert not accepted and 'execute.plan_id' in why['error']
+    assert not sup.received['joint']
+    accepted, record = sup.execute(report['plan_id'], delay=0.5)
+    assert accepted, record
+    assert sup.wait_for(lambda: sup.received['joint'], 30)
+
+
+def test_execute_arguments_refuse_a_malformed_start():
+    assert execute_arguments('p', 0, 0, 0.0) == ('p', None, None)
+    assert execute_arguments('p', 12, 500_000_000, 0.0) == ('p', 12.5, None)
+    assert execute_arguments('p', 0, 0, 2.0) == ('p', None, 2.0)
+    for args, field in ((('p', 12, 1_000_000_000, 0.0), 'execute.start_time.nanosec'),
+                        (('', 0, 0, 0.0), 'execute.plan_id'),
+                        (('x' * 65, 0, 0, 0.0), 'execute.plan_id')):
+        with pytest.raises(ConfigError, match=field.replace('.', r'\.')):
+            execute_arguments(*args)

@@ -130,10 +130,12 @@ def _alive(node, sup, counts):
 
 def _plan(sup, counts):
     """A real plan of a known small contour (a fuzzed contour may be valid but hours long,
-    which plans correctly, in minutes)."""
+    which plans correctly, in minutes). The Path is in the node's reader before ``~/plan``
+    (acknowledged): one still in flight when the plan drains would leave the last fuzzed
+    contour, or the file's, as the request."""
     msg = rm.contour_to_path(*small_circle(), start=time.time())
     before = len(sup.statuses('contour'))
-    sup.contour_pub.publish(msg)
+    sup.send_contour(msg, timeout=ANSWER_S)
     try:
         ok, report = sup.plan(timeout=120)
     except TimeoutError:

@@ -41,6 +41,7 @@ from nav_msgs.msg import Path as PathMsg  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory  # noqa: E402
+from lap_planner_interfaces.srv import Execute  # noqa: E402
 
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -125,7 +126,7 @@ class Supervisor:
         self.contour_pub = n.create_publisher(PathMsg, f'{prefix}/contour', LATCHED)
         self.plan_client = n.create_client(Trigger, f'{prefix}/plan')
         self.cancel_client = n.create_client(Trigger, f'{prefix}/cancel')
-        self.execute_client = n.create_client(SetParameters, f'{prefix}/execute')
+        self.execute_client = n.create_client(Execute, f'{prefix}/execute')
         self.param_client = n.create_client(SetParameters, f'{prefix}/set_parameters')
         self.get_client = n.create_client(GetParameters, f'{prefix}/get_parameters')
         self.describe_client = n.create_client(DescribeParameters,
@@ -189,18 +190,22 @@ class Supervisor:
         self.contour_pub.publish(msg)
         assert self.contour_pub.wait_for_all_acked(Duration(seconds=timeout)), 'no ack'
 
-    def execute(self, plan_id, timeout=30.0, **when):
-        """``~/execute`` of ``plan_id`` (``start_time=`` or ``delay=`` in s): the success
-        and the JSON report. Waits until the command topics are matched first (they are
-        volatile: what is published before a subscriber matches is not delivered)."""
+    def execute(self, plan_id, timeout=30.0, start_time=None, delay=None):
+        """``~/execute`` of ``plan_id`` (``start_time=`` or ``delay=`` in s): whether it was
+        accepted and the execution record (JSON ``execution``) with ``error`` = the reason
+        and ``response`` = the typed reply. Waits until the command topics are matched
+        first (they are volatile: what is published before a subscriber matches is not
+        delivered)."""
         topics = (f'{self.prefix}/joint_trajectory', f'{self.prefix}/joint_trajectory_chunks')
         assert self.wait_for(lambda: any(self.node.count_publishers(t) for t in topics),
                              timeout)
-        values = dict(plan_id=plan_id, **when)
-        req = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg()
-                                                for k, v in values.items()])
-        results = self.wait(self.execute_client.call_async(req), timeout).results
-        return results[0].successful, json.loads(results[0].reason)
+        req = Execute.Request(plan_id=plan_id, delay=0.0 if delay is None else delay)
+        if start_time is not None:
+            ns = int(round(start_time * 1e9))
+            req.start_time.sec, req.start_time.nanosec = divmod(ns, 1_000_000_000)
+        resp = self.wait(self.execute_client.call_async(req), timeout)
+        record = json.loads(resp.execution) if resp.execution else {}
+        return resp.accepted, dict(record, error=resp.reason, response=resp)
 
     def cancel(self, timeout=10.0):
         return self.wait(self.cancel_client.call_async(Trigger.Request()), timeout)
