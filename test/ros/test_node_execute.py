@@ -142,3 +142,25 @@ def test_execute_arguments_refuse_a_malformed_start():
                         (('x' * 65, 0, 0, 0.0), 'execute.plan_id')):
         with pytest.raises(ConfigError, match=field.replace('.', r'\.')):
             execute_arguments(*args)
+
+
+def test_the_documented_execute_example_runs_against_the_node(own_node):
+    """docs/ros.md's supervisor example (identity check, ``~/execute``, timeouts and a retry)
+    plans and executes on a live node."""
+    import os
+    import subprocess
+    import sys
+    from support.paths import ROOT
+    proc, sup = own_node()
+    text = (ROOT / 'docs' / 'ros.md').read_text()
+    section = text.split('## Supervisor example (identity check, execution', 1)[1]
+    example = section.split('```python\n', 1)[1].split('```', 1)[0]
+    env = dict(os.environ, ROS_DOMAIN_ID=str(proc.domain))
+    out = subprocess.run([sys.executable, '-c', example], env=env, capture_output=True,
+                         text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    last = out.stdout.strip().splitlines()[-1].split()
+    assert last[:2] == ['starts', 'at'] and last[4] == 'plan', out.stdout[-500:]
+    assert sup.wait_for(lambda: sup.received['joint'], 30)    # matched since the start
+    stamp = sup.received['joint'][0].header.stamp
+    assert [stamp.sec, stamp.nanosec] == [int(last[2]), int(last[3])]

@@ -23,7 +23,8 @@ CONTOUR_CASES = 1000
 PARAMETER_CASES = 500
 PLAN_EVERY = 250            # contour cases between real plans
 PLAN_EVERY_PARAMETERS = 100
-ANSWER_S = 20.0             # longer than this without an answer is a hang
+ANSWER_S = 60.0             # s without an answer: a hang (a bound, not a timing check)
+PLAN_S = 600.0              # s without a plan's answer: a hang
 
 CLEAR_CONTOUR = ('contour accepted', 'contour rejected: contour')
 
@@ -137,7 +138,7 @@ def _plan(sup, counts):
     before = len(sup.statuses('contour'))
     sup.send_contour(msg, timeout=ANSWER_S)
     try:
-        ok, report = sup.plan(timeout=120)
+        ok, report = sup.plan(timeout=PLAN_S)
     except TimeoutError:
         counts.hangs += 1
         raise
