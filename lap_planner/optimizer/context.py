@@ -38,6 +38,7 @@ class PlanContext:
         # what the plan's LP/QP solves did (one dict per solve, one per screened solve) and
         # how often it evaluated its model
         self.solves, self.screens = [], []
+        self.condensed_maps = None    # the second-order correction's maps (iteration.py)
         self.evaluations = {'exact': 0, 'linearise': 0}
         self.robot, self.contour, self.options = robot, contour, options
         self.progress, self.cancel = progress or (lambda it: None), cancel or (lambda: False)

@@ -218,17 +218,22 @@ def _towards(state, target, alpha):
 NEAR_BOUND = 1e-5   # |g| this close to 1 counts as pinned to the bound
 
 
-@functools.lru_cache(maxsize=8)
-def _condensed(n, h, scheme):
+def _condensed(ctx):
     """``T = [Ap; Av; I]`` (3n, n): a change of ``phi_ddot`` as a change of the grid values
     ``z = [phi; phi_dot; phi_ddot]`` at fixed ``phi_0``, ``phi_dot_0`` (Eq. 33), and the rows
-    that keep the end state (``phi``, ``phi_dot``, ``phi_ddot`` at the end, ``phi_ddot_0``)."""
-    Ap, Av = difference_matrices(n - 1, h, scheme)
-    T = np.vstack([Ap, Av, np.eye(n)])
-    T.setflags(write=False)
-    ends = np.vstack([Ap[-1], Av[-1], np.eye(n)[[0, n - 1]]])
-    ends.setflags(write=False)
-    return T, ends
+    that keep the end state (``phi``, ``phi_dot``, ``phi_ddot`` at the end, ``phi_ddot_0``).
+    Made once per plan and kept on its context ``ctx`` only: dense, 3 n^2 doubles (290 MB at
+    m = 3500), so a process that plans many grid sizes must not keep one per size."""
+    kept = ctx.condensed_maps
+    if kept is None:
+        n = ctx.n
+        Ap, Av = difference_matrices(n - 1, ctx.h, ctx.options.scheme)
+        T = np.vstack([Ap, Av, np.eye(n)])
+        T.setflags(write=False)
+        ends = np.vstack([Ap[-1], Av[-1], np.eye(n)[[0, n - 1]]])
+        ends.setflags(write=False)
+        kept = ctx.condensed_maps = (T, ends)
+    return kept
 
 
 def _corrected(ctx, ev, stage, lin, state, cand, rounds=3):
@@ -242,7 +247,7 @@ def _corrected(ctx, ev, stage, lin, state, cand, rounds=3):
     if ctx.options.force_rate is not None or not ctx.midpoints:
         return None
     n = ctx.n
-    T, ends = _condensed(n, ctx.h, ctx.options.scheme)
+    T, ends = _condensed(ctx)
     Mp, Mv, Ma, _ = ctx.point_maps
     R = Mp.shape[0]
     if len(lin.B) != R:
