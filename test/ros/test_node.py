@@ -65,9 +65,11 @@ def node_process(shared_dir):
 @pytest.fixture(scope='module')
 def supervisor(node_process):
     sup = Supervisor(node_process.domain)
-    assert sup.ready(), 'planner did not come up'
-    yield sup
-    sup.close()
+    try:                  # closed also when the node does not come up (a live spin thread
+        assert sup.ready(), 'planner did not come up'    # at exit aborts the interpreter)
+        yield sup
+    finally:
+        sup.close()
 
 
 @pytest.fixture

@@ -133,9 +133,10 @@ def _plan(sup, counts):
     """A real plan of a known small contour (a fuzzed contour may be valid but hours long,
     which plans correctly, in minutes). The Path is in the node's reader before ``~/plan``
     (acknowledged): one still in flight when the plan drains would leave the last fuzzed
-    contour, or the file's, as the request."""
+    contour, or the file's, as the request. The reply is the answer (its contour identity
+    or its error); the ``~/status`` events are not waited for: a plan publishes more of them
+    than the status writer keeps (depth 50), and a reader slowed by the load misses some."""
     msg = rm.contour_to_path(*small_circle(), start=time.time())
-    before = len(sup.statuses('contour'))
     sup.send_contour(msg, timeout=ANSWER_S)
     try:
         ok, report = sup.plan(timeout=PLAN_S)
@@ -143,7 +144,6 @@ def _plan(sup, counts):
         counts.hangs += 1
         raise
     assert ok or report['error'], report
-    assert sup.wait_for(lambda: len(sup.statuses('contour')) > before, ANSWER_S)
     if ok:
         assert report['contour']['sha256'] == rm.path_digest(msg), report['contour']
     return ok, report
@@ -178,8 +178,8 @@ def test_1000_fuzzed_contours_no_crash_no_hang_clear_answers(fuzz_node):
     big = rm.contour_to_path(*small_circle(), start=5.0)
     big.poses = big.poses * (rm.MAX_POSES // len(big.poses) + 1)
     before = len(sup.statuses('contour'))
-    sup.contour_pub.publish(big)
-    assert sup.wait_for(lambda: len(sup.statuses('contour')) > before, 60)
+    sup.contour_pub.publish(big)       # 200 001 poses: seconds to (de)serialise at load
+    assert sup.wait_for(lambda: len(sup.statuses('contour')) > before, PLAN_S)
     assert 'more than the limit' in sup.statuses('contour')[before].message
     _alive(node, sup, counts)
     print('\n' + counts.row('node ~/contour'), f'({time.monotonic() - t_start:.0f} s)',

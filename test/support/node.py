@@ -155,9 +155,10 @@ class Supervisor:
         for s in msg.status:
             self._by_name.setdefault(s.name, []).append(s)
 
-    def ready(self, timeout=60):
+    def ready(self, timeout=300):
         """The node's services are up and its ~/contour subscription is matched (a Path
-        published before discovery would reach it late, whatever the node does)."""
+        published before discovery would reach it late, whatever the node does). The
+        bound is for a hang only: a node's start-up took over 60 s at load 33."""
         return (self.plan_client.wait_for_service(timeout_sec=timeout)
                 and self.param_client.wait_for_service(timeout_sec=timeout)
                 and self.wait_for(lambda: self.contour_pub.get_subscription_count() > 0,
