@@ -24,7 +24,7 @@ def corners(robots):
 @pytest.fixture(scope='module')
 def windowed(corners):
     robot, contour = corners
-    return plan_job(robot, contour, PlanOptions(problem='p3', force=FORCE, segments=60,
+    return plan_job(robot, contour, PlanOptions(problem='p3', force=FORCE, segments=20,
                                                 window=1.0, workers=1))
 
 
@@ -35,6 +35,7 @@ def _verified(r):
 
 def test_p3_windowed_matches_one_piece(corners, windowed):
     robot, contour = corners
+    # the same grid: 20 path steps per core, 3 cores
     one = plan(robot, contour, PlanOptions(problem='p3', force=FORCE, segments=60))
     _verified(one)
     _verified(windowed)
@@ -81,6 +82,20 @@ def test_p3_long_program_planned_in_windows(robots, tmp_path):
                                              workers=1))
     _verified(r)
     assert len(r.joints_sigma) >= 1
+    # the resolution of a one-piece plan per core, not over the whole program
+    assert len(r.t) >= 20 * (len(r.joints_sigma) + 1)
     assert r.cycle_time_s <= contour.duration
     s, sd, sdd, _ = r.contour.time_law.sigma(np.array([0.0, r.cycle_time_s]))
     np.testing.assert_allclose(sd, 0.0, atol=1e-12)
+
+
+def test_p3_window_progress_line(capsys):
+    """The CLI's progress line for a finished P3 window (as for a P2 window)."""
+    from lap_planner.optimizer.time_optimal.windowed import P3WindowResult
+    from lap_planner.optimizer.window_types import ProgramProgress
+    from lap_planner.plan_command import _window_progress
+    for ok, word in ((True, 'ok'), (False, 'FAILED')):
+        w = P3WindowResult(index=3, stage='core', t0=10.0, t1=20.0, success=ok)
+        _window_progress(ProgramProgress(stage='core', done=4, total=8, elapsed_s=1.0,
+                                         eta_s=1.0, window=w))
+        assert f'window 3 [10.0, 20.0] s {word}' in capsys.readouterr().err

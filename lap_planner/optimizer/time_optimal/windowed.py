@@ -25,10 +25,11 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from ...errors import LapPlannerError
+from ...errors import ConfigError, LapPlannerError
 from ..results import PlanResult
 from ..window_workers import _WORKER, _Runner
 from ..windows import default_workers, layout
+from .dwells import dwell_spans
 from .grid import VARIABLES, PathGrid, unit_contour
 from .plan import MAX_DURATION, check_request, finish, reference_rows, solve_on_grid
 from .problem import optimise, split
@@ -52,6 +53,7 @@ class P3WindowSpec:
     start: np.ndarray = None       # the core pass: the overlapping window's grid vector
     start_s: np.ndarray = None     # ... and its points
     fixed_phi: bool = False        # phi held at the reference (the bench's peer)
+    segments: int = 200            # path steps of the whole program's grid
     core: tuple = None             # the overlapping pass: its core's (s0, s1, t0, t1)
 
 
@@ -78,6 +80,10 @@ class P3WindowResult:
         return (f'window {self.index} ({self.stage} pass) [{self.t0:.2f}, {self.t1:.2f}] s '
                 'of the time law')
 
+    def verdict(self):
+        """One word for progress lines (as a P2 window's): ``ok`` or ``failed``."""
+        return 'ok' if self.success else 'failed'
+
 
 def solve_window(spec):
     """Plan one window in this process (a pool worker, or the caller)."""
@@ -88,7 +94,7 @@ def solve_window(spec):
     out = P3WindowResult(index=spec.index, stage=spec.stage, t0=spec.t0, t1=spec.t1)
     start = time.perf_counter()
     try:
-        grid = PathGrid(robot, contour, options.segments, options.force, (spec.s0, spec.s1))
+        grid = PathGrid(robot, contour, spec.segments, options.force, (spec.s0, spec.s1))
         it, converged = _solve(grid, contour, options, spec, cancel)
     except LapPlannerError as exc:
         out.error, out.solve_time_s = str(exc), time.perf_counter() - start
@@ -132,6 +138,10 @@ def plan_windowed(robot, contour, options, progress=None, cancel=None, executor=
     every window; ``executor``: a ``concurrent.futures`` executor for the windows (a Dask
     client's), else the process pool of ``options.workers`` (default: every core)."""
     check_request(contour, options)
+    if dwell_spans(contour.time_law) is not None:
+        raise ConfigError('problem', 'p3 plans a program with dwells (G4) in one piece only '
+                          f'(at most {MAX_DURATION:g} s under its time law, no --window); this '
+                          f'one runs {contour.duration:.4g} s')
     start = time.perf_counter()
     if executor is None and options.scheduler is not None:
         from ..cluster import scheduler_executor
@@ -164,6 +174,8 @@ def plan_windowed(robot, contour, options, progress=None, cancel=None, executor=
 
 
 class _Point:
+    """The stitched grid vector as the iterate :func:`.plan.finish` reads."""
+
     def __init__(self, x):
         self.x = x
 
@@ -182,18 +194,21 @@ def _failed(result, windows, runner, start):
 
 def _overlap_specs(contour, options, fixed_phi):
     """The overlapping pass's windows: the layout's cores (equal shares of the time law's
-    duration) and overlap, as spans of the program's P3 grid points."""
+    duration) and overlap, as spans of the program's P3 grid points. The grid has
+    ``options.segments`` path steps per core (a one-piece plan has them over the whole
+    path: a long program's would be too coarse to accelerate in)."""
     from .grid import _points
     law, T = contour.time_law, contour.duration
     cores, _, overlap, h = layout(T, options)
-    points = _points(law, options.segments)
+    segments = cores * options.segments
+    points = _points(law, segments)
     snap = lambda t: points[np.argmin(np.abs(points - law.sigma(
         np.clip(t, 0.0, T), order=0)[0][:, None]), axis=1)]
     c = np.linspace(0.0, T, cores + 1)
     lo, hi = np.maximum(c[:-1] - overlap * h, 0.0), np.minimum(c[1:] + overlap * h, T)
     s_lo, s_hi, s_core = snap(lo), snap(hi), snap(c)
-    specs = [P3WindowSpec(k, 'overlap', s_lo[k], s_hi[k], lo[k], hi[k], fixed_phi=fixed_phi)
-             for k in range(cores)]
+    specs = [P3WindowSpec(k, 'overlap', s_lo[k], s_hi[k], lo[k], hi[k], fixed_phi=fixed_phi,
+                          segments=segments) for k in range(cores)]
     for k, spec in enumerate(specs):
         spec.core = (s_core[k], s_core[k + 1], c[k], c[k + 1])
     return specs
@@ -225,6 +240,7 @@ def _core_specs(windows, specs, joints, contour, robot):
         out.append(P3WindowSpec(
             k, 'core', s0, s1, t0, t1, phi0=phi0 if k == 0 else None,
             phi_end=phi_end if k == K - 1 else None, fixed_phi=spec.fixed_phi,
+            segments=spec.segments,
             ends=(joints[k - 1] if k > 0 else None, joints[k] if k < K - 1 else None),
             start=windows[k].x, start_s=windows[k].s))
     return out
