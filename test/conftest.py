@@ -2,7 +2,7 @@ import os
 
 import pytest
 
-from support.paths import CIRCLE, ROBOT_FILES
+from support.paths import CIRCLE, JOBS, ROBOT_FILES
 
 os.environ.setdefault('OMP_NUM_THREADS', '1')
 
@@ -22,3 +22,12 @@ def robot(request, robots):
 def circle():
     from lap_planner.contours.loading import load_contour
     return load_contour(CIRCLE)
+
+
+@pytest.fixture(scope='session')
+def corners_fast(robots):
+    """The shipped job corners_fast on the Stewart platform: a plunge, two triangles of cuts
+    with sharp corners; ``(robot, contour)``."""
+    from lap_planner.contours.loading import load_contour
+    robot = robots['stewart']
+    return robot, load_contour(str(JOBS / 'corners_fast.yaml'), robot=robot)

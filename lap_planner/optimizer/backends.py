@@ -87,3 +87,9 @@ def with_fallback(problem, backend, cancel, attempt, start=None):
                 break
     value = problem.value if status in OK else float('nan')
     return SolveResult(status=status, value=float(value), seconds=time.perf_counter() - start)
+
+
+def failed(problem, backend, why):
+    """A solver that raised or answered an unknown status: the problem gets no solution."""
+    problem.load_solution(None, 'solver_error', float('nan'), 0.0)
+    return f'solver_error ({backend}): {why}'

@@ -13,7 +13,7 @@ from dataclasses import asdict, dataclass, field, fields
 
 from ..contours.base import MAX_FORCE
 from ..errors import ConfigError
-from .solverwrapper import BACKENDS
+from .backends import BACKENDS
 
 PROBLEMS = ('p1', 'p2', 'margin', 'p3')
 METHODS = ('default', 'paper')

@@ -50,7 +50,6 @@ MODULES = {'timing.py', 'peer_toppra.py', 'dds_pair.py'}
 DDS = {'soak_node.py': ['--plans', '2', '--max-segments', '30'],
        'bench_jtc_delivery.py': ['--minutes', '0.2', '--repeats', '1'],
        'bench_first_chunk.py': ['--minutes', '1', '--workers', '1'],
-       'bench_execute.py': ['--minutes', '2', '--workers', '1'],
        'restart_request.py': ['--rounds', '1'],
        'bench_execute.py': ['--minutes', '0.4', '--workers', '1', '--window', '5'],
        'sigterm_exit.py': ['--rounds', '1', '--segments', '100']}

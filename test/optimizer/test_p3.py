@@ -23,19 +23,11 @@ ROOT = __import__('pathlib').Path(__file__).resolve().parents[2]
 SLOT = ROOT / 'config' / 'jobs' / 'slot_3axis.yaml'
 FORCE = 200.0
 
-CORNERS = ROOT / 'config' / 'jobs' / 'corners_fast.yaml'
 
 
 @pytest.fixture(scope='module')
-def short(robots):
-    """The shipped short program: a plunge, two triangles of cuts with sharp corners."""
-    robot = robots['stewart']
-    return robot, load_contour(str(CORNERS), robot=robot)
-
-
-@pytest.fixture(scope='module')
-def planned(short):
-    robot, contour = short
+def planned(corners_fast):
+    robot, contour = corners_fast
     return plan(robot, contour, PlanOptions(problem='p3', force=FORCE, segments=100))
 
 
@@ -53,14 +45,14 @@ def test_p3_plan_verifies_at_1khz(planned):
 
 
 @pytest.mark.slow
-def test_p3_no_slower_than_the_time_law(short, planned):
-    _, contour = short
+def test_p3_no_slower_than_the_time_law(corners_fast, planned):
+    _, contour = corners_fast
     assert planned.cycle_time_s <= contour.duration
 
 
 @pytest.mark.slow
-def test_p3_not_slower_than_fixed_phi(short, planned):
-    robot, contour = short
+def test_p3_not_slower_than_fixed_phi(corners_fast, planned):
+    robot, contour = corners_fast
     fixed = plan_p3(robot, contour, planned.options, fixed_phi=True)
     assert fixed.success, fixed.error
     assert planned.cycle_time_s <= fixed.cycle_time_s * (1 + 1e-9)
@@ -84,8 +76,8 @@ def test_p3_feed_bound_and_rest(planned):
     np.testing.assert_allclose(sdd, 0.0, atol=1e-9)
 
 
-def test_p3_path_speed_jerk_bounded(short, planned):
-    _, contour = short
+def test_p3_path_speed_jerk_bounded(corners_fast, planned):
+    _, contour = corners_fast
     law = planned.contour.time_law
     t = np.linspace(0.0, planned.cycle_time_s, 40001)
     jerk = np.abs(law.sigma(t)[3])
@@ -157,10 +149,10 @@ def test_p3_converges_in_few_iterations(planned):
     assert len(planned.iterations) <= 20
 
 
-def test_p3_first_step_meets_the_path_speed_jerk_bound(short):
+def test_p3_first_step_meets_the_path_speed_jerk_bound(corners_fast):
     """Every QP answer meets the exact jerk bound |da/dsigma| sqrt(b) <= max_jerk (the
     rows are an inner approximation at the iterate), the unlimited first step too."""
-    robot, contour = short
+    robot, contour = corners_fast
     grid = PathGrid(robot, contour, 60, FORCE)
     law, n = contour.time_law, grid.n
     _, sd, sdd = law.sigma(law.time_at(grid.s), order=2)

@@ -13,19 +13,12 @@ from lap_planner.optimizer.time_optimal.plan import MAX_DURATION
 pytestmark = pytest.mark.slow     # whole programs planned in windows
 
 ROOT = __import__('pathlib').Path(__file__).resolve().parents[2]
-CORNERS = ROOT / 'config' / 'jobs' / 'corners_fast.yaml'
 FORCE = 200.0
 
 
 @pytest.fixture(scope='module')
-def corners(robots):
-    robot = robots['stewart']
-    return robot, load_contour(str(CORNERS), robot=robot)
-
-
-@pytest.fixture(scope='module')
-def windowed(corners):
-    robot, contour = corners
+def windowed(corners_fast):
+    robot, contour = corners_fast
     return plan_job(robot, contour, PlanOptions(problem='p3', force=FORCE, segments=20,
                                                 window=1.0, workers=1))
 
@@ -35,8 +28,8 @@ def _verified(r):
     assert r.verification.passed and r.verification.dense_rate >= 999.0
 
 
-def test_p3_windowed_matches_one_piece(corners, windowed):
-    robot, contour = corners
+def test_p3_windowed_matches_one_piece(corners_fast, windowed):
+    robot, contour = corners_fast
     # the same grid: 20 path steps per core, 3 cores
     one = plan(robot, contour, PlanOptions(problem='p3', force=FORCE, segments=60))
     _verified(one)
