@@ -179,7 +179,9 @@ class ProgramResult(PlanResult):
         final = self.windows if self.windows else self.first_pass
         failed = [w for w in final if w.error] + (
             [p for p in self.probes if p.error] if not self.success else [])
-        out.update({'windowed': True, 'windows': len(self.windows),
+        out.update({'segments': len(self.t) - 1,        # the program's grid, not one window's
+                    'window_segments': self.options.window_segments,
+                    'windowed': True, 'windows': len(self.windows),
                     'window_s': self.window_seconds, 'overlap_s': self.overlap_seconds,
                     'workers': self.workers, 'cancelled': self.cancelled,
                     'joint_mismatch': self.joint_mismatch,

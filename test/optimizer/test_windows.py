@@ -81,6 +81,10 @@ def test_windowed_plan_equals_the_monolithic_plan_and_is_continuous(stewart, con
     # the same grid, the same constant force within 0.1 %
     np.testing.assert_allclose(windowed.t, mono.t, atol=1e-9)
     assert windowed.f_const == pytest.approx(mono.f_const, rel=1e-3)
+    # the summary names the grid planned: the program's, and one window's core
+    summary = windowed.summary()
+    assert summary['segments'] == mono.options.segments
+    assert summary['window_segments'] == int(round(WINDOW / STEP))
     assert np.all(windowed.f == windowed.f_const)
     # both cores honour the joint state: phi, phi_dot, phi_ddot continuous to 1e-9
     left, right = _joint_states(windowed)

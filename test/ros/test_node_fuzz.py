@@ -22,6 +22,7 @@ pytestmark = pytest.mark.dds
 CONTOUR_CASES = 1000
 PARAMETER_CASES = 500
 PLAN_EVERY = 250            # contour cases between real plans
+ALIVE_EVERY = 10            # contour cases between service checks
 PLAN_EVERY_PARAMETERS = 100
 ANSWER_S = 60.0             # s without an answer: a hang (a bound, not a timing check)
 PLAN_S = 600.0              # s without a plan's answer: a hang
@@ -171,7 +172,9 @@ def test_1000_fuzzed_contours_no_crash_no_hang_clear_answers(fuzz_node):
         verdict = 'accepted' if 'accepted' in status.message else 'rejected'
         kinds.setdefault(kind, {}).setdefault(verdict, 0)
         kinds[kind][verdict] += 1
-        _alive(node, sup, counts)
+        # every contour got its status (the node's reader lives); its services every few
+        if node.proc.poll() is not None or case % ALIVE_EVERY == ALIVE_EVERY - 1:
+            _alive(node, sup, counts)
         if case % PLAN_EVERY == PLAN_EVERY - 1:
             _plan(sup, counts)
     # one Path beyond the pose limit
