@@ -179,7 +179,9 @@ class ProgramResult(PlanResult):
         final = self.windows if self.windows else self.first_pass
         failed = [w for w in final if w.error] + (
             [p for p in self.probes if p.error] if not self.success else [])
-        out.update({'segments': len(self.t) - 1,        # the program's grid, not one window's
+        cores = len(self.windows or self.first_pass)          # one window per core per pass
+        out.update({'segments': (len(self.t) - 1 if self.t is not None    # the program's grid
+                                 else cores * self.options.window_segments),
                     'window_segments': self.options.window_segments,
                     'windowed': True, 'windows': len(self.windows),
                     'window_s': self.window_seconds, 'overlap_s': self.overlap_seconds,
