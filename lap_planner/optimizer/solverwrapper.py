@@ -22,8 +22,7 @@ import clarabel
 import numpy as np
 import scipy.sparse as sp
 
-from .backends import (BACKENDS, OK, failed, interrupt_on_cancel, quiet_highs_banner,
-                       with_fallback)
+from .backends import BACKENDS, OK, failed, quiet_highs_banner, with_fallback
 from .cancellation import should_stop
 from .highs_osqp import highs, osqp_solve
 from .settings import DEFAULT
